@@ -1,0 +1,99 @@
+"""MISSION_ITEM_INT as a value type, plus the MAVLink constants missions are built from.
+
+The field set is exactly MISSION_ITEM_INT's (MAVLINK.md section 1.1) so that an item
+goes on the wire, into MAVSDK and into files without translation.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+
+# MAV_FRAME
+FRAME_GLOBAL = 0
+FRAME_MISSION = 2
+FRAME_GLOBAL_RELATIVE_ALT = 3
+FRAME_GLOBAL_INT = 5
+FRAME_GLOBAL_RELATIVE_ALT_INT = 6
+
+# MAV_CMD
+CMD_NAV_WAYPOINT = 16
+CMD_NAV_LOITER_UNLIM = 17
+CMD_NAV_LOITER_TIME = 19
+CMD_NAV_RETURN_TO_LAUNCH = 20
+CMD_NAV_LAND = 21
+CMD_NAV_TAKEOFF = 22
+CMD_DO_CHANGE_SPEED = 178
+CMD_NAV_FENCE_RETURN_POINT = 5000
+CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION = 5001
+CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION = 5002
+CMD_NAV_FENCE_CIRCLE_INCLUSION = 5003
+CMD_NAV_FENCE_CIRCLE_EXCLUSION = 5004
+CMD_NAV_RALLY_POINT = 5100
+
+# MAV_MISSION_TYPE
+MISSION_TYPE_MISSION = 0
+MISSION_TYPE_FENCE = 1
+MISSION_TYPE_RALLY = 2
+MISSION_TYPE_ALL = 255
+
+MISSION_TYPE_NAMES = {"mission": MISSION_TYPE_MISSION, "fence": MISSION_TYPE_FENCE,
+                      "rally": MISSION_TYPE_RALLY}
+
+
+def _same_float(a: float, b: float) -> bool:
+    return a == b or (math.isnan(a) and math.isnan(b))
+
+
+@dataclass(frozen=True)
+class MissionItem:
+    """One MISSION_ITEM_INT; x/y are degE7 for global frames. NaN compares equal to NaN."""
+
+    seq: int
+    frame: int
+    command: int
+    current: int
+    autocontinue: int
+    param1: float
+    param2: float
+    param3: float
+    param4: float
+    x: int
+    y: int
+    z: float
+    mission_type: int = MISSION_TYPE_MISSION
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, MissionItem):
+            return NotImplemented
+        for f in fields(self):
+            a, b = getattr(self, f.name), getattr(other, f.name)
+            if isinstance(a, float) or isinstance(b, float):
+                if not _same_float(float(a), float(b)):
+                    return False
+            elif a != b:
+                return False
+        return True
+
+    def __hash__(self) -> int:
+        return hash((self.seq, self.command, self.x, self.y, self.mission_type))
+
+    @property
+    def lat_deg(self) -> float:
+        return self.x / 1e7
+
+    @property
+    def lon_deg(self) -> float:
+        return self.y / 1e7
+
+    def with_seq(self, seq: int, current: int | None = None) -> MissionItem:
+        return replace(self, seq=seq, current=self.current if current is None else current)
+
+
+def renumber(items: list[MissionItem], current_seq: int = 0) -> list[MissionItem]:
+    """Seq 0..N-1 in order, exactly one item current (MAVSDK insists on it for missions)."""
+    return [it.with_seq(i, 1 if i == current_seq else 0) for i, it in enumerate(items)]
+
+
+def deg_to_e7(deg: float) -> int:
+    return int(round(deg * 1e7))
