@@ -1,0 +1,232 @@
+"""`mavplan scenarios`, `mavplan plan` and `mavplan simulate`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from mission_planner.errors import InputError
+from mission_planner.habitat import Belief
+from mission_planner.scenario import Scenario, bundled_names, load_scenario
+from mission_planner.simulate import MissionPlanner, RunConfig, hindsight_paths, simulate
+from mission_planner.sweep import l_min
+from mavplan.report import table, table2
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser("scenarios", help="list the bundled scenarios",
+                       description="List the bundled scenarios (a bundled name or a path "
+                                   "to a .toml file is accepted wherever a scenario is).")
+    p.set_defaults(func=cmd_scenarios)
+
+    p = sub.add_parser(
+        "plan", help="plan every UAV from what is known before take-off",
+        description="Plan every UAV of SCENARIO from the belief before take-off (its intel) "
+                    "and print a table, the --json document, or mission files (--out).")
+    p.add_argument("scenario", metavar="SCENARIO", help="bundled name or path to a .toml file")
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--w", type=float, help="fixed weight in [0, 1] (1: least danger, "
+                                              "0: shortest)")
+    mode.add_argument("--bound", type=float,
+                      help="time bound B >= 1: sweep w and keep paths of length <= B * L_min")
+    _planner_flags(p)
+    p.add_argument("--json", action="store_true", help="print the plan as JSON")
+    p.add_argument("--out", type=Path, metavar="DIR",
+                   help="write uav<ID>.plan, uav<ID>.waypoints, uav<ID>.fence.waypoints "
+                        "and plan.json into DIR")
+    p.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4",
+                   help="mission flavour for --out (default px4)")
+    p.set_defaults(func=cmd_plan)
+
+    p = sub.add_parser(
+        "simulate", help="fly the mission in process and print the paper's Table 2",
+        description="Run the whole mission in process (MODEL.md sections 7-8): UAVs sense, "
+                    "share and replan. Several --w give one row each; --bound adds a row "
+                    "with the w sweep. Without either, the scenario's [planner] decides.")
+    p.add_argument("scenario", metavar="SCENARIO", help="bundled name or path to a .toml file")
+    p.add_argument("--w", type=float, action="append", default=[],
+                   help="fixed weight in [0, 1]; repeat for several rows")
+    p.add_argument("--bound", type=float, action="append", default=[],
+                   help="time bound B >= 1 (w sweep); repeatable")
+    _planner_flags(p)
+    p.add_argument("--seed", type=int, default=0, help="random seed (lethal mode)")
+    p.add_argument("--lethal", action="store_true",
+                   help="UAVs can be shot down (probability from the true agents)")
+    p.add_argument("--json", action="store_true", help="print the runs as JSON")
+    p.add_argument("--figures", type=Path, metavar="DIR",
+                   help="write PNG figures (flown paths, hindsight paths) into DIR")
+    p.set_defaults(func=cmd_simulate)
+
+
+def _planner_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--criterion", choices=("risk", "distance"),
+                   help="bound mode: pick the least danger (risk) or least length")
+    p.add_argument("--psi", type=float, help="distance normaliser (default: scenario, auto)")
+    p.add_argument("--cost", choices=("linear", "survival"),
+                   help="edge cost mode (MODEL.md section 5; default linear)")
+    p.add_argument("--w-step", type=float, dest="w_step", help="sweep step (default 0.1)")
+
+
+def check_flags(args: argparse.Namespace) -> None:
+    ws = args.w if isinstance(args.w, list) else ([] if args.w is None else [args.w])
+    bounds = args.bound if isinstance(args.bound, list) else (
+        [] if args.bound is None else [args.bound])
+    for w in ws:
+        if not 0.0 <= w <= 1.0:
+            raise InputError(f"--w: must be within [0, 1], got {w:g}")
+    for b in bounds:
+        if not b >= 1.0:
+            raise InputError(f"--bound: must be >= 1, got {b:g}")
+    if args.psi is not None and not args.psi > 0:
+        raise InputError(f"--psi: must be > 0, got {args.psi:g}")
+    if args.w_step is not None and not 0 < args.w_step <= 1:
+        raise InputError(f"--w-step: must be within (0, 1], got {args.w_step:g}")
+
+
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    rows = []
+    for name in bundled_names():
+        s = load_scenario(name)
+        mode = (f"bound {s.planner.bound:g}" if s.planner.bound is not None
+                else f"w={s.planner.fixed_w:g}")
+        rows.append([name, f"{s.grid.nx} x {s.grid.ny}", f"{s.grid.cell_size_m:g} m",
+                     len(s.fleet.uavs), s.threat.n_hostile, mode])
+    print(table(["name", "grid", "cell", "UAVs", "hostile", "planner"], rows))
+    return 0
+
+
+def _config(scenario: Scenario, args: argparse.Namespace, w: float | None,
+            bound: float | None) -> RunConfig:
+    over: dict[str, Any] = {"criterion": args.criterion, "psi": args.psi, "cost": args.cost,
+                            "w_step": args.w_step}
+    base = RunConfig.from_scenario(scenario, **over)
+    if w is not None:
+        return RunConfig(**{**base.__dict__, "w": w, "bound": None})
+    if bound is not None:
+        return RunConfig(**{**base.__dict__, "w": None, "bound": bound})
+    return base
+
+
+def plan_document(scenario: Scenario, config: RunConfig) -> dict[str, Any]:
+    """The `mavplan plan --json` document."""
+    belief = Belief.from_scenario(scenario)
+    mp = MissionPlanner(scenario, config)
+    uavs = sorted(scenario.fleet.uavs, key=lambda u: u.id)
+    reqs = [mp.request(u.start, u.goal, l_min(u.start, u.goal), 0.0) for u in uavs]
+    choices = mp.plan(belief.danger(), reqs)
+    doc: dict[str, Any] = {"scenario": scenario.name, "psi": mp.psi,
+                           "mode": "bound" if config.bound is not None else "fixed",
+                           "cost": config.cost, "uavs": []}
+    if config.bound is not None:
+        doc["bound"] = config.bound
+        doc["criterion"] = config.criterion
+    for u, c in zip(uavs, choices, strict=True):
+        p = c.chosen
+        entry: dict[str, Any] = {
+            "id": u.id, "start": list(u.start), "goal": list(u.goal), "w": p.w,
+            "path": [list(cell) for cell in p.path], "length": p.length,
+            "danger_sum": p.danger_sum, "cost": p.cost, "safety": p.safety}
+        if config.bound is not None:
+            entry["bound"] = config.bound
+            entry["budget"] = c.budget
+            entry["candidates"] = [cand.w for cand in c.candidates]
+        doc["uavs"].append(entry)
+    return doc
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    check_flags(args)
+    scenario = load_scenario(args.scenario)
+    config = _config(scenario, args, args.w, args.bound)
+    doc = plan_document(scenario, config)
+    if args.out is not None:
+        _write_out(scenario, doc, args.out, args.autopilot)
+    if args.json:
+        json.dump(doc, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+        return 0
+    mode = f"bound {config.bound:g}, criterion {config.criterion}" if config.bound is not None \
+        else f"fixed w={config.fixed_w if config.w is None else config.w:g}"
+    print(f"scenario {scenario.name}: {len(doc['uavs'])} UAVs, {mode}, psi {doc['psi']:.4g}, "
+          f"cost {config.cost}")
+    rows = [[u["id"], tuple(u["start"]), tuple(u["goal"]), u["w"], u["length"], u["danger_sum"],
+             u["cost"], u["safety"]] for u in doc["uavs"]]
+    print(table(["uav", "start", "goal", "w", "length", "danger sum", "cost", "safety"], rows))
+    if args.out is not None:
+        print(f"wrote missions to {args.out}")
+    return 0
+
+
+def _write_out(scenario: Scenario, doc: dict[str, Any], out: Path, autopilot: str) -> None:
+    """Everything or nothing: files are written to a temporary folder, then moved in."""
+    try:
+        from mavplan.commands.missions import write_mission_outputs
+    except ImportError as exc:  # pragma: no cover - during development only
+        raise InputError(f"--out: mission writers unavailable: {exc}") from None
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out: {out} exists and is not a folder")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    belief = Belief.from_scenario(scenario)
+    occupied = [c for c, occ in belief.observed_cells() if occ]
+    paths = {u["id"]: [tuple(c) for c in u["path"]] for u in doc["uavs"]}
+    with tempfile.TemporaryDirectory(dir=out.parent, prefix=".mavplan-") as tmp:
+        tmp_dir = Path(tmp)
+        write_mission_outputs(scenario, paths, occupied, tmp_dir, autopilot)  # type: ignore[arg-type]
+        (tmp_dir / "plan.json").write_text(json.dumps(doc, indent=2) + "\n", "utf-8")
+        out.mkdir(exist_ok=True)
+        for f in sorted(tmp_dir.iterdir()):
+            shutil.move(str(f), out / f.name)
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    check_flags(args)
+    scenario = load_scenario(args.scenario)
+    configs = [_config(scenario, args, w, None) for w in args.w]
+    configs += [_config(scenario, args, None, b) for b in args.bound]
+    if not configs:
+        configs = [_config(scenario, args, None, None)]
+    configs = [RunConfig(**{**c.__dict__, "lethal": args.lethal, "seed": args.seed})
+               for c in configs]
+    runs = []
+    interactive = sys.stderr.isatty() and not args.json
+    for cfg in configs:
+        last = [0.0]
+
+        def progress(t: float, done: int, total: int, label: str = cfg.label) -> None:
+            now = time.monotonic()
+            if interactive and now - last[0] > 0.2:
+                last[0] = now
+                print(f"\r{label}: t={t:7.1f} s, {done}/{total} UAVs done", end="",
+                      file=sys.stderr, flush=True)
+
+        result = simulate(scenario, cfg, progress=progress)
+        if interactive:
+            print("\r" + " " * 60 + "\r", end="", file=sys.stderr, flush=True)
+        runs.append(result)
+        if args.figures is not None:
+            tag = cfg.label.replace(" ", "").replace("=", "")
+            from mavplan.figures import draw_paths
+
+            draw_paths(scenario, {u.id: u.path for u in result.uavs},
+                       f"{scenario.name}: flown paths, {cfg.label}",
+                       args.figures / f"{scenario.name}_{tag}_flown.png")
+            draw_paths(scenario, hindsight_paths(scenario, result),
+                       f"{scenario.name}: paths with final knowledge at take-off, {cfg.label}",
+                       args.figures / f"{scenario.name}_{tag}_hindsight.png")
+    doc = {"scenario": scenario.name, "runs": [r.to_json() for r in runs]}
+    if args.json:
+        json.dump(doc, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+        return 0
+    print(f"scenario {scenario.name}: {len(scenario.fleet.uavs)} UAVs, psi {runs[0].psi:.4g}"
+          + (f", lethal (seed {args.seed})" if args.lethal else ""))
+    print(table2(doc["runs"], len(scenario.fleet.uavs)))
+    if args.figures is not None:
+        print(f"figures in {args.figures}")
+    return 0

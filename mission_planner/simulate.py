@@ -1,0 +1,266 @@
+"""The paper's mission, in process (MODEL.md sections 7 and 8).
+
+UAVs fly their plans cell by cell at constant speed; on reaching a cell centre a UAV
+senses the 3 x 3 block under it and, with perfect communication, every UAV learns it at
+once. Whoever learns something new replans from where it is (or from the cell it is
+flying to, when between two centres), within what is left of its time budget.
+
+Events at one instant are handled in increasing UAV id; the replans they cause are made
+once, after the last of them. This gives the same flights as replanning after each
+event, since a plan is only acted on at the UAV's next cell centre, which comes later.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mission_planner.geodesy import georef_for, path_length_m
+from mission_planner.habitat import (
+    Belief,
+    FloatMap,
+    path_danger,
+    sense_block,
+    truth_danger,
+    truth_occupancy,
+    uniform_psi,
+)
+from mission_planner.scenario import Cell, Scenario, UavSpec
+from mission_planner.search import SQRT2
+from mission_planner.sweep import PlanChoice, Planner, PlanRequest, budget_for, l_min
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """One run: a fixed w, or a bound (then the w sweep)."""
+
+    w: float | None = None
+    bound: float | None = None
+    w_step: float = 0.1
+    criterion: str = "risk"
+    psi: float | None = None
+    cost: str = "linear"
+    lethal: bool = False
+    seed: int = 0
+
+    @property
+    def label(self) -> str:
+        return f"bound {self.bound:g}" if self.bound is not None else f"w={self.w:g}"
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario, **overrides: object) -> RunConfig:
+        p = scenario.planner
+        base = cls(w=None if p.bound is not None else p.fixed_w, bound=p.bound,
+                   w_step=p.w_step, criterion=p.criterion, psi=p.psi, cost=p.cost)
+        fields_ = {k: v for k, v in overrides.items() if v is not None}
+        return cls(**{**base.__dict__, **fields_})  # type: ignore[arg-type]
+
+
+@dataclass
+class UavResult:
+    id: int
+    arrived: bool
+    lost: bool
+    path: list[Cell]
+    distance_cells: float
+    distance_m: float
+    prior_danger_sum: float
+    posterior_danger_sum: float
+    time_ratio: float
+    safety_final: float
+    safety_truth: float
+    replans: int
+
+    def to_json(self) -> dict[str, object]:
+        d = dict(self.__dict__)
+        d["path"] = [list(c) for c in self.path]
+        return d
+
+
+@dataclass
+class RunResult:
+    config: RunConfig
+    psi: float
+    uavs: list[UavResult]
+    final_belief: Belief
+    initial_paths: dict[int, list[Cell]]
+    duration_s: float
+    events: int
+
+    def mean(self) -> dict[str, float]:
+        keys = ("prior_danger_sum", "posterior_danger_sum", "distance_cells", "distance_m",
+                "time_ratio", "safety_final", "safety_truth", "replans")
+        out: dict[str, float] = {k: float(np.mean([getattr(u, k) for u in self.uavs]))
+                                 for k in keys}
+        out["arrived"] = float(sum(u.arrived for u in self.uavs))
+        out["lost"] = float(sum(u.lost for u in self.uavs))
+        return out
+
+    def to_json(self) -> dict[str, object]:
+        return {"w": self.config.w, "bound": self.config.bound, "psi": self.psi,
+                "criterion": self.config.criterion, "cost": self.config.cost,
+                "lethal": self.config.lethal, "seed": self.config.seed,
+                "uavs": [u.to_json() for u in self.uavs], "mean": self.mean()}
+
+
+def step_length(a: Cell, b: Cell) -> float:
+    return SQRT2 if (a[0] != b[0] and a[1] != b[1]) else 1.0
+
+
+@dataclass
+class _Uav:
+    spec: UavSpec
+    plan: list[Cell]           # plan[0] is the last cell centre reached
+    l_min: float
+    flown: float = 0.0
+    t_next: float = math.inf   # arrival time at plan[1]
+    entered: list[Cell] = field(default_factory=list)
+    prior: list[float] = field(default_factory=list)
+    arrived: bool = False
+    lost: bool = False
+    replans: int = 0
+
+    @property
+    def active(self) -> bool:
+        return not (self.arrived or self.lost)
+
+    @property
+    def pos(self) -> Cell:
+        return self.plan[0]
+
+
+class MissionPlanner:
+    """Plans for UAVs from a belief: the step shared by simulate, plan and the daemon."""
+
+    def __init__(self, scenario: Scenario, config: RunConfig) -> None:
+        self.scenario = scenario
+        self.config = config
+        self.psi = config.psi if config.psi is not None else uniform_psi(scenario.grid,
+                                                                          scenario.threat)
+        self.planner = Planner(self.psi, config.cost)
+
+    def request(self, origin: Cell, goal: Cell, trip_l_min: float, flown: float) -> PlanRequest:
+        budget = (budget_for(self.config.bound, trip_l_min, flown)
+                  if self.config.bound is not None else None)
+        return PlanRequest(origin, goal, budget)
+
+    def plan(self, danger: FloatMap, requests: list[PlanRequest]) -> list[PlanChoice]:
+        return self.planner.choose(danger, requests, w=self.config.w,
+                                   w_step=self.config.w_step, criterion=self.config.criterion)
+
+
+def simulate(scenario: Scenario, config: RunConfig,
+             progress: Callable[[float, int, int], None] | None = None,
+             max_events: int | None = None) -> RunResult:
+    """Fly the whole fleet in process; returns the Table 2 metrics per UAV."""
+    import time
+
+    t_wall = time.perf_counter()
+    grid = scenario.grid
+    belief = Belief.from_scenario(scenario)
+    truth = truth_occupancy(grid, scenario.threat)
+    p_truth = truth_danger(scenario)
+    mp = MissionPlanner(scenario, config)
+    rng = np.random.default_rng(config.seed)
+    cell_m = grid.cell_size_m
+
+    uavs = sorted((_Uav(spec=u, plan=[u.start], l_min=l_min(u.start, u.goal))
+                   for u in scenario.fleet.uavs), key=lambda u: u.spec.id)
+    for u in uavs:
+        u.entered.append(u.spec.start)
+
+    def replan(group: list[_Uav], now: float, count: bool = True) -> None:
+        reqs: list[PlanRequest] = []
+        heads: list[list[Cell]] = []
+        for u in group:
+            if len(u.plan) > 1 and u.t_next > now:   # between two centres: finish the edge
+                origin, flown = u.plan[1], u.flown + step_length(u.plan[0], u.plan[1])
+                heads.append([u.plan[0]])
+            else:
+                origin, flown = u.plan[0], u.flown
+                heads.append([])
+            reqs.append(mp.request(origin, u.spec.goal, u.l_min, flown))
+        for u, head, choice in zip(group, heads, mp.plan(belief.danger(), reqs), strict=True):
+            u.plan = head + choice.chosen.path
+            if count:
+                u.replans += 1
+
+    replan(uavs, 0.0, count=False)
+    initial = {u.spec.id: list(u.plan) for u in uavs}
+
+    # take-off: every UAV senses its start block at t = 0
+    learned = False
+    for u in uavs:
+        learned |= bool(belief.observe(sense_block(u.spec.start, truth)))
+    if learned:
+        replan(uavs, 0.0)
+    for u in uavs:
+        u.t_next = step_length(u.plan[0], u.plan[1]) * cell_m / u.spec.speed_mps
+
+    events = 0
+    limit = max_events or 200 * grid.n_cells * len(uavs)
+    now = 0.0
+    while True:
+        active = [u for u in uavs if u.active]
+        if not active:
+            break
+        now = min(u.t_next for u in active)
+        learned = False
+        for u in active:
+            if u.t_next != now:
+                continue
+            events += 1
+            u.flown += step_length(u.plan[0], u.plan[1])
+            u.plan = u.plan[1:]
+            cell = u.pos
+            u.entered.append(cell)
+            u.prior.append(float(belief.danger()[cell[1], cell[0]]))
+            if config.lethal and rng.random() < p_truth[cell[1], cell[0]]:
+                u.lost = True
+                log.info("t=%.1f s: UAV %d shot down over %s", now, u.spec.id, cell)
+                continue
+            learned |= bool(belief.observe(sense_block(cell, truth)))
+            if cell == u.spec.goal:
+                u.arrived = True
+        if events > limit:
+            raise RuntimeError(f"simulation did not finish within {limit} cell steps")
+        if learned:
+            group = [u for u in uavs if u.active]
+            if group:
+                replan(group, now)
+        for u in uavs:
+            if u.active and u.t_next == now:
+                u.t_next = now + step_length(u.plan[0], u.plan[1]) * cell_m / u.spec.speed_mps
+        if progress is not None:
+            progress(now, sum(not u.active for u in uavs), len(uavs))
+
+    final = belief.danger()
+    georef = georef_for(grid)
+    results = []
+    for u in uavs:
+        post, s_final = path_danger(final, u.entered)
+        _, s_truth = path_danger(p_truth, u.entered)
+        results.append(UavResult(
+            id=u.spec.id, arrived=u.arrived, lost=u.lost, path=list(u.entered),
+            distance_cells=u.flown, distance_m=path_length_m(georef, u.entered),
+            prior_danger_sum=float(sum(u.prior)), posterior_danger_sum=post,
+            time_ratio=u.flown / u.l_min, safety_final=s_final, safety_truth=s_truth,
+            replans=u.replans))
+    return RunResult(config=config, psi=mp.psi, uavs=results, final_belief=belief,
+                     initial_paths=initial, duration_s=time.perf_counter() - t_wall,
+                     events=events)
+
+
+def hindsight_paths(scenario: Scenario, result: RunResult) -> dict[int, list[Cell]]:
+    """The paths full final knowledge at take-off would have given (the paper's Figure 3)."""
+    mp = MissionPlanner(scenario, result.config)
+    uavs = sorted(scenario.fleet.uavs, key=lambda u: u.id)
+    reqs = [mp.request(u.start, u.goal, l_min(u.start, u.goal), 0.0) for u in uavs]
+    choices = mp.plan(result.final_belief.danger(), reqs)
+    return {u.id: c.chosen.path for u, c in zip(uavs, choices, strict=True)}
