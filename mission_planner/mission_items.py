@@ -7,6 +7,7 @@ goes on the wire, into MAVSDK and into files without translation.
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass, fields, replace
 
 # MAV_FRAME
@@ -97,3 +98,42 @@ def renumber(items: list[MissionItem], current_seq: int = 0) -> list[MissionItem
 
 def deg_to_e7(deg: float) -> int:
     return int(round(deg * 1e7))
+
+
+# --------------------------------------------------------------------------- additions (issue 3)
+
+CMD_DO_JUMP = 177
+MAV_AUTOPILOT_GENERIC = 0
+MAV_AUTOPILOT_ARDUPILOTMEGA = 3
+MAV_AUTOPILOT_PX4 = 12
+MAV_TYPE_QUADROTOR = 2
+
+AUTOPILOTS = ("px4", "ardupilot")
+FIRMWARE_TYPE = {"px4": MAV_AUTOPILOT_PX4, "ardupilot": MAV_AUTOPILOT_ARDUPILOTMEGA}
+
+GLOBAL_FRAMES = frozenset({FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_INT,
+                           FRAME_GLOBAL_RELATIVE_ALT_INT})
+FENCE_COMMANDS = frozenset({CMD_NAV_FENCE_RETURN_POINT, CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+                            CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION, CMD_NAV_FENCE_CIRCLE_INCLUSION,
+                            CMD_NAV_FENCE_CIRCLE_EXCLUSION})
+POLYGON_COMMANDS = frozenset({CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+                              CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION})
+CIRCLE_COMMANDS = frozenset({CMD_NAV_FENCE_CIRCLE_INCLUSION, CMD_NAV_FENCE_CIRCLE_EXCLUSION})
+
+
+def f32(value: float) -> float:
+    """The value MISSION_ITEM_INT's float32 fields carry: what MAVSDK and the wire keep."""
+    return float(struct.unpack("<f", struct.pack("<f", value))[0])
+
+
+def home_item(home: tuple[float, float, float], current: int = 0) -> MissionItem:
+    """ArduPilot's seq-0 home placeholder (MAVLINK.md 2.3, 10.1): home position, AMSL frame.
+
+    The vehicle ignores its content; we use MAV_FRAME_GLOBAL (0) rather than the superseded
+    GLOBAL_INT (5) that MAVSDK's importer writes (MAVLINK.md 2.1).
+    """
+    lat, lon, alt = home
+    return MissionItem(seq=0, frame=FRAME_GLOBAL, command=CMD_NAV_WAYPOINT, current=current,
+                       autocontinue=1, param1=0.0, param2=0.0, param3=0.0, param4=0.0,
+                       x=deg_to_e7(lat), y=deg_to_e7(lon), z=f32(alt),
+                       mission_type=MISSION_TYPE_MISSION)

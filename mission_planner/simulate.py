@@ -59,7 +59,7 @@ class RunConfig:
         base = cls(w=None if p.bound is not None else p.fixed_w, bound=p.bound,
                    w_step=p.w_step, criterion=p.criterion, psi=p.psi, cost=p.cost)
         fields_ = {k: v for k, v in overrides.items() if v is not None}
-        return cls(**{**base.__dict__, **fields_})  # type: ignore[arg-type]
+        return cls(**{**base.__dict__, **fields_})
 
 
 @dataclass
@@ -92,6 +92,8 @@ class RunResult:
     initial_paths: dict[int, list[Cell]]
     duration_s: float
     events: int
+    visits: dict[int, list[tuple[float, Cell, tuple[tuple[Cell, bool], ...]]]] = field(
+        default_factory=dict)
 
     def mean(self) -> dict[str, float]:
         keys = ("prior_danger_sum", "posterior_danger_sum", "distance_cells", "distance_m",
@@ -121,6 +123,8 @@ class _Uav:
     flown: float = 0.0
     t_next: float = math.inf   # arrival time at plan[1]
     entered: list[Cell] = field(default_factory=list)
+    times: list[float] = field(default_factory=list)
+    sensed: list[tuple[tuple[Cell, bool], ...]] = field(default_factory=list)
     prior: list[float] = field(default_factory=list)
     arrived: bool = False
     lost: bool = False
@@ -174,6 +178,7 @@ def simulate(scenario: Scenario, config: RunConfig,
                    for u in scenario.fleet.uavs), key=lambda u: u.spec.id)
     for u in uavs:
         u.entered.append(u.spec.start)
+        u.times.append(0.0)
 
     def replan(group: list[_Uav], now: float, count: bool = True) -> None:
         reqs: list[PlanRequest] = []
@@ -197,7 +202,9 @@ def simulate(scenario: Scenario, config: RunConfig,
     # take-off: every UAV senses its start block at t = 0
     learned = False
     for u in uavs:
-        learned |= bool(belief.observe(sense_block(u.spec.start, truth)))
+        block = sense_block(u.spec.start, truth)
+        u.sensed.append(tuple(block))
+        learned |= bool(belief.observe(block))
     if learned:
         replan(uavs, 0.0)
     for u in uavs:
@@ -220,12 +227,16 @@ def simulate(scenario: Scenario, config: RunConfig,
             u.plan = u.plan[1:]
             cell = u.pos
             u.entered.append(cell)
+            u.times.append(now)
             u.prior.append(float(belief.danger()[cell[1], cell[0]]))
             if config.lethal and rng.random() < p_truth[cell[1], cell[0]]:
                 u.lost = True
+                u.sensed.append(())
                 log.info("t=%.1f s: UAV %d shot down over %s", now, u.spec.id, cell)
                 continue
-            learned |= bool(belief.observe(sense_block(cell, truth)))
+            block = sense_block(cell, truth)
+            u.sensed.append(tuple(block))
+            learned |= bool(belief.observe(block))
             if cell == u.spec.goal:
                 u.arrived = True
         if events > limit:
@@ -252,9 +263,10 @@ def simulate(scenario: Scenario, config: RunConfig,
             prior_danger_sum=float(sum(u.prior)), posterior_danger_sum=post,
             time_ratio=u.flown / u.l_min, safety_final=s_final, safety_truth=s_truth,
             replans=u.replans))
+    visits = {u.spec.id: list(zip(u.times, u.entered, u.sensed, strict=True)) for u in uavs}
     return RunResult(config=config, psi=mp.psi, uavs=results, final_belief=belief,
                      initial_paths=initial, duration_s=time.perf_counter() - t_wall,
-                     events=events)
+                     events=events, visits=visits)
 
 
 def hindsight_paths(scenario: Scenario, result: RunResult) -> dict[int, list[Cell]]:

@@ -11,12 +11,12 @@ import time
 from pathlib import Path
 from typing import Any
 
+from mavplan.report import table, table2
 from mission_planner.errors import InputError
 from mission_planner.habitat import Belief
 from mission_planner.scenario import Scenario, bundled_names, load_scenario
 from mission_planner.simulate import MissionPlanner, RunConfig, hindsight_paths, simulate
 from mission_planner.sweep import l_min
-from mavplan.report import table, table2
 
 
 def register(sub: Any) -> None:
@@ -152,7 +152,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         sys.stdout.write("\n")
         return 0
     mode = f"bound {config.bound:g}, criterion {config.criterion}" if config.bound is not None \
-        else f"fixed w={config.fixed_w if config.w is None else config.w:g}"
+        else f"fixed w={1.0 if config.w is None else config.w:g}"
     print(f"scenario {scenario.name}: {len(doc['uavs'])} UAVs, {mode}, psi {doc['psi']:.4g}, "
           f"cost {config.cost}")
     rows = [[u["id"], tuple(u["start"]), tuple(u["goal"]), u["w"], u["length"], u["danger_sum"],
@@ -177,7 +177,7 @@ def _write_out(scenario: Scenario, doc: dict[str, Any], out: Path, autopilot: st
     paths = {u["id"]: [tuple(c) for c in u["path"]] for u in doc["uavs"]}
     with tempfile.TemporaryDirectory(dir=out.parent, prefix=".mavplan-") as tmp:
         tmp_dir = Path(tmp)
-        write_mission_outputs(scenario, paths, occupied, tmp_dir, autopilot)  # type: ignore[arg-type]
+        write_mission_outputs(scenario, paths, occupied, tmp_dir, autopilot)
         (tmp_dir / "plan.json").write_text(json.dumps(doc, indent=2) + "\n", "utf-8")
         out.mkdir(exist_ok=True)
         for f in sorted(tmp_dir.iterdir()):
@@ -219,7 +219,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             draw_paths(scenario, hindsight_paths(scenario, result),
                        f"{scenario.name}: paths with final knowledge at take-off, {cfg.label}",
                        args.figures / f"{scenario.name}_{tag}_hindsight.png")
-    doc = {"scenario": scenario.name, "runs": [r.to_json() for r in runs]}
+    doc: dict[str, Any] = {"scenario": scenario.name, "runs": [r.to_json() for r in runs]}
     if args.json:
         json.dump(doc, sys.stdout, indent=2)
         sys.stdout.write("\n")

@@ -1,0 +1,12 @@
+"""Ground/companion side of the wire: dialect, connections, signing, mission client,
+observation messages and the fake link (issue 4).
+
+MAVLink 2 is forced here, before any submodule can import pymavlink.mavutil: without
+MAVLINK20=1 mavutil starts in MAVLink 1, which cannot carry mission_type (MAVLINK.md 7.3).
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ["MAVLINK20"] = "1"

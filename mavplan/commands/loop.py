@@ -1,0 +1,159 @@
+"""`mavplan replan` (the daemon) and `mavplan demo` (SITL + daemon on loopback)."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+from pathlib import Path
+from typing import Any
+
+from mavlink_bridge.link import add_link_arguments, link_config_from_args
+from mavplan.commands.planning import _config, _planner_flags, check_flags
+from mission_planner.errors import InputError
+from mission_planner.scenario import load_scenario
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser(
+        "replan", help="the mission-loop daemon: one planning agent per UAV",
+        description="Run one planning agent per UAV of SCENARIO. Agent i connects to its "
+                    "vehicle on udpin:127.0.0.1:(connect-base + i) (PX4's API port), uploads "
+                    "the first mission, arms and starts it, shares every observation with the "
+                    "other agents over MAVLink (swarm ports swarm-port + i) and replans and "
+                    "re-uploads while the vehicle flies. Stops on Ctrl-C / SIGTERM, or with "
+                    "--exit-when-done once every vehicle arrived or was lost.")
+    p.add_argument("scenario", metavar="SCENARIO", help="bundled name or path to a .toml file")
+    p.add_argument("--connect-base", type=int, default=14540, metavar="PORT",
+                   help="agent i listens on 127.0.0.1:PORT+i for vehicle i (default 14540)")
+    p.add_argument("--swarm-port", type=int, default=15540, metavar="P",
+                   help="agent i binds 127.0.0.1:P+i for the swarm link (default 15540)")
+    p.add_argument("--key", type=Path, metavar="FILE",
+                   help="sign every link with the 32-byte secret in FILE (MAVLink 2 signing)")
+    p.add_argument("--state", type=Path, metavar="DIR",
+                   help="durable observation log per agent (fsync'd); restart resumes from it")
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--w", type=float, help="fixed weight in [0, 1]")
+    mode.add_argument("--bound", type=float, help="time bound B >= 1 (w sweep)")
+    _planner_flags(p)
+    p.add_argument("--lockstep", action="store_true",
+                   help="acknowledge every SITL lockstep step (run the SITL with --lockstep)")
+    p.add_argument("--exit-when-done", action="store_true",
+                   help="exit once every vehicle arrived or was lost")
+    p.add_argument("--report", type=Path, metavar="FILE",
+                   help="write a JSON report (flights, replans, message counts) at exit")
+    p.add_argument("--missions-dir", type=Path, metavar="DIR",
+                   help="save every uploaded mission as a .plan file")
+    p.add_argument("--tlog-dir", type=Path, metavar="DIR",
+                   help="write a MAVLink telemetry log (.tlog) per vehicle")
+    p.add_argument("--status-every", type=float, default=2.0, metavar="S",
+                   help="seconds between status lines (default 2)")
+    add_link_arguments(p)
+    p.set_defaults(func=cmd_replan)
+
+    p = sub.add_parser(
+        "demo", help="fly the whole loop on loopback and print the paper's Table 2",
+        description="Start the SITL and the replan daemon as separate processes on loopback, "
+                    "fly the fleet of SCENARIO (default paper) over real UDP MAVLink once per "
+                    "configuration (w = 1, 0.5, 0 and the bound 1.2 sweep by default), then "
+                    "print Table 2 and write figures, every uploaded mission (.plan), a "
+                    ".tlog per vehicle and report.json into --out.")
+    p.add_argument("scenario", metavar="SCENARIO", nargs="?", default="paper",
+                   help="bundled name or path to a .toml file (default paper)")
+    p.add_argument("--w", type=float, action="append", default=[],
+                   help="fixed weight; repeatable (default: 1, 0.5, 0 and --bound 1.2)")
+    p.add_argument("--bound", type=float, action="append", default=[], help="repeatable")
+    _planner_flags(p)
+    p.add_argument("--out", type=Path, default=Path("mavplan-demo"), metavar="DIR",
+                   help="output folder (default ./mavplan-demo/)")
+    p.add_argument("--no-lockstep", dest="lockstep", action="store_false",
+                   help="run in real time at --speedup instead of lockstep")
+    p.add_argument("--speedup", type=float, default=20.0,
+                   help="SITL speed-up without lockstep (default 20)")
+    p.add_argument("--model", choices=("ideal", "quad", "plane"), default="ideal")
+    p.add_argument("--base-port", type=int, default=14580,
+                   help="SITL vehicle i binds P+i and sends to P-40+i (default 14580)")
+    p.add_argument("--swarm-port", type=int, default=15540)
+    p.add_argument("--lethal", action="store_true")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--timeout", type=float, default=300.0,
+                   help="wall seconds allowed per configuration (default 300)")
+    p.add_argument("--json", action="store_true", help="print report.json instead of the table")
+    p.set_defaults(func=cmd_demo)
+
+
+def cmd_replan(args: argparse.Namespace) -> int:
+    from mavlink_bridge.signing import SigningConfig, load_key
+    from mavplan.daemon.runner import DaemonOptions, FleetDaemon, write_json_atomic
+
+    check_flags(args)
+    scenario = load_scenario(args.scenario)
+    config = _config(scenario, args, args.w, args.bound)
+    link = link_config_from_args(args)
+    signing = SigningConfig(load_key(args.key)) if args.key else None
+    for flag, port in (("--connect-base", args.connect_base), ("--swarm-port", args.swarm_port)):
+        if not 1024 <= port <= 65535 - len(scenario.fleet.uavs):
+            raise InputError(f"{flag} {port}: must leave room for {len(scenario.fleet.uavs)} "
+                             "ports within 1024..65535")
+    daemon = FleetDaemon(DaemonOptions(
+        scenario=scenario, run=config, connect_base=args.connect_base,
+        swarm_port=args.swarm_port, lockstep=args.lockstep, signing=signing,
+        swarm_link=None if link.perfect else link, state_dir=args.state,
+        missions_dir=args.missions_dir, tlog_dir=args.tlog_dir,
+        exit_when_done=args.exit_when_done))
+    for a in daemon.agents:
+        print(f"uav {a.uav_id}: vehicle {a.opts.vehicle_url} (sysid {a.sysid}), swarm "
+              f"{a.opts.swarm_bind[0]}:{a.opts.swarm_bind[1]}", flush=True)
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: Any) -> None:
+        stop.set()
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        daemon.start()
+        while not stop.is_set():
+            if daemon.wait(status=lambda s: print(s, flush=True), period=args.status_every,
+                           timeout=0.5):
+                if args.exit_when_done:
+                    break
+                # all agents finished: stay up until stopped (a daemon), nothing to do
+                stop.wait(0.5)
+    finally:
+        daemon.stop()
+        for s, h in old.items():
+            signal.signal(s, h)
+        print(daemon.status_line(), flush=True)
+        if args.report is not None:
+            write_json_atomic(args.report, daemon.report())
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from mavplan.demo import DemoOptions, run_demo
+
+    check_flags(args)
+    scenario = load_scenario(args.scenario)
+    ws = args.w
+    bounds = args.bound
+    if not ws and not bounds:
+        ws, bounds = [1.0, 0.5, 0.0], [1.2]
+    configs = [_config(scenario, args, w, None) for w in ws]
+    configs += [_config(scenario, args, None, b) for b in bounds]
+    opts = DemoOptions(scenario_ref=args.scenario, scenario=scenario, configs=configs,
+                       out=args.out, lockstep=args.lockstep, speedup=args.speedup,
+                       model=args.model, base_port=args.base_port,
+                       swarm_port=args.swarm_port, lethal=args.lethal, seed=args.seed,
+                       timeout=args.timeout, planner_flags=_flags_of(args))
+    return run_demo(opts, json_out=args.json, stream=sys.stdout)
+
+
+def _flags_of(args: argparse.Namespace) -> list[str]:
+    out: list[str] = []
+    for flag, attr in (("--criterion", "criterion"), ("--psi", "psi"), ("--cost", "cost"),
+                       ("--w-step", "w_step")):
+        v = getattr(args, attr)
+        if v is not None:
+            out += [flag, str(v)]
+    return out

@@ -1,0 +1,1 @@
+"""The mission loop: one planning agent per UAV, sharing observations over MAVLink."""

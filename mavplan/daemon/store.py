@@ -1,0 +1,118 @@
+"""What an agent has heard: every observation once, and a durable log of it.
+
+The store keys observations by (observer, seq), so a report that arrives twice (own
+vehicle and swarm, or a digest resend) counts once; `contiguous(observer)` is what an
+agent advertises in its digests. The state log is JSON lines, one record per event,
+fsync'd before the agent acts on it, so that a daemon killed with SIGKILL restarts with
+everything it knew.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mavlink_bridge.observations import Observation
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class _PerObserver:
+    seqs: dict[int, Observation] = field(default_factory=dict)
+    prefix: int = 0  # seqs 0..prefix-1 all held
+
+
+class ObservationStore:
+    def __init__(self) -> None:
+        self._by: dict[int, _PerObserver] = {}
+        self.total = 0
+
+    def add(self, obs: Observation) -> bool:
+        """True if it was not held before."""
+        per = self._by.setdefault(obs.observer, _PerObserver())
+        if obs.seq in per.seqs:
+            return False
+        per.seqs[obs.seq] = obs
+        while per.prefix in per.seqs:
+            per.prefix += 1
+        self.total += 1
+        return True
+
+    def contiguous(self, observer: int) -> int:
+        per = self._by.get(observer)
+        return per.prefix if per else 0
+
+    def observers(self) -> list[int]:
+        return sorted(self._by)
+
+    def digest(self) -> tuple[tuple[int, int], ...]:
+        return tuple((o, self.contiguous(o)) for o in self.observers())
+
+    def missing_for(self, held: dict[int, int], limit: int) -> list[Observation]:
+        """Observations a peer lacks, given its contiguous counts (at most `limit`)."""
+        out: list[Observation] = []
+        for o in self.observers():
+            have = held.get(o, 0)
+            per = self._by[o]
+            for seq in sorted(s for s in per.seqs if s >= have):
+                out.append(per.seqs[seq])
+                if len(out) >= limit:
+                    return out
+        return out
+
+    def __iter__(self) -> Iterator[Observation]:
+        for o in self.observers():
+            per = self._by[o]
+            for seq in sorted(per.seqs):
+                yield per.seqs[seq]
+
+
+class StateLog:
+    """Append-only JSON lines with fsync; replayed on start."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self._fh = open(path, "a", encoding="utf-8")  # noqa: SIM115 - held open for appends
+
+    def append(self, record: dict[str, Any]) -> None:
+        self._fh.write(json.dumps(record, separators=(",", ":")) + "\n")
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+
+    def close(self) -> None:
+        self._fh.close()
+
+    @staticmethod
+    def replay(path: Path) -> list[dict[str, Any]]:
+        """Records of a log; a line cut by a crash (the last one) is skipped."""
+        if not path.exists():
+            return []
+        out = []
+        with open(path, encoding="utf-8") as fh:
+            for n, line in enumerate(fh, 1):
+                line = line.strip()
+                if not line:
+                    continue
+                try:
+                    out.append(json.loads(line))
+                except json.JSONDecodeError:
+                    log.warning("%s:%d: unreadable record skipped (cut by a crash?)", path, n)
+        return out
+
+
+def obs_record(obs: Observation) -> dict[str, Any]:
+    return {"r": "obs", "o": obs.observer, "s": obs.seq, "t": obs.time_ms, "k": obs.kind,
+            "c": [[x, y, int(occ)] for (x, y), occ in obs.cells]}
+
+
+def obs_from_record(rec: dict[str, Any]) -> Observation:
+    return Observation(observer=int(rec["o"]), seq=int(rec["s"]), time_ms=int(rec["t"]),
+                       cells=tuple(((int(x), int(y)), bool(o)) for x, y, o in rec["c"]),
+                       kind=int(rec.get("k", 1)))

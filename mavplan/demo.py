@@ -1,0 +1,273 @@
+"""`mavplan demo`: the SITL and the replan daemon as separate processes, per configuration.
+
+Each configuration flies the whole fleet over real UDP MAVLink on loopback; the flown
+missions are then evaluated with the same bookkeeping as `mavplan simulate`
+(mission_planner.metrics) and printed as the paper's Table 2.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from mavplan.report import table2
+from mission_planner.errors import InputError
+from mission_planner.habitat import Belief
+from mission_planner.metrics import Flight, Visit, evaluate
+from mission_planner.scenario import Scenario
+from mission_planner.simulate import MissionPlanner, RunConfig
+from mission_planner.sweep import l_min
+
+
+@dataclass
+class DemoOptions:
+    scenario_ref: str
+    scenario: Scenario
+    configs: list[RunConfig]
+    out: Path
+    lockstep: bool = True
+    speedup: float = 20.0
+    model: str = "ideal"
+    base_port: int = 14580
+    swarm_port: int = 15540
+    lethal: bool = False
+    seed: int = 0
+    timeout: float = 300.0
+    planner_flags: list[str] = field(default_factory=list)
+
+
+def _tag(cfg: RunConfig) -> str:
+    return cfg.label.replace(" ", "").replace("=", "")
+
+
+def _stop(proc: subprocess.Popen[Any], grace: float = 5.0) -> None:
+    """Stop a child by PID: SIGTERM, then SIGKILL after `grace` seconds."""
+    if proc.poll() is not None:
+        return
+    with contextlib.suppress(ProcessLookupError):
+        os.kill(proc.pid, signal.SIGTERM)
+    try:
+        proc.wait(timeout=grace)
+    except subprocess.TimeoutExpired:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=grace)
+
+
+def flights_from_report(report: dict[str, Any]) -> list[Flight]:
+    out = []
+    for u in report["uavs"]:
+        visits = [Visit(float(v["t"]), (int(v["cell"][0]), int(v["cell"][1])),
+                        tuple(((int(x), int(y)), bool(o)) for x, y, o in v["sensed"]))
+                  for v in u["visits"]]
+        out.append(Flight(int(u["id"]), visits, lost=bool(u["lost"]),
+                          replans=len(u["replans"])))
+    return out
+
+
+def latency_summary(report: dict[str, Any]) -> dict[str, float]:
+    lat = [r["latency_ms"] for u in report["uavs"] for r in u["replans"] if r["uploaded"]]
+    plan = [r["plan_ms"] for u in report["uavs"] for r in u["replans"]]
+    out: dict[str, float] = {"replans": float(sum(len(u["replans"]) for u in report["uavs"])),
+                             "uploads": float(len(lat))}
+    if lat:
+        out.update(p50=float(np.percentile(lat, 50)), p95=float(np.percentile(lat, 95)),
+                   max=float(np.max(lat)))
+    if plan:
+        out["plan_p50"] = float(np.percentile(plan, 50))
+    return out
+
+
+def message_summary(report: dict[str, Any]) -> dict[str, float]:
+    sent = sum(u["swarm"]["sent_packets"] for u in report["uavs"])
+    sent_bytes = sum(u["swarm"]["sent_bytes"] for u in report["uavs"])
+    n_obs = max((u["observations_held"] for u in report["uavs"]), default=0)
+    peers = max(len(report["uavs"]) - 1, 1)
+    return {"swarm_messages_sent": float(sent), "swarm_bytes_sent": float(sent_bytes),
+            "observations": float(n_obs),
+            "messages_per_observation": sent / n_obs if n_obs else 0.0,
+            "datagrams_per_observation": sent * peers / n_obs if n_obs else 0.0,
+            "bytes_per_observation": sent_bytes * peers / n_obs if n_obs else 0.0}
+
+
+class _Progress:
+    def __init__(self, label: str, stream: IO[str]) -> None:
+        self.label = label
+        self.stream = stream
+        self.tty = stream.isatty()
+        self.last = ""
+
+    def line(self, text: str) -> None:
+        self.last = text
+        if self.tty:
+            self.stream.write(f"\r{self.label}: {text[:100]:<100}")
+            self.stream.flush()
+
+    def done(self, text: str) -> None:
+        if self.tty:
+            self.stream.write("\r" + " " * 110 + "\r")
+        self.stream.write(f"{self.label}: {text}\n")
+        self.stream.flush()
+
+
+def fly_once(opts: DemoOptions, cfg: RunConfig, work: Path,
+             stream: IO[str]) -> dict[str, Any]:
+    """One configuration: start both processes, wait for the daemon, stop the SITL."""
+    py = [sys.executable, "-m", "mavplan"]
+    tag = _tag(cfg)
+    logs = opts.out / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    sitl_cmd = py + ["sitl", opts.scenario_ref, "--model", opts.model, "--base-port",
+                     str(opts.base_port), "--seed", str(opts.seed), "--status-every", "5"]
+    sitl_cmd += ["--lockstep"] if opts.lockstep else ["--speedup", str(opts.speedup)]
+    if opts.lethal:
+        sitl_cmd.append("--lethal")
+    report_path = work / f"{tag}.json"
+    daemon_cmd = py + ["replan", opts.scenario_ref, "--connect-base",
+                       str(opts.base_port - 40), "--swarm-port", str(opts.swarm_port),
+                       "--exit-when-done", "--report", str(report_path), "--status-every",
+                       "0.5", "--missions-dir", str(opts.out / "missions" / tag),
+                       "--tlog-dir", str(opts.out / "tlogs" / tag)]
+    daemon_cmd += ["--w", str(cfg.w)] if cfg.w is not None else ["--bound", str(cfg.bound)]
+    daemon_cmd += opts.planner_flags
+    if opts.lockstep:
+        daemon_cmd.append("--lockstep")
+    progress = _Progress(cfg.label, stream)
+    t0 = time.monotonic()
+    with open(logs / f"sitl_{tag}.log", "w") as sitl_log, \
+            open(logs / f"replan_{tag}.log", "w") as daemon_log:
+        sitl = subprocess.Popen(sitl_cmd, stdout=sitl_log, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL)
+        daemon = subprocess.Popen(daemon_cmd, stdout=subprocess.PIPE, stderr=daemon_log,
+                                  stdin=subprocess.DEVNULL, text=True)
+        try:
+            assert daemon.stdout is not None
+
+            def pump() -> None:
+                assert daemon.stdout is not None
+                for line in daemon.stdout:
+                    progress.line(line.strip())
+
+            reader = threading.Thread(target=pump, daemon=True)
+            reader.start()
+            try:
+                daemon.wait(timeout=opts.timeout)
+            except subprocess.TimeoutExpired:
+                raise InputError(f"{cfg.label}: not finished within --timeout {opts.timeout:g} "
+                                 f"s (logs in {logs})") from None
+            reader.join(timeout=2.0)
+            if sitl.poll() is not None:
+                raise InputError(f"{cfg.label}: the SITL exited early (code {sitl.returncode}); "
+                                 f"see {logs / f'sitl_{tag}.log'}")
+        finally:
+            _stop(daemon)
+            _stop(sitl)
+    if daemon.returncode not in (0, None) or not report_path.exists():
+        raise InputError(f"{cfg.label}: the replan daemon failed (code {daemon.returncode}); "
+                         f"see {logs / f'replan_{tag}.log'}")
+    report: dict[str, Any] = json.loads(report_path.read_text("utf-8"))
+    progress.done(f"{progress.last} ({time.monotonic() - t0:.1f} s)")
+    return report
+
+
+def run_doc(opts: DemoOptions, cfg: RunConfig, report: dict[str, Any]) -> dict[str, Any]:
+    sc = opts.scenario
+    results = evaluate(sc, flights_from_report(report))
+    mp = MissionPlanner(sc, cfg)
+    doc: dict[str, Any] = {
+        "w": cfg.w, "bound": cfg.bound, "psi": mp.psi, "criterion": cfg.criterion,
+        "cost": cfg.cost, "lethal": opts.lethal, "seed": opts.seed,
+        "uavs": [u.to_json() for u in results]}
+    n = len(results)
+    keys = ("prior_danger_sum", "posterior_danger_sum", "distance_cells", "distance_m",
+            "time_ratio", "safety_final", "safety_truth", "replans")
+    mean = {k: float(np.mean([getattr(u, k) for u in results])) for k in keys} if n else {}
+    mean["arrived"] = float(sum(u.arrived for u in results))
+    mean["lost"] = float(sum(u.lost for u in results))
+    doc["mean"] = mean
+    doc["replan_latency_ms"] = latency_summary(report)
+    doc["messages"] = message_summary(report)
+    doc["per_uav"] = [{"id": u["id"], "uploads": u["uploads"],
+                       "upload_failures": u["upload_failures"],
+                       "replan_latency_ms": [r["latency_ms"] for r in u["replans"]],
+                       "swarm": u["swarm"], "receiver": u["receiver"]}
+                      for u in report["uavs"]]
+    beliefs = {json.dumps(sorted(u["belief"])) for u in report["uavs"] if not u["lost"]}
+    doc["beliefs_identical"] = len(beliefs) <= 1
+    doc["wall_s"] = report.get("wall_s")
+    return doc
+
+
+def _figures(opts: DemoOptions, cfg: RunConfig, doc: dict[str, Any]) -> None:
+    from mavplan.figures import draw_paths
+
+    sc = opts.scenario
+    tag = _tag(cfg)
+    paths = {u["id"]: [tuple(c) for c in u["path"]] for u in doc["uavs"]}
+    draw_paths(sc, paths, f"{sc.name}: flown over MAVLink, {cfg.label}",
+               opts.out / f"{sc.name}_{tag}_flown.png")
+    final = Belief.from_scenario(sc)
+    report_cells = [((c[0], c[1]), bool(c[2])) for u in doc["_beliefs"] for c in u]
+    final.observe(report_cells)
+    mp = MissionPlanner(sc, cfg)
+    uavs = sorted(sc.fleet.uavs, key=lambda u: u.id)
+    reqs = [mp.request(u.start, u.goal, l_min(u.start, u.goal), 0.0) for u in uavs]
+    hind = {u.id: c.chosen.path for u, c in zip(uavs, mp.plan(final.danger(), reqs),
+                                                strict=True)}
+    draw_paths(sc, hind, f"{sc.name}: paths with final knowledge at take-off, {cfg.label}",
+               opts.out / f"{sc.name}_{tag}_hindsight.png")
+
+
+def run_demo(opts: DemoOptions, json_out: bool = False, stream: IO[str] = sys.stdout) -> int:
+    out = opts.out
+    out.mkdir(parents=True, exist_ok=True)
+    for sub in ("missions", "tlogs"):
+        if (out / sub).exists():
+            shutil.rmtree(out / sub)
+    runs = []
+    mode = "lockstep" if opts.lockstep else f"real time x{opts.speedup:g}"
+    info = sys.stderr if json_out else stream
+    print(f"demo {opts.scenario.name}: {len(opts.scenario.fleet.uavs)} UAVs, SITL "
+          f"({opts.model}, {mode}) + replan daemon over UDP on 127.0.0.1", file=info)
+    t0 = time.monotonic()
+    with tempfile.TemporaryDirectory(prefix="mavplan-demo-") as tmp:
+        for cfg in opts.configs:
+            report = fly_once(opts, cfg, Path(tmp), info)
+            doc = run_doc(opts, cfg, report)
+            doc["_beliefs"] = [u["belief"] for u in report["uavs"]]
+            _figures(opts, cfg, doc)
+            del doc["_beliefs"]
+            runs.append(doc)
+    full = {"scenario": opts.scenario.name, "lockstep": opts.lockstep, "model": opts.model,
+            "wall_s": time.monotonic() - t0, "runs": runs}
+    tmp_report = out / ".report.json.tmp"
+    tmp_report.write_text(json.dumps(full, indent=1) + "\n", "utf-8")
+    os.replace(tmp_report, out / "report.json")
+    if json_out:
+        json.dump(full, stream, indent=1)
+        stream.write("\n")
+        return 0
+    print(table2(runs, len(opts.scenario.fleet.uavs)), file=stream)
+    lat = [r["replan_latency_ms"] for r in runs]
+    for cfg, r, m in zip(opts.configs, lat, runs, strict=True):
+        if "p50" in r:
+            print(f"{cfg.label}: replan latency p50 {r['p50']:.1f} ms, p95 {r['p95']:.1f} ms, "
+                  f"max {r['max']:.1f} ms over {int(r['uploads'])} uploads; "
+                  f"{m['messages']['datagrams_per_observation']:.1f} datagrams per "
+                  "observation", file=stream)
+    print(f"wrote {out}/ (report.json, figures, missions/, tlogs/) in "
+          f"{time.monotonic() - t0:.1f} s", file=stream)
+    return 0

@@ -1,0 +1,90 @@
+"""Table 2 metrics from what was flown (MODEL.md section 8), for flights made elsewhere.
+
+The in-process simulation keeps its own books; a mission flown over MAVLink (the SITL and
+the replan daemon) is evaluated here from each UAV's visits (the cell centres it reached,
+when, and what it sensed there), replaying the same order of events: instants in time
+order, one instant in increasing UAV id, and at each visit first the entry (its prior
+danger) and then the sensing.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+from mission_planner.geodesy import georef_for, path_length_m
+from mission_planner.habitat import Belief, path_danger, truth_danger
+from mission_planner.scenario import Cell, Grid, Scenario
+from mission_planner.simulate import UavResult, step_length
+from mission_planner.sweep import l_min
+
+ObservedCell = tuple[Cell, bool]
+
+
+@dataclass(frozen=True)
+class Visit:
+    time_s: float
+    cell: Cell
+    sensed: tuple[ObservedCell, ...] = ()
+
+
+@dataclass
+class Flight:
+    """One UAV's flight: visits[0] is the start cell at t = 0 (take-off sensing)."""
+
+    uav_id: int
+    visits: list[Visit] = field(default_factory=list)
+    lost: bool = False
+    replans: int = 0
+
+
+def block_centre(cells: Sequence[Cell], grid: Grid) -> Cell | None:
+    """The centre of a 3 x 3 sensing block, also when the grid border clipped it."""
+    if not cells:
+        return None
+    xs = sorted({c[0] for c in cells})
+    ys = sorted({c[1] for c in cells})
+
+    def mid(vals: list[int], n: int) -> int | None:
+        if len(vals) == 3:
+            return vals[1]
+        if len(vals) == 2:
+            return vals[0] if vals[0] == 0 else vals[1] if vals[1] == n - 1 else None
+        if len(vals) == 1 and n == 1:
+            return vals[0]
+        return None
+
+    x, y = mid(xs, grid.nx), mid(ys, grid.ny)
+    return None if x is None or y is None else (x, y)
+
+
+def evaluate(scenario: Scenario, flights: Sequence[Flight]) -> list[UavResult]:
+    """Per-UAV metrics, exactly as the in-process simulation computes them."""
+    belief = Belief.from_scenario(scenario)
+    events: list[tuple[float, int, int, Visit]] = []
+    for f in flights:
+        for k, v in enumerate(f.visits):
+            events.append((v.time_s, f.uav_id, k, v))
+    events.sort(key=lambda e: (e[0], e[1], e[2]))
+    prior: dict[int, float] = {f.uav_id: 0.0 for f in flights}
+    for _, uid, k, v in events:
+        if k > 0:
+            prior[uid] += float(belief.danger()[v.cell[1], v.cell[0]])
+        belief.observe(v.sensed)
+    final = belief.danger()
+    p_truth = truth_danger(scenario)
+    georef = georef_for(scenario.grid)
+    out = []
+    for f in sorted(flights, key=lambda f: f.uav_id):
+        spec = scenario.uav(f.uav_id)
+        cells = [v.cell for v in f.visits]
+        flown = sum(step_length(a, b) for a, b in zip(cells, cells[1:], strict=False))
+        post, s_final = path_danger(final, cells)
+        _, s_truth = path_danger(p_truth, cells)
+        out.append(UavResult(
+            id=f.uav_id, arrived=bool(cells) and cells[-1] == spec.goal and not f.lost,
+            lost=f.lost, path=cells, distance_cells=flown,
+            distance_m=path_length_m(georef, cells), prior_danger_sum=prior[f.uav_id],
+            posterior_danger_sum=post, time_ratio=flown / l_min(spec.start, spec.goal),
+            safety_final=s_final, safety_truth=s_truth, replans=f.replans))
+    return out

@@ -1,0 +1,244 @@
+"""Static checks of a MISSION_ITEM_INT list for one autopilot flavour (`mavplan check`).
+
+Each defect is reported once, with the item number (seq position) it is at. Rules:
+- numbering: item i must have seq i; mission_type must be the list's type;
+- current: exactly one item has current=1 (MAVSDK refuses anything else, MAVLINK.md 1.7);
+  items other than 0/1 in current or autocontinue are reported;
+- ranges: lat in [-90, 90], lon in [-180, 180] for global frames; lat = lon = 0 on a
+  positional item ("current position" for ArduPilot, MAVLINK.md 10.4); NaN anywhere but
+  param4 (MAVLINK.md 10.5), and for ArduPilot param4 NaN only on the commands whose yaw it
+  means (16, 21, 22, 84, 85: AP_Mission::sanity_check_params); infinity anywhere;
+- frames (MAVLINK.md 2.1): PX4 takes positional commands in frames 0/3/5/6 and the other
+  commands only in frame 2; ArduPilot takes positional commands in 0/3/5/6/10/11
+  (terrain frames need terrain data; MAVLINK.md 10.3) and ignores the frame of other
+  commands. (AP_Mission also takes frame 2 on a positional command, as AMSL: we report it,
+  since a mission written in frame 2 almost never means sea-level altitudes);
+- commands: those PX4's mavlink_mission.cpp parses (its two accepted lists), or those
+  ArduPilot's AP_Mission stores (the common subset listed below); fence and rally
+  commands only in fence and rally lists;
+- capacity: PX4 missions 1000 items (CONFIG_NUM_MISSION_ITMES_SUPPORTED default), fences
+  64 (DM_KEY_FENCE_POINTS_MAX), rally 32 (DM_KEY_SAFE_POINTS_MAX); ArduPilot missions 650
+  including home (observed in SITL, MAVLINK.md 10.9); ArduPilot fence/rally capacity is
+  not known from our sources and is not checked;
+- ArduPilot: seq 1 must be NAV_TAKEOFF when the mission starts on the ground
+  (MAVLINK.md 10.2), i.e. unless the caller says it is an in-flight replacement;
+- fences: polygon vertex count (param1) >= 3, the same on every vertex of the polygon,
+  and equal to the number of consecutive vertices of that polygon; circle radius > 0.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from mission_planner.mission_items import (
+    CIRCLE_COMMANDS,
+    CMD_NAV_RALLY_POINT,
+    CMD_NAV_TAKEOFF,
+    FENCE_COMMANDS,
+    MISSION_TYPE_FENCE,
+    MISSION_TYPE_MISSION,
+    MISSION_TYPE_RALLY,
+    POLYGON_COMMANDS,
+    MissionItem,
+)
+
+# PX4 mavlink_mission.cpp, parse_mavlink_mission_item(): commands with a position
+PX4_POSITIONAL = frozenset({16, 17, 19, 21, 22, 31, 80, 84, 85, 195, 201, 400, 212, 4501,
+                            5000, 5001, 5002, 5003, 5004, 5100})
+# ... and commands accepted only in MAV_FRAME_MISSION
+PX4_MISSION_FRAME = frozenset({20, 80, 93, 112, 114, 177, 178, 179, 187, 189, 196, 197, 200,
+                               201, 203, 204, 205, 206, 211, 212, 214, 260, 400, 530, 532,
+                               534, 1000, 1001, 2000, 2001, 2003, 2500, 2501, 3000, 42600})
+# ArduPilot AP_Mission::mavlink_int_to_mission_cmd(): NAV commands with a location ...
+ARDU_POSITIONAL = frozenset({16, 17, 18, 19, 21, 22, 30, 31, 82, 84, 85, 94,
+                             5000, 5001, 5002, 5003, 5004, 5100})
+# ... and the other commands it stores (their frame is not looked at)
+ARDU_OTHER = frozenset({20, 83, 92, 93, 112, 114, 115, 176, 177, 178, 179, 181, 182, 183, 184,
+                        189, 191, 194, 195, 197, 198, 201, 202, 203, 205, 206, 207, 208, 210,
+                        211, 212, 213, 215, 222, 223, 531, 532, 1000, 2000, 2001, 2500, 2501,
+                        3000, 42600})
+# AP_Mission::sanity_check_params(): the only params that may be NaN, per command
+ARDU_NAN_OK = {16: {4}, 21: {4}, 22: {4}, 84: {4}, 85: {3, 4}}
+
+CAPACITY = {
+    ("px4", MISSION_TYPE_MISSION): 1000,
+    ("px4", MISSION_TYPE_FENCE): 64,
+    ("px4", MISSION_TYPE_RALLY): 32,
+    ("ardupilot", MISSION_TYPE_MISSION): 650,
+}
+TYPE_NAMES = {MISSION_TYPE_MISSION: "mission", MISSION_TYPE_FENCE: "fence",
+              MISSION_TYPE_RALLY: "rally"}
+
+
+@dataclass(frozen=True)
+class Problem:
+    seq: int  # item number (position in the list)
+    message: str
+
+    def __str__(self) -> str:
+        return f"item {self.seq}: {self.message}"
+
+
+def _positional(autopilot: str, command: int) -> bool:
+    return command in (PX4_POSITIONAL if autopilot == "px4" else ARDU_POSITIONAL)
+
+
+def check(items: Sequence[MissionItem], autopilot: str = "px4",
+          mission_type: int | None = None, on_ground: bool = True) -> list[Problem]:
+    """All problems of `items` for `autopilot` ("px4" or "ardupilot"), in item order.
+
+    `mission_type` defaults to the first item's; `on_ground=False` skips ArduPilot's
+    takeoff-at-seq-1 rule (a replacement mission uploaded in flight).
+    """
+    if autopilot not in ("px4", "ardupilot"):
+        raise ValueError(f"autopilot must be px4 or ardupilot, got {autopilot!r}")
+    probs: list[Problem] = []
+    if not items:
+        return probs
+    mtype = items[0].mission_type if mission_type is None else mission_type
+    tname = TYPE_NAMES.get(mtype, str(mtype))
+
+    cap = CAPACITY.get((autopilot, mtype))
+    if cap is not None and len(items) > cap:
+        probs.append(Problem(cap, f"{len(items)} {tname} items exceed the {autopilot} "
+                                  f"capacity of {cap} (items {cap}..{len(items) - 1} do not fit)"))
+
+    currents = [i for i, it in enumerate(items) if it.current == 1]
+    if not currents:
+        probs.append(Problem(0, "no item has current=1 (exactly one must)"))
+    for i in currents[1:]:
+        probs.append(Problem(i, f"current=1 again (item {currents[0]} is already current; "
+                                f"exactly one must be)"))
+
+    if autopilot == "ardupilot" and mtype == MISSION_TYPE_MISSION and on_ground:
+        if len(items) < 2:
+            probs.append(Problem(len(items), "ArduPilot needs NAV_TAKEOFF at seq 1 "
+                                             "(seq 0 is home); the mission ends before it"))
+        elif items[1].command != CMD_NAV_TAKEOFF:
+            probs.append(Problem(1, f"ArduPilot needs NAV_TAKEOFF (22) at seq 1, got command "
+                                    f"{items[1].command}"))
+
+    for i, it in enumerate(items):
+        msgs: list[str] = []
+        if it.seq != i:
+            msgs.append(f"seq is {it.seq}, expected {i}")
+        if it.mission_type != mtype:
+            msgs.append(f"mission_type {it.mission_type} in a {tname} list ({mtype})")
+        if it.current not in (0, 1):
+            msgs.append(f"current must be 0 or 1, got {it.current}")
+        if it.autocontinue not in (0, 1):
+            msgs.append(f"autocontinue must be 0 or 1, got {it.autocontinue}")
+        floats = {"param1": it.param1, "param2": it.param2, "param3": it.param3,
+                  "param4": it.param4, "z": it.z}
+        for name, v in floats.items():
+            if math.isinf(v):
+                msgs.append(f"{name} is infinite")
+            elif math.isnan(v) and name != "param4":
+                msgs.append(f"{name} is NaN (only param4 may be NaN)")
+            elif (math.isnan(v) and autopilot == "ardupilot"
+                  and 4 not in ARDU_NAN_OK.get(it.command, set())):
+                msgs.append(f"param4 is NaN, which ArduPilot refuses for command {it.command}")
+
+        cmd = it.command
+        fence_cmd = cmd in FENCE_COMMANDS
+        rally_cmd = cmd == CMD_NAV_RALLY_POINT
+        if mtype == MISSION_TYPE_MISSION and (fence_cmd or rally_cmd):
+            msgs.append(f"command {cmd} belongs in a {'fence' if fence_cmd else 'rally'} list, "
+                        f"not a mission")
+        elif mtype == MISSION_TYPE_FENCE and not fence_cmd:
+            msgs.append(f"command {cmd} is not a fence command (5000-5004)")
+        elif mtype == MISSION_TYPE_RALLY and not rally_cmd:
+            msgs.append(f"command {cmd} is not a rally point (5100)")
+        else:
+            msgs += _frame_and_command(autopilot, it)
+        if _positional(autopilot, cmd) and it.frame in (0, 3, 5, 6, 10, 11):
+            if not -900_000_000 <= it.x <= 900_000_000:
+                msgs.append(f"latitude {it.x / 1e7:.7f} outside [-90, 90]")
+            if not -1_800_000_000 <= it.y <= 1_800_000_000:
+                msgs.append(f"longitude {it.y / 1e7:.7f} outside [-180, 180]")
+            if it.x == 0 and it.y == 0 and not (autopilot == "ardupilot" and i == 0):
+                msgs.append("latitude = longitude = 0 (ArduPilot reads it as 'current "
+                            "position'; never intended)")
+
+        if mtype == MISSION_TYPE_FENCE and cmd in CIRCLE_COMMANDS and not it.param1 > 0:
+            msgs.append(f"circle radius (param1) must be > 0, got {it.param1:g}")
+
+        probs += [Problem(i, m) for m in msgs]
+    if mtype == MISSION_TYPE_FENCE:
+        probs += _polygon_problems(items)
+    probs.sort(key=lambda p: p.seq)
+    return probs
+
+
+def _polygon_problems(items: Sequence[MissionItem]) -> list[Problem]:
+    """Vertex-count consistency of consecutive polygon vertices (one report per defect)."""
+    probs: list[Problem] = []
+    i = 0
+    while i < len(items):
+        it = items[i]
+        if it.command not in POLYGON_COMMANDS:
+            i += 1
+            continue
+        declared = it.param1
+        if not math.isfinite(declared):  # reported as NaN/infinite: take the next vertex's
+            j = i + 1
+            while j < len(items) and items[j].command == it.command:
+                if math.isfinite(items[j].param1):
+                    declared = items[j].param1
+                    break
+                j += 1
+            if not math.isfinite(declared):
+                i = j
+                continue
+        n = int(declared + 0.5)
+        if n < 3:
+            probs.append(Problem(i, f"polygon vertex count (param1) is {declared:g}; "
+                                    f"must be >= 3"))
+            j = i + 1
+            while (j < len(items) and items[j].command == it.command
+                   and _same(items[j].param1, declared)):
+                j += 1
+            i = j
+            continue
+        k = 1
+        while k < n and i + k < len(items) and items[i + k].command == it.command:
+            other = items[i + k]
+            if math.isfinite(other.param1) and not _same(other.param1, declared):
+                probs.append(Problem(i + k, f"vertex count (param1) {other.param1:g} differs "
+                                            f"from its polygon's {n} (item {i})"))
+            k += 1
+        if k < n:
+            probs.append(Problem(i, f"polygon declares {n} vertices but only {k} follow"))
+        i += k
+    return probs
+
+
+def _same(a: float, b: float) -> bool:
+    return a == b or (math.isnan(a) and math.isnan(b))
+
+
+def _frame_and_command(autopilot: str, it: MissionItem) -> list[str]:
+    cmd, frame = it.command, it.frame
+    if autopilot == "px4":
+        if cmd in PX4_POSITIONAL and frame in (0, 3, 5, 6):
+            return []
+        if cmd in PX4_MISSION_FRAME and frame == 2:
+            return []
+        if cmd in PX4_POSITIONAL:
+            return [f"frame {frame} not accepted by PX4 for command {cmd} (use 0, 3, 5 or 6)"]
+        if cmd in PX4_MISSION_FRAME:
+            return [f"frame {frame} not accepted by PX4 for command {cmd} (use 2, "
+                    f"MAV_FRAME_MISSION)"]
+        return [f"command {cmd} is not supported by PX4 missions"]
+    if cmd in ARDU_POSITIONAL:
+        if frame in (0, 3, 5, 6, 10, 11):
+            return []
+        if frame == 2:
+            return [f"frame 2 on positional command {cmd}: ArduPilot would read its altitude "
+                    f"as AMSL (use 3 for relative, 0 for AMSL)"]
+        return [f"frame {frame} not accepted by ArduPilot for command {cmd} (use 0, 3, 5 or 6)"]
+    if cmd in ARDU_OTHER:
+        return []
+    return [f"command {cmd} is not supported by ArduPilot missions"]

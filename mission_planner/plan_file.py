@@ -1,0 +1,422 @@
+"""QGroundControl .plan files (JSON), MAVLINK.md section 5.1.
+
+Writing: fileType "Plan", version 1, mission v2 with SimpleItems only (7 params each,
+NaN written as null), geoFence v2 and rallyPoints v2 always present,
+plannedHomePosition = the UAV's start. For ArduPilot (firmwareType 3) the mission's seq-0
+home placeholder is not an entry of items[]: it is plannedHomePosition, as in QGC
+(MAVLINK.md 2.3). Output is deterministic (sorted keys, 4-space indent, repr floats), so
+write -> read -> write is bit-exact.
+
+Reading: SimpleItems become MISSION_ITEM_INT values exactly as MAVSDK's importer makes
+them: x/y = round(deg * 1e7), floats rounded to float32, seq from 0, current = 1 on the
+first item of each list, fence vertices in frame 0 with autocontinue 0, rally points in
+frame 3. DO_JUMP's param1 is a doJumpId in the file and a seq in the items. For
+ArduPilot files the home placeholder is rebuilt from plannedHomePosition (frame 0; MAVSDK
+uses the superseded frame 5). ComplexItems (survey, corridor and structure scans) are
+refused: MissionFileError names the file, the item index and its complexItemType.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from mission_planner.errors import MissionFileError
+from mission_planner.mission_items import (
+    CIRCLE_COMMANDS,
+    CMD_DO_JUMP,
+    CMD_NAV_FENCE_CIRCLE_EXCLUSION,
+    CMD_NAV_FENCE_CIRCLE_INCLUSION,
+    CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
+    CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+    CMD_NAV_FENCE_RETURN_POINT,
+    CMD_NAV_RALLY_POINT,
+    FRAME_GLOBAL,
+    FRAME_GLOBAL_RELATIVE_ALT,
+    MAV_AUTOPILOT_ARDUPILOTMEGA,
+    MAV_AUTOPILOT_PX4,
+    MAV_TYPE_QUADROTOR,
+    MISSION_TYPE_FENCE,
+    MISSION_TYPE_MISSION,
+    MISSION_TYPE_RALLY,
+    POLYGON_COMMANDS,
+    MissionItem,
+    deg_to_e7,
+    f32,
+    home_item,
+    renumber,
+)
+
+ALT_MODE_RELATIVE = 1
+ALT_MODE_ABSOLUTE = 2
+ALT_MODE_TERRAIN = 4
+
+
+@dataclass(frozen=True)
+class PlanData:
+    """What a .plan holds, as MISSION_ITEM_INT lists plus the plan-level metadata."""
+
+    mission: list[MissionItem]
+    fence: list[MissionItem]
+    rally: list[MissionItem]
+    home: tuple[float, float, float]
+    firmware_type: int = MAV_AUTOPILOT_PX4
+    vehicle_type: int = MAV_TYPE_QUADROTOR
+    cruise_speed: float = 15.0
+    hover_speed: float = 5.0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def autopilot(self) -> str:
+        return "ardupilot" if self.firmware_type == MAV_AUTOPILOT_ARDUPILOTMEGA else "px4"
+
+
+# --------------------------------------------------------------------------- writing
+
+def _num(v: float) -> float | int | None:
+    """JSON value for a float: null for NaN, int when integral (as QGC writes)."""
+    if math.isnan(v):
+        return None
+    if math.isinf(v):
+        raise ValueError(f"cannot write an infinite value ({v}) into a .plan")
+    if v == int(v) and abs(v) < 2**53:
+        return int(v)
+    return v
+
+
+def _deg(e7: int) -> float | int:
+    v = e7 / 1e7
+    return int(v) if v == int(v) else v
+
+
+GLOBAL_FRAMES_ALL = (0, 3, 5, 6, 10, 11)  # x/y are degE7 (params 5/6 are degrees in a .plan)
+
+
+def _is_positional(it: MissionItem) -> bool:
+    return it.frame in GLOBAL_FRAMES_ALL
+
+
+def _simple_item(it: MissionItem, jump_id: int, seq_to_jump: dict[int, int]) -> dict[str, Any]:
+    p1 = it.param1
+    if it.command == CMD_DO_JUMP and int(p1) in seq_to_jump:
+        p1 = float(seq_to_jump[int(p1)])
+    params = [_num(p1), _num(it.param2), _num(it.param3), _num(it.param4)]
+    d: dict[str, Any] = {"type": "SimpleItem", "command": it.command, "frame": it.frame,
+                         "autoContinue": bool(it.autocontinue), "doJumpId": jump_id}
+    if _is_positional(it):
+        params += [_deg(it.x), _deg(it.y), _num(it.z)]
+        mode = {3: ALT_MODE_RELATIVE, 6: ALT_MODE_RELATIVE, 10: ALT_MODE_TERRAIN,
+                11: ALT_MODE_TERRAIN}.get(it.frame, ALT_MODE_ABSOLUTE)
+        d.update({"AMSLAltAboveTerrain": None, "Altitude": _num(it.z), "AltitudeMode": mode})
+    else:
+        params += [_num(float(it.x)), _num(float(it.y)), _num(it.z)]
+    d["params"] = params
+    return d
+
+
+def _fence_json(fence: Sequence[MissionItem], src: str) -> dict[str, Any]:
+    polygons: list[dict[str, Any]] = []
+    circles: list[dict[str, Any]] = []
+    out: dict[str, Any] = {"version": 2, "polygons": polygons, "circles": circles}
+    i = 0
+    while i < len(fence):
+        it = fence[i]
+        if it.command in POLYGON_COMMANDS:
+            n = int(it.param1 + 0.5)
+            group = fence[i:i + n]
+            if n < 3 or len(group) != n or any(g.command != it.command for g in group):
+                raise ValueError(f"{src}: fence item {i}: polygon of {n} vertices is "
+                                 f"inconsistent")
+            polygons.append({"inclusion": it.command == CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+                             "polygon": [[_deg(g.x), _deg(g.y)] for g in group],
+                             "version": 1})
+            i += n
+        elif it.command in CIRCLE_COMMANDS:
+            circles.append({"inclusion": it.command == CMD_NAV_FENCE_CIRCLE_INCLUSION,
+                            "circle": {"center": [_deg(it.x), _deg(it.y)],
+                                       "radius": _num(it.param1)},
+                            "version": 1})
+            i += 1
+        elif it.command == CMD_NAV_FENCE_RETURN_POINT:
+            out["breachReturn"] = [_deg(it.x), _deg(it.y), _num(it.z)]
+            i += 1
+        else:
+            raise ValueError(f"{src}: fence item {i}: command {it.command} is not a fence item")
+    return out
+
+
+def plan_to_json(data: PlanData, src: str = "<plan>") -> str:
+    """The .plan text for `data` (deterministic)."""
+    mission = list(data.mission)
+    offset = 0
+    if data.firmware_type == MAV_AUTOPILOT_ARDUPILOTMEGA and mission:
+        mission = mission[1:]  # seq-0 home placeholder lives in plannedHomePosition
+        offset = 1
+    seq_to_jump = {i + offset: i + 1 for i in range(len(mission))}
+    items = [_simple_item(it, i + 1, seq_to_jump) for i, it in enumerate(mission)]
+    doc: dict[str, Any] = {
+        "fileType": "Plan",
+        "version": 1,
+        "groundStation": "QGroundControl",
+        "mission": {
+            "version": 2,
+            "firmwareType": data.firmware_type,
+            "vehicleType": data.vehicle_type,
+            "cruiseSpeed": _num(data.cruise_speed),
+            "hoverSpeed": _num(data.hover_speed),
+            "globalPlanAltitudeMode": ALT_MODE_RELATIVE,
+            "plannedHomePosition": [_num(v) for v in data.home],
+            "items": items,
+        },
+        "geoFence": _fence_json(data.fence, src),
+        "rallyPoints": {"version": 2,
+                        "points": [[_deg(r.x), _deg(r.y), _num(r.z)] for r in data.rally]},
+    }
+    return json.dumps(doc, indent=4, sort_keys=True, allow_nan=False) + "\n"
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write via a temp file in the same directory and os.replace: never half a file."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_plan(path: Path, data: PlanData) -> None:
+    atomic_write_text(Path(path), plan_to_json(data, str(path)))
+
+
+def make_plan(mission: Sequence[MissionItem], home: tuple[float, float, float],
+              autopilot: str = "px4", fence: Sequence[MissionItem] = (),
+              rally: Sequence[MissionItem] = (), cruise_speed: float = 15.0,
+              hover_speed: float = 5.0) -> PlanData:
+    fw = MAV_AUTOPILOT_ARDUPILOTMEGA if autopilot == "ardupilot" else MAV_AUTOPILOT_PX4
+    return PlanData(mission=list(mission), fence=list(fence), rally=list(rally),
+                    home=(float(home[0]), float(home[1]), float(home[2])), firmware_type=fw,
+                    cruise_speed=cruise_speed, hover_speed=hover_speed)
+
+
+# --------------------------------------------------------------------------- reading
+
+class _Ctx:
+    def __init__(self, src: str) -> None:
+        self.src = src
+
+    def fail(self, where: str, msg: str) -> MissionFileError:
+        return MissionFileError(f"{self.src}: {where}: {msg}")
+
+    def obj(self, parent: dict[str, Any], key: str, where: str) -> dict[str, Any]:
+        v = parent.get(key)
+        if not isinstance(v, dict):
+            raise self.fail(f"{where}{key}", "missing or not an object")
+        return v
+
+    def num(self, v: Any, where: str, allow_null: bool = False) -> float:
+        if v is None and allow_null:
+            return math.nan
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise self.fail(where, f"must be a number, got {v!r}")
+        return float(v)
+
+    def int_(self, v: Any, where: str) -> int:
+        if isinstance(v, bool) or not isinstance(v, int | float) or v != int(v):
+            raise self.fail(where, f"must be an integer, got {v!r}")
+        return int(v)
+
+    def version(self, d: dict[str, Any], want: int, where: str) -> None:
+        if d.get("version") != want:
+            raise self.fail(f"{where}version", f"must be {want}, got {d.get('version')!r}")
+
+    def latlon(self, v: Any, where: str, n: int = 2) -> list[float]:
+        if not isinstance(v, list) or len(v) != n:
+            raise self.fail(where, f"must be a list of {n} numbers, got {v!r}")
+        vals = [self.num(x, f"{where}[{i}]") for i, x in enumerate(v)]
+        if not (-90.0 <= vals[0] <= 90.0 and -180.0 <= vals[1] <= 180.0):
+            raise self.fail(where, f"latitude/longitude out of range: {v!r}")
+        return vals
+
+
+def _item_from_simple(ctx: _Ctx, d: dict[str, Any], where: str) -> tuple[MissionItem, int]:
+    command = ctx.int_(d.get("command"), f"{where}.command")
+    frame = ctx.int_(d.get("frame"), f"{where}.frame")
+    params = d.get("params")
+    if not isinstance(params, list) or len(params) != 7:
+        raise ctx.fail(f"{where}.params", f"must be a list of 7 numbers, got {params!r}")
+    p = [ctx.num(v, f"{where}.params[{i}]", allow_null=True) for i, v in enumerate(params)]
+    ac = d.get("autoContinue", True)
+    if not isinstance(ac, bool):
+        raise ctx.fail(f"{where}.autoContinue", f"must be true or false, got {ac!r}")
+    jump_id = d.get("doJumpId", 0)
+    jump_id = ctx.int_(jump_id, f"{where}.doJumpId") if jump_id is not None else 0
+    global_frame = frame in GLOBAL_FRAMES_ALL
+    if global_frame:
+        if math.isnan(p[4]) or math.isnan(p[5]):
+            x = y = 0
+        else:
+            x, y = deg_to_e7(p[4]), deg_to_e7(p[5])
+    else:
+        x = 0 if math.isnan(p[4]) else int(round(p[4]))
+        y = 0 if math.isnan(p[5]) else int(round(p[5]))
+    if not (-2**31 <= x < 2**31 and -2**31 <= y < 2**31):
+        raise ctx.fail(f"{where}.params", "latitude/longitude out of range")
+    item = MissionItem(seq=0, frame=frame, command=command, current=0, autocontinue=int(ac),
+                       param1=f32(p[0]), param2=f32(p[1]), param3=f32(p[2]), param4=f32(p[3]),
+                       x=x, y=y, z=f32(p[6]), mission_type=MISSION_TYPE_MISSION)
+    return item, jump_id
+
+
+def _fence_items(ctx: _Ctx, gf: dict[str, Any]) -> list[MissionItem]:
+    items: list[MissionItem] = []
+
+    def add(cmd: int, lat: float, lon: float, p1: float, z: float = 0.0,
+            frame: int = FRAME_GLOBAL) -> None:
+        items.append(MissionItem(seq=0, frame=frame, command=cmd, current=0, autocontinue=0,
+                                 param1=f32(p1), param2=0.0, param3=0.0, param4=0.0,
+                                 x=deg_to_e7(lat), y=deg_to_e7(lon), z=f32(z),
+                                 mission_type=MISSION_TYPE_FENCE))
+
+    polys = gf.get("polygons", [])
+    if not isinstance(polys, list):
+        raise ctx.fail("geoFence.polygons", "must be a list")
+    for i, poly in enumerate(polys):
+        w = f"geoFence.polygons[{i}]"
+        if not isinstance(poly, dict):
+            raise ctx.fail(w, "must be an object")
+        pts = poly.get("polygon")
+        if not isinstance(pts, list) or len(pts) < 3:
+            raise ctx.fail(f"{w}.polygon", "must list at least 3 [lat, lon] vertices")
+        inc = poly.get("inclusion", True)
+        cmd = (CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION if inc
+               else CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION)
+        for j, pt in enumerate(pts):
+            lat, lon = ctx.latlon(pt, f"{w}.polygon[{j}]")
+            add(cmd, lat, lon, float(len(pts)))
+    circles = gf.get("circles", [])
+    if not isinstance(circles, list):
+        raise ctx.fail("geoFence.circles", "must be a list")
+    for i, c in enumerate(circles):
+        w = f"geoFence.circles[{i}]"
+        circ = c.get("circle") if isinstance(c, dict) else None
+        if not isinstance(circ, dict):
+            raise ctx.fail(f"{w}.circle", "missing or not an object")
+        lat, lon = ctx.latlon(circ.get("center"), f"{w}.circle.center")
+        radius = ctx.num(circ.get("radius"), f"{w}.circle.radius")
+        cmd = CMD_NAV_FENCE_CIRCLE_INCLUSION if c.get("inclusion", True) \
+            else CMD_NAV_FENCE_CIRCLE_EXCLUSION
+        add(cmd, lat, lon, radius)
+    if "breachReturn" in gf:
+        br = gf["breachReturn"]
+        lat, lon, alt = ctx.latlon(br, "geoFence.breachReturn", 3)
+        add(CMD_NAV_FENCE_RETURN_POINT, lat, lon, 0.0, alt, FRAME_GLOBAL_RELATIVE_ALT)
+    return items
+
+
+def parse_plan(text: str, src: str = "<plan>", autopilot: str | None = None) -> PlanData:
+    """Parse .plan text; `autopilot` overrides the file's firmwareType for the home item."""
+    ctx = _Ctx(src)
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise MissionFileError(f"{src}: line {exc.lineno} column {exc.colno}: "
+                               f"not valid JSON: {exc.msg}") from None
+    if not isinstance(doc, dict):
+        raise ctx.fail("top level", "must be a JSON object")
+    if doc.get("fileType") != "Plan":
+        raise ctx.fail("fileType", f"must be \"Plan\", got {doc.get('fileType')!r}")
+    ctx.version(doc, 1, "")
+    mission = ctx.obj(doc, "mission", "")
+    ctx.version(mission, 2, "mission.")
+    gf = ctx.obj(doc, "geoFence", "")
+    ctx.version(gf, 2, "geoFence.")
+    rp = ctx.obj(doc, "rallyPoints", "")
+    ctx.version(rp, 2, "rallyPoints.")
+
+    fw = ctx.int_(mission.get("firmwareType", MAV_AUTOPILOT_PX4), "mission.firmwareType")
+    if autopilot is not None:
+        fw = MAV_AUTOPILOT_ARDUPILOTMEGA if autopilot == "ardupilot" else MAV_AUTOPILOT_PX4
+    home_raw = mission.get("plannedHomePosition")
+    if not isinstance(home_raw, list) or len(home_raw) != 3:
+        raise ctx.fail("mission.plannedHomePosition", "must be [lat, lon, alt]")
+    hl = ctx.latlon(home_raw, "mission.plannedHomePosition", 3)
+    home = (hl[0], hl[1], hl[2])
+
+    raw_items = mission.get("items")
+    if not isinstance(raw_items, list):
+        raise ctx.fail("mission.items", "missing or not a list")
+    items: list[MissionItem] = []
+    jump_ids: list[int] = []
+    for i, d in enumerate(raw_items):
+        where = f"mission.items[{i}]"
+        if not isinstance(d, dict):
+            raise ctx.fail(where, "must be an object")
+        kind = d.get("type")
+        if kind == "ComplexItem":
+            name = d.get("complexItemType", "unknown")
+            raise MissionFileError(f"{src}: {where} (item {i}): ComplexItem {name!r} is not "
+                                   f"supported; only SimpleItems can be read (convert it to "
+                                   f"waypoints in QGroundControl first)")
+        if kind != "SimpleItem":
+            raise ctx.fail(f"{where}.type", f"must be \"SimpleItem\", got {kind!r}")
+        item, jid = _item_from_simple(ctx, d, where)
+        items.append(item)
+        jump_ids.append(jid)
+
+    offset = 0
+    if fw == MAV_AUTOPILOT_ARDUPILOTMEGA:
+        items.insert(0, home_item(home))
+        offset = 1
+    jump_to_seq = {jid: i + offset for i, jid in enumerate(jump_ids) if jid}
+    fixed: list[MissionItem] = []
+    for i, it in enumerate(items):
+        if it.command == CMD_DO_JUMP:
+            jid = int(it.param1)
+            if jid not in jump_to_seq:
+                raise ctx.fail(f"mission.items[{i - offset}].params[0]",
+                               f"DO_JUMP target doJumpId {jid} does not exist")
+            it = replace(it, param1=float(jump_to_seq[jid]))
+        fixed.append(it)
+
+    rally: list[MissionItem] = []
+    pts = rp.get("points", [])
+    if not isinstance(pts, list):
+        raise ctx.fail("rallyPoints.points", "must be a list")
+    for i, pt in enumerate(pts):
+        lat, lon, alt = ctx.latlon(pt, f"rallyPoints.points[{i}]", 3)
+        rally.append(MissionItem(seq=0, frame=FRAME_GLOBAL_RELATIVE_ALT,
+                                 command=CMD_NAV_RALLY_POINT, current=0, autocontinue=0,
+                                 param1=0.0, param2=0.0, param3=0.0, param4=0.0,
+                                 x=deg_to_e7(lat), y=deg_to_e7(lon), z=f32(alt),
+                                 mission_type=MISSION_TYPE_RALLY))
+    return PlanData(
+        mission=renumber(fixed, 0) if fixed else [],
+        fence=renumber(_fence_items(ctx, gf), 0),
+        rally=renumber(rally, 0),
+        home=home,
+        firmware_type=fw,
+        vehicle_type=ctx.int_(mission.get("vehicleType", MAV_TYPE_QUADROTOR),
+                              "mission.vehicleType"),
+        cruise_speed=ctx.num(mission.get("cruiseSpeed", 15.0), "mission.cruiseSpeed"),
+        hover_speed=ctx.num(mission.get("hoverSpeed", 5.0), "mission.hoverSpeed"),
+    )
+
+
+def read_plan(path: Path | str, autopilot: str | None = None) -> PlanData:
+    """Read a .plan file (ours or QGroundControl's); MissionFileError names what is wrong."""
+    p = Path(path)
+    try:
+        text = p.read_text("utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise MissionFileError(f"{p}: cannot read: {exc}") from None
+    return parse_plan(text, str(p), autopilot)

@@ -1,0 +1,702 @@
+"""Least-cost paths over the 8-connected grid with the edge cost of eq. 5 (MODEL.md section 5).
+
+C(m, n) = step * d(m, n) + node_cost[n], with step = (1 - w) * psi and
+node_cost = w * P_s (linear) or w * -ln(1 - P_s) (survival).
+
+Two searches, compiled with numba (cached on disk, so the JIT cost is paid once per machine):
+- `astar`: exact single-pair A* with the admissible, consistent heuristic
+  step * octile(n, goal) (MODEL.md section 5);
+- `GoalTree`: a Dijkstra rooted at the goal over reversed edges, which gives the least-cost
+  path to that goal from every cell it settles: one search serves every UAV heading to the
+  same goal (MODEL.md section 6 sweeps w for a whole fleet). It stops once all requested
+  starts are settled.
+
+Costs are lexicographic: (cost, then length). Ties are broken by a rule that depends only on
+the final labels, never on the order cells are processed in: among neighbours offering equal
+(cost, length), a cell's successor (goal tree) or parent (A*) is the one with the lowest
+flat index y * nx + x. The tie on length matters at w = 1, where zero-danger cells make long
+detours as cheap as direct routes; the index rule matters at w = 0, where many shortest
+paths tie exactly. Because every cell's label is the lexicographic minimum over its already
+final neighbours, the goal tree's paths are a function of (ncost, step, goal) alone: a UAV's
+path is the same whether it is planned alone or with the fleet, and whichever queue
+discipline (`method`) the tree used.
+
+Implementation (all single-threaded): the grid is padded with a one-cell border marked
+settled, so neighbours are flat offsets without bounds checks; dist and length are
+interleaved in one float64 array; successors are one direction byte per cell. The goal
+tree's queue is a ring of buckets of width `width` (chunked FIFO lists). When the width is
+below the least edge cost (`fifo`), no cell can be improved from its own bucket, so every
+cell of the current bucket is final and the bucket is drained first-in first-out (Dial's
+algorithm with real-valued buckets). Otherwise (zero-cost edges, e.g. w = 1 over cells
+known to be safe, or a huge ratio of largest to least edge cost) the current bucket is
+drained through a small binary heap keyed (dist, length, index), which is exact for any
+width; width = inf makes it a plain heap Dijkstra.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+import numpy.typing as npt
+
+from mission_planner.scenario import Cell
+
+SQRT2 = math.sqrt(2.0)
+SURVIVAL_CLAMP = 1.0 - 1e-12
+
+FloatMap = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+
+# neighbour order (dx, dy): fixed (the tie rule itself is by cell index, not by this order)
+_DX = np.array([1, 0, -1, 0, 1, -1, -1, 1], dtype=np.int64)
+_DY = np.array([0, 1, 0, -1, 1, 1, -1, -1], dtype=np.int64)
+_DD = np.array([1.0, 1.0, 1.0, 1.0, SQRT2, SQRT2, SQRT2, SQRT2], dtype=np.float64)
+
+MAX_BUCKET_SLOTS = 1 << 18  # largest edge cost / bucket width: bounds the ring of buckets
+_FIFO_MARGIN = 1e-7      # width = least edge cost * (1 - margin): room for rounding
+_CHUNK = 64              # entries per chunk of a bucket's FIFO list
+_TAGMASK = (1 << 30) - 1  # bucket numbers are stored modulo 2**30 (ring spans < 2**19)
+
+_UNSEEN = -1
+_DONE = -2
+
+
+def octile(a: Cell, b: Cell) -> float:
+    """Length of the shortest 8-connected path between two cells, in cell units."""
+    dx, dy = abs(a[0] - b[0]), abs(a[1] - b[1])
+    return (SQRT2 - 1.0) * min(dx, dy) + max(dx, dy)
+
+
+def node_costs(danger: FloatMap, w: float, mode: str = "linear") -> FloatMap:
+    """w * P_s (linear, eq. 5) or w * -ln(1 - P_s) (survival), per entered cell."""
+    if mode == "linear":
+        return np.ascontiguousarray(w * danger, dtype=np.float64)
+    if mode == "survival":
+        p = np.minimum(danger, SURVIVAL_CLAMP)
+        return np.ascontiguousarray(w * -np.log1p(-p), dtype=np.float64)
+    raise ValueError(f"unknown cost mode {mode!r}")
+
+
+# ----------------------------------------------------------------------------- helpers
+# pragma: no cover below: numba-compiled bodies are invisible to coverage.
+
+
+@numba.njit(cache=True)
+def _deltas(pw: int) -> IntArray:  # pragma: no cover - jit
+    out = np.empty(8, dtype=np.int64)
+    for k in range(8):
+        out[k] = _DY[k] * pw + _DX[k]
+    return out
+
+
+@numba.njit(cache=True)
+def _pad(ncost: FloatMap, nx: int, ny: int) -> FloatMap:  # pragma: no cover - jit
+    """Flat (ny + 2) x (nx + 2) copy with a zero border (border cells are never entered)."""
+    pw = nx + 2
+    out = np.zeros((ny + 2) * pw)
+    for y in range(ny):
+        row = (y + 1) * pw + 1
+        src = y * nx
+        for x in range(nx):
+            out[row + x] = ncost[src + x]
+    return out
+
+
+@numba.njit(cache=True)
+def _fresh_state(nx: int, ny: int):  # type: ignore[no-untyped-def]  # pragma: no cover - jit
+    """dist/length interleaved (inf), state (unseen; border settled), successor (-1)."""
+    pw, ph = nx + 2, ny + 2
+    p = pw * ph
+    dl = np.full(2 * p, np.inf)
+    tag = np.full(p, _UNSEEN, dtype=np.int32)
+    for x in range(pw):
+        tag[x] = _DONE
+        tag[(ph - 1) * pw + x] = _DONE
+    for y in range(ph):
+        tag[y * pw] = _DONE
+        tag[y * pw + pw - 1] = _DONE
+    succ = np.full(p, -1, dtype=np.int8)
+    return dl, tag, succ
+
+
+@numba.njit(cache=True, inline="always")
+def _key_less(a1: float, a2: float, ai: int, b1: float, b2: float,
+              bi: int) -> bool:  # pragma: no cover - jit
+    if a1 != b1:
+        return a1 < b1
+    if a2 != b2:
+        return a2 < b2
+    return ai < bi
+
+
+@numba.njit(cache=True)
+def _hpush(k1: FloatMap, k2: FloatMap, ids: IntArray, size: int, a: float, b: float,
+           i: int) -> int:  # pragma: no cover - jit
+    """Push (a, b, i) on a binary min-heap with room for it; returns the new size."""
+    j = size
+    while j > 0:
+        par = (j - 1) >> 1
+        if _key_less(a, b, i, k1[par], k2[par], ids[par]):
+            k1[j] = k1[par]
+            k2[j] = k2[par]
+            ids[j] = ids[par]
+            j = par
+        else:
+            break
+    k1[j] = a
+    k2[j] = b
+    ids[j] = i
+    return size + 1
+
+
+@numba.njit(cache=True)
+def _hpop(k1: FloatMap, k2: FloatMap, ids: IntArray, size: int) -> int:  # pragma: no cover
+    """Remove the top (read it before calling); returns the new size."""
+    size -= 1
+    if size == 0:
+        return 0
+    a, b, i = k1[size], k2[size], ids[size]
+    j = 0
+    while True:
+        c = 2 * j + 1
+        if c >= size:
+            break
+        r = c + 1
+        if r < size and _key_less(k1[r], k2[r], ids[r], k1[c], k2[c], ids[c]):
+            c = r
+        if _key_less(k1[c], k2[c], ids[c], a, b, i):
+            k1[j] = k1[c]
+            k2[j] = k2[c]
+            ids[j] = ids[c]
+            j = c
+        else:
+            break
+    k1[j] = a
+    k2[j] = b
+    ids[j] = i
+    return size
+
+
+@numba.njit(cache=True)
+def _grow_heap(k1: FloatMap, k2: FloatMap, ids: IntArray):  # type: ignore[no-untyped-def]  # pragma: no cover
+    n = len(ids)
+    a = np.empty(2 * n)
+    b = np.empty(2 * n)
+    c = np.empty(2 * n, dtype=np.int64)
+    a[:n] = k1
+    b[:n] = k2
+    c[:n] = ids
+    return a, b, c
+
+
+# ----------------------------------------------------------------------------- A*
+
+
+@numba.njit(cache=True)
+def _astar_kernel(nx: int, ny: int, flat: FloatMap, step: float, start: int,
+                  goal: int):  # type: ignore[no-untyped-def]  # pragma: no cover - jit
+    pw = nx + 2
+    nc = _pad(flat, nx, ny)
+    dl, tag, succ = _fresh_state(nx, ny)
+    dlt = _deltas(pw)
+    r2 = math.sqrt(2.0) - 1.0
+    sx, sy = start % nx, start // nx
+    gx, gy = goal % nx, goal // nx
+    s = (sy + 1) * pw + sx + 1
+    g = (gy + 1) * pw + gx + 1
+    cap = 1024
+    k1 = np.empty(cap)
+    k2 = np.empty(cap)
+    ids = np.empty(cap, dtype=np.int64)
+    dl[2 * s] = 0.0
+    dl[2 * s + 1] = 0.0
+    ax, ay = abs(sx - gx), abs(sy - gy)
+    h = r2 * min(ax, ay) + max(ax, ay)
+    size = _hpush(k1, k2, ids, 0, step * h, h, s)
+    expanded = 0
+    while size > 0:
+        cur = ids[0]
+        size = _hpop(k1, k2, ids, size)
+        if tag[cur] == _DONE:
+            continue  # an older, worse entry of a closed cell
+        tag[cur] = _DONE
+        expanded += 1
+        if cur == g:
+            break
+        cyp = cur // pw
+        cx, cy = cur - cyp * pw - 1, cyp - 1
+        gc, lc = dl[2 * cur], dl[2 * cur + 1]
+        for k in range(8):
+            m = cur + dlt[k]
+            if tag[m] == _DONE:
+                continue
+            cand = gc + step * _DD[k] + nc[m]
+            clen = lc + _DD[k]
+            d0 = dl[2 * m]
+            l0 = dl[2 * m + 1]
+            if cand < d0 or (cand == d0 and clen < l0):
+                dl[2 * m] = cand
+                dl[2 * m + 1] = clen
+                succ[m] = k
+                ax, ay = abs(cx + _DX[k] - gx), abs(cy + _DY[k] - gy)
+                h = r2 * min(ax, ay) + max(ax, ay)
+                if size == len(ids):
+                    k1, k2, ids = _grow_heap(k1, k2, ids)
+                size = _hpush(k1, k2, ids, size, cand + step * h, clen + h, m)
+            elif cand == d0 and clen == l0 and cur < m - dlt[succ[m]]:
+                succ[m] = k  # same (cost, length): the lower-index parent wins
+    # walk back from the goal along the parents (succ[m] = k means parent = m - delta[k])
+    count = 1
+    node = g
+    while node != s:
+        node -= dlt[succ[node]]
+        count += 1
+    path = np.empty(count, dtype=np.int64)
+    node = g
+    for i in range(count - 1, -1, -1):
+        yp = node // pw
+        path[i] = (yp - 1) * nx + (node - yp * pw - 1)
+        if i > 0:
+            node -= dlt[succ[node]]
+    return path, dl[2 * g], dl[2 * g + 1], expanded
+
+
+# ----------------------------------------------------------------------------- goal tree
+# Queue modes of `_tree_kernel`:
+_FIFO = 0      # every bucket drained first-in first-out (no cheap cell exists)
+_FIFO_HOT = 1  # FIFO, except buckets holding a cheap cell ("hot"), drained through the heap
+_HEAPED = 2    # every bucket drained through the heap (width = inf: plain heap Dijkstra)
+
+
+@numba.njit(cache=True)
+def _grow_pool(ent: npt.NDArray[np.int32],
+               cnext: npt.NDArray[np.int32]):  # type: ignore[no-untyped-def]  # pragma: no cover
+    old = len(cnext)
+    e2 = np.empty(2 * old * _CHUNK, dtype=np.int32)
+    e2[:old * _CHUNK] = ent
+    n2 = np.empty(2 * old, dtype=np.int32)
+    n2[:old] = cnext
+    for q in range(old, 2 * old - 1):
+        n2[q] = q + 1
+    n2[2 * old - 1] = -1
+    return e2, n2, old
+
+
+@numba.njit(cache=True)
+def _tree_state(nx: int, ny: int):  # type: ignore[no-untyped-def]  # pragma: no cover - jit
+    """Interleaved (dist, length), inf; the border is marked settled (length < 0)."""
+    pw, ph = nx + 2, ny + 2
+    dl = np.full(2 * pw * ph, np.inf)
+    for x in range(pw):
+        dl[2 * x + 1] = -1.0
+        dl[2 * ((ph - 1) * pw + x) + 1] = -1.0
+    for y in range(ph):
+        dl[2 * (y * pw) + 1] = -1.0
+        dl[2 * (y * pw + pw - 1) + 1] = -1.0
+    return dl
+
+
+@numba.njit(cache=True, inline="always")
+def _ring_push(ent: npt.NDArray[np.int32], cnext: npt.NDArray[np.int32],
+               head: npt.NDArray[np.int32], tail: npt.NDArray[np.int32],
+               fill: npt.NDArray[np.int32], s: int, m: int, free: int) -> int:  # pragma: no cover
+    """Append cell m to the FIFO list of slot s (the pool has a free chunk); returns free."""
+    t = tail[s]
+    f = fill[s]
+    if t == -1 or f == _CHUNK:
+        c = free
+        free = cnext[c]
+        cnext[c] = -1
+        if t == -1:
+            head[s] = c
+        else:
+            cnext[t] = c
+        tail[s] = c
+        t = c
+        f = 0
+    ent[t * _CHUNK + f] = m
+    fill[s] = f + 1
+    return free
+
+
+@numba.njit(cache=True)
+def _tree_kernel(nx: int, ny: int, flat: FloatMap, step: float, goal: int, targets: IntArray,
+                 width: float, nslots: int, mode: int,
+                 cheap: float):  # type: ignore[no-untyped-def]  # pragma: no cover - jit
+    # A cell is settled when its length is stored negated (-0.0 for the goal, which no
+    # relaxation can improve anyway). An entry of a bucket is stale exactly when its cell is
+    # settled: improvements only move a cell to an earlier bucket, drained before.
+    pw = nx + 2
+    nc = _pad(flat, nx, ny)
+    dl = _tree_state(nx, ny)
+    succ = np.full(pw * (ny + 2), -1, dtype=np.int8)
+    dlt = _deltas(pw)
+    p = pw * (ny + 2)
+    sd = np.empty(8)
+    for k in range(8):
+        sd[k] = step * _DD[k]
+    want = np.zeros(p, dtype=np.uint8)
+    remaining = 0
+    for t in targets:
+        tp = (t // nx + 1) * pw + t % nx + 1
+        if want[tp] == 0:
+            want[tp] = 1
+            remaining += 1
+    inv = 0.0 if width == np.inf else 1.0 / width
+    mask = nslots - 1
+    check = mode == _FIFO_HOT
+    # bucket ring: each slot a FIFO list of chunks from one pool (cnext doubles as free list)
+    ncap = max(64, p // (_CHUNK * 16)) + nslots
+    ent = np.empty(ncap * _CHUNK, dtype=np.int32)
+    cnext = np.empty(ncap, dtype=np.int32)
+    for c in range(ncap - 1):
+        cnext[c] = c + 1
+    cnext[ncap - 1] = -1
+    free = 0
+    head = np.full(nslots, -1, dtype=np.int32)
+    tail = np.full(nslots, -1, dtype=np.int32)
+    fill = np.zeros(nslots, dtype=np.int32)
+    hot = np.zeros(nslots, dtype=np.uint8)
+    # heap that drains a bucket whose cells may improve each other
+    k1 = np.empty(1024)
+    k2 = np.empty(1024)
+    ids = np.empty(1024, dtype=np.int64)
+    hsize = 0
+
+    g = (goal // nx + 1) * pw + goal % nx + 1
+    dl[2 * g] = 0.0
+    dl[2 * g + 1] = 0.0
+    free = _ring_push(ent, cnext, head, tail, fill, 0, g, free)
+    if check and nc[g] + step < cheap:
+        hot[0] = 1
+    queued = 1
+    curb = 0
+    settled = 0
+    stop = False
+    while queued > 0 and not stop:
+        s = curb & mask
+        c = head[s]
+        if c == -1:
+            curb += 1
+            continue
+        last = tail[s]
+        lastfill = fill[s]
+        head[s] = -1
+        tail[s] = -1
+        fill[s] = 0
+        heaped = mode == _HEAPED or hot[s] != 0
+        hot[s] = 0
+        while c != -1:  # walk the bucket's chunks
+            cnt = lastfill if c == last else _CHUNK
+            for j in range(cnt):
+                cur = ent[c * _CHUNK + j]
+                queued -= 1
+                lc = dl[2 * cur + 1]
+                if lc < 0.0:
+                    continue  # stale
+                if heaped:
+                    if hsize == len(ids):
+                        k1, k2, ids = _grow_heap(k1, k2, ids)
+                    hsize = _hpush(k1, k2, ids, hsize, dl[2 * cur], lc, cur)
+                    continue
+                # FIFO: cur is final (every cell that could improve it is in an earlier bucket)
+                dl[2 * cur + 1] = -lc
+                settled += 1
+                if want[cur]:
+                    remaining -= 1
+                    if remaining == 0:
+                        stop = True
+                        break
+                base = dl[2 * cur] + nc[cur]  # reversed edge m -> cur enters cur
+                for k in range(8):
+                    m = cur + dlt[k]
+                    l0 = dl[2 * m + 1]
+                    if l0 < 0.0:
+                        continue  # settled
+                    cand = base + sd[k]
+                    clen = lc + _DD[k]
+                    d0 = dl[2 * m]
+                    if cand < d0 or (cand == d0 and clen < l0):
+                        dl[2 * m] = cand
+                        dl[2 * m + 1] = clen
+                        succ[m] = k
+                        b = int(cand * inv)
+                        if d0 < np.inf and int(d0 * inv) == b:
+                            continue  # already queued in that bucket
+                        if b <= curb:
+                            b = curb + 1  # rounding guard: never into the bucket being drained
+                        s2 = b & mask
+                        if check and nc[m] + step < cheap:
+                            hot[s2] = 1
+                        if free == -1:
+                            ent, cnext, free = _grow_pool(ent, cnext)
+                        t2 = tail[s2]
+                        f2 = fill[s2]
+                        if t2 == -1 or f2 == _CHUNK:  # open a new chunk (inlined: a helper call is much slower)
+                            c2 = free
+                            free = cnext[c2]
+                            cnext[c2] = -1
+                            if t2 == -1:
+                                head[s2] = c2
+                            else:
+                                cnext[t2] = c2
+                            tail[s2] = c2
+                            t2 = c2
+                            f2 = 0
+                        ent[t2 * _CHUNK + f2] = m
+                        fill[s2] = f2 + 1
+                        queued += 1
+                    elif cand == d0 and clen == l0 and cur < m - dlt[succ[m]]:
+                        succ[m] = k  # same (cost, length): the lower-index successor wins
+            nxt = cnext[c]
+            cnext[c] = free
+            free = c
+            c = nxt
+            if stop:
+                break
+        if stop:
+            break
+        # heap drain of this bucket: exact Dijkstra order (dist, length, index)
+        while hsize > 0:
+            cur = ids[0]
+            hsize = _hpop(k1, k2, ids, hsize)
+            lc = dl[2 * cur + 1]
+            if lc < 0.0:
+                continue  # an older, worse entry
+            dl[2 * cur + 1] = -lc
+            settled += 1
+            if want[cur]:
+                remaining -= 1
+                if remaining == 0:
+                    stop = True
+                    break
+            base = dl[2 * cur] + nc[cur]
+            for k in range(8):
+                m = cur + dlt[k]
+                l0 = dl[2 * m + 1]
+                if l0 < 0.0:
+                    continue
+                cand = base + sd[k]
+                clen = lc + _DD[k]
+                d0 = dl[2 * m]
+                if cand < d0 or (cand == d0 and clen < l0):
+                    dl[2 * m] = cand
+                    dl[2 * m + 1] = clen
+                    succ[m] = k
+                    b = int(cand * inv)
+                    if b <= curb:
+                        if hsize == len(ids):
+                            k1, k2, ids = _grow_heap(k1, k2, ids)
+                        hsize = _hpush(k1, k2, ids, hsize, cand, clen, m)
+                        continue
+                    if d0 < np.inf and int(d0 * inv) == b:
+                        continue
+                    s2 = b & mask
+                    if check and nc[m] + step < cheap:
+                        hot[s2] = 1
+                    if free == -1:
+                        ent, cnext, free = _grow_pool(ent, cnext)
+                    t2 = tail[s2]
+                    f2 = fill[s2]
+                    if t2 == -1 or f2 == _CHUNK:  # open a new chunk (inlined: a helper call is much slower)
+                        c2 = free
+                        free = cnext[c2]
+                        cnext[c2] = -1
+                        if t2 == -1:
+                            head[s2] = c2
+                        else:
+                            cnext[t2] = c2
+                        tail[s2] = c2
+                        t2 = c2
+                        f2 = 0
+                    ent[t2 * _CHUNK + f2] = m
+                    fill[s2] = f2 + 1
+                    queued += 1
+                elif cand == d0 and clen == l0 and cur < m - dlt[succ[m]]:
+                    succ[m] = k
+        curb += 1
+    return dl, succ, settled
+
+
+@numba.njit(cache=True)
+def _walk(dl: FloatMap, succ: npt.NDArray[np.int8], nx: int, start: int,
+          goal: int):  # type: ignore[no-untyped-def]  # pragma: no cover - jit
+    """Cells (x, y) from start to goal along the successors; empty if start is not settled."""
+    pw = nx + 2
+    dlt = _deltas(pw)
+    s = (start // nx + 1) * pw + start % nx + 1
+    g = (goal // nx + 1) * pw + goal % nx + 1
+    if s != g and not dl[2 * s + 1] < 0.0:
+        return np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64)
+    count = 1
+    node = s
+    while node != g:
+        node -= dlt[succ[node]]
+        count += 1
+    xs = np.empty(count, dtype=np.int64)
+    ys = np.empty(count, dtype=np.int64)
+    node = s
+    for i in range(count):
+        yp = node // pw
+        xs[i] = node - yp * pw - 1
+        ys[i] = yp - 1
+        if i + 1 < count:
+            node -= dlt[succ[node]]
+    return xs, ys
+
+
+# ----------------------------------------------------------------------------- API
+
+
+@dataclass(frozen=True)
+class SearchResult:
+    """A least-cost path (start first), its eq. 5 cost, its length (cell units), and the
+    number of cells the search expanded (A*) or settled (goal tree)."""
+
+    path: list[Cell]
+    cost: float
+    length: float
+    expanded: int
+
+
+def _check(shape: tuple[int, ...], cell: Cell) -> int:
+    ny, nx = shape
+    x, y = cell
+    if not (0 <= x < nx and 0 <= y < ny):
+        raise ValueError(f"cell {cell} outside the {nx} x {ny} grid")
+    return y * nx + x
+
+
+def _flat(ncost: FloatMap) -> FloatMap:
+    if ncost.ndim != 2:
+        raise ValueError("ncost must be an (ny, nx) array")
+    return np.ascontiguousarray(ncost, np.float64).ravel()
+
+
+def astar(ncost: FloatMap, step: float, start: Cell, goal: Cell) -> SearchResult:
+    """Exact least-cost path from start to goal (eq. 5 costs precomputed in `ncost`)."""
+    ny, nx = ncost.shape
+    s, g = _check(ncost.shape, start), _check(ncost.shape, goal)
+    flat, cost, length, expanded = _astar_kernel(nx, ny, _flat(ncost), float(step), s, g)
+    return SearchResult([(int(i % nx), int(i // nx)) for i in flat], float(cost), float(length),
+                        int(expanded))
+
+
+@dataclass(frozen=True)
+class BucketPlan:
+    """Queue discipline of a goal tree (see the module docstring)."""
+
+    width: float   # bucket width (inf: one bucket, i.e. a plain heap)
+    nslots: int    # ring size, a power of two > largest edge cost / width + 2
+    mode: int      # _FIFO, _FIFO_HOT or _HEAPED
+    cheap: float   # cells with ncost + step below this may improve cells of their own bucket
+
+    @property
+    def method(self) -> str:
+        if self.width == math.inf:
+            return "heap"
+        return {_FIFO: "bucket", _FIFO_HOT: "bucket/hot", _HEAPED: "bucket+heap"}[self.mode]
+
+
+METHODS = ("bucket", "bucket/hot", "bucket+heap", "heap")
+
+
+def _pow2(n: int) -> int:
+    return 1 << max(0, (n - 1).bit_length())
+
+
+def bucket_plan(ncost: FloatMap, step: float, method: str | None = None) -> BucketPlan:
+    """Pick the queue from the edge costs only (never from the starts).
+
+    Width: just under the least positive edge cost, but at least largest / MAX_BUCKET_SLOTS.
+    A cell whose cheapest out-edge is below the width ("cheap": zero-danger cells at w = 1)
+    can improve cells of its own bucket, so buckets holding one are drained through a heap
+    (`bucket/hot`); without cheap cells every bucket is FIFO (`bucket`). `bucket+heap` and
+    `heap` force the heap for every bucket / a plain heap Dijkstra (tests, benchmarks).
+    """
+    if method is not None and method not in METHODS:
+        raise ValueError(f"unknown goal-tree method {method!r}")
+    lo = step + float(ncost.min())
+    hi = step * SQRT2 + float(ncost.max())
+    if method == "heap" or not hi > 0.0:
+        return BucketPlan(math.inf, 1, _HEAPED, 0.0)
+    if lo > 0.0:
+        lo_pos = lo
+    else:
+        lo_pos = step + float(ncost[ncost + step > 0.0].min())
+    width = max(lo_pos * (1.0 - _FIFO_MARGIN), hi / MAX_BUCKET_SLOTS)
+    cheap = width / (1.0 - _FIFO_MARGIN)
+    mode = _FIFO_HOT if lo < cheap else _FIFO
+    if method == "bucket" and mode != _FIFO:
+        raise ValueError("FIFO buckets need every edge cost above the bucket width")
+    if method == "bucket+heap":
+        mode = _HEAPED
+    elif method == "bucket/hot":
+        mode = _FIFO_HOT
+    return BucketPlan(width, _pow2(int(hi / width) + 3), mode, cheap)
+
+
+class GoalTree:
+    """Least-cost paths to one goal from every settled cell (reverse Dijkstra).
+
+    `starts=None` settles the whole grid. `method` forces a queue discipline (see
+    `bucket_plan`); every method gives the same paths. `dist` is an (ny, nx) view
+    (inf where not reached; final only where settled).
+    """
+
+    def __init__(self, ncost: FloatMap, step: float, goal: Cell,
+                 starts: list[Cell] | None = None, method: str | None = None) -> None:
+        ny, nx = ncost.shape
+        self.nx = nx
+        self.goal = goal
+        self._g = _check(ncost.shape, goal)
+        if starts is None:
+            targets = np.arange(nx * ny, dtype=np.int64)
+        else:
+            targets = np.array([_check(ncost.shape, c) for c in starts] or [self._g],
+                               dtype=np.int64)
+        flat = _flat(ncost)
+        plan = bucket_plan(flat, float(step), method)
+        self.method = plan.method
+        self._dl, self._succ, settled = _tree_kernel(
+            nx, ny, flat, float(step), self._g, targets, plan.width, plan.nslots, plan.mode,
+            plan.cheap)
+        self.settled = int(settled)
+        self.dist: FloatMap = self._dl.reshape(ny + 2, nx + 2, 2)[1:-1, 1:-1, 0]
+
+    def is_settled(self, cell: Cell) -> bool:
+        x, y = cell
+        return bool(self._dl[2 * ((y + 1) * (self.nx + 2) + x + 1) + 1] < 0.0
+                    or cell == self.goal)
+
+    def path_from(self, start: Cell) -> SearchResult:
+        s = _check(self.dist.shape, start)
+        xs, ys = _walk(self._dl, self._succ, self.nx, s, self._g)
+        if len(xs) == 0:
+            raise ValueError(f"cell {start} was not settled by this goal tree")
+        x, y = start
+        length = -float(self._dl[2 * ((y + 1) * (self.nx + 2) + x + 1) + 1])
+        return SearchResult(list(zip(xs.tolist(), ys.tolist(), strict=True)),
+                            float(self.dist[y, x]), length + 0.0, self.settled)
+
+
+def goal_tree_paths(ncost: FloatMap, step: float, goal: Cell,
+                    starts: list[Cell]) -> list[SearchResult]:
+    """One reverse search for every start heading to `goal`."""
+    tree = GoalTree(ncost, step, goal, starts)
+    return [tree.path_from(s) for s in starts]
+
+
+def warm_up() -> float:
+    """Compile (or load from the on-disk cache) every search kernel; returns seconds spent."""
+    t0 = time.perf_counter()
+    ncost = np.zeros((3, 3))
+    ncost[1, 1] = 1.0
+    astar(ncost, 1.0, (0, 0), (2, 2))
+    for method in METHODS:
+        GoalTree(ncost, 1.0, (2, 2), [(0, 0)], method=method).path_from((0, 0))
+    return time.perf_counter() - t0

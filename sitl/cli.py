@@ -1,0 +1,158 @@
+"""Command line of the SITL fleet: `mavplan sitl SCENARIO ...` and `python -m sitl SCENARIO ...`.
+
+Prints one line per vehicle with its ports, then a compact live status (one updating line
+on a terminal, a line every few seconds otherwise). SIGINT and SIGTERM stop it cleanly:
+the loop ends, every socket is closed and the exit code is 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import signal
+import sys
+import time
+from types import FrameType
+from typing import Any
+
+from mavlink_bridge.link import add_link_arguments, link_config_from_args
+from mission_planner.errors import InputError
+from mission_planner.scenario import load_scenario
+from sitl.fleet import LOCAL_BASE_PORT, REMOTE_OFFSET, Fleet, FleetOptions
+from sitl.flight_models import MODELS
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", metavar="SCENARIO", help="bundled name or path to a .toml file")
+    p.add_argument("--speedup", type=float, default=1.0, metavar="X",
+                   help="simulated time runs at X times real time (default 1)")
+    p.add_argument("--model", choices=MODELS, default="ideal",
+                   help="flight model (default ideal: MODEL.md section 7 timing)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--base-port", type=int, default=LOCAL_BASE_PORT, metavar="P",
+                   help=f"vehicle i binds 127.0.0.1:P+i and sends to P{REMOTE_OFFSET}+i "
+                        f"(default {LOCAL_BASE_PORT}: PX4's 14580+i -> 14540+i)")
+    p.add_argument("--remote-base-port", type=int, default=None, metavar="Q",
+                   help="send to Q+i instead of P-40+i")
+    p.add_argument("--lethal", action="store_true",
+                   help="shoot vehicles down with the true P_s of each cell entered")
+    p.add_argument("--no-telemetry", action="store_true",
+                   help="no telemetry streams (HEARTBEAT and MISSION_CURRENT still go out)")
+    p.add_argument("--telemetry-cap", type=float, default=None, metavar="HZ",
+                   help="cap every telemetry stream at HZ (simulated time)")
+    p.add_argument("--dt", type=float, default=0.02, metavar="S",
+                   help="physics step in simulated seconds (default 0.02)")
+    p.add_argument("--protocol-clock", choices=("wall", "sim"), default="wall",
+                   help="clock of the mission protocol timers (default wall)")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="stop after S simulated seconds (default: run until interrupted)")
+    p.add_argument("--status-every", type=float, default=5.0, metavar="S",
+                   help="seconds between status lines when stdout is not a terminal")
+    add_link_arguments(p)
+
+
+def options_from_args(args: argparse.Namespace) -> FleetOptions:
+    if not (math.isfinite(args.speedup) and args.speedup > 0):
+        raise InputError(f"--speedup {args.speedup}: must be > 0")
+    if not 0 < args.dt <= 1.0:
+        raise InputError(f"--dt {args.dt}: must be in (0, 1] seconds")
+    if args.telemetry_cap is not None and args.telemetry_cap <= 0:
+        raise InputError(f"--telemetry-cap {args.telemetry_cap}: must be > 0 Hz")
+    if args.duration is not None and args.duration <= 0:
+        raise InputError(f"--duration {args.duration}: must be > 0 s")
+    link = link_config_from_args(args)
+    return FleetOptions(model=args.model, speedup=args.speedup, seed=args.seed,
+                        base_port=args.base_port, remote_base_port=args.remote_base_port,
+                        lethal=args.lethal, telemetry=not args.no_telemetry,
+                        telemetry_cap_hz=args.telemetry_cap, dt=args.dt,
+                        protocol_clock=args.protocol_clock,
+                        link=None if link.perfect else link)
+
+
+def _check_ports(args: argparse.Namespace, n: int) -> None:
+    for flag, base in (("--base-port", args.base_port),
+                       ("--remote-base-port", args.remote_base_port
+                        if args.remote_base_port is not None
+                        else args.base_port + REMOTE_OFFSET)):
+        if not (1 <= base and base + n - 1 <= 65535):
+            raise InputError(f"{flag} {base}: ports {base}..{base + n - 1} are not all valid "
+                             f"UDP ports for {n} vehicles")
+
+
+def run(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario)
+    opts = options_from_args(args)
+    _check_ports(args, len(scenario.fleet.uavs))
+    try:
+        fleet = Fleet(scenario, opts)
+    except OSError as exc:
+        raise InputError(f"--base-port {args.base_port}: cannot bind the vehicles' UDP "
+                         f"ports: {exc.strerror or exc}") from None
+    out = sys.stdout
+    tty = out.isatty()
+    for v, (sysid, port, remote) in zip(fleet.vehicles, fleet.ports(), strict=True):
+        print(f"vehicle {sysid} (uav {v.uav.id}, start {list(v.uav.start)}): "
+              f"udp {opts.host}:{port} -> {remote[0]}:{remote[1]} sysid {sysid} compid 1 "
+              f"model {opts.model}", file=out)
+    print(f"{len(fleet.vehicles)} vehicles, speedup {opts.speedup:g}, seed {opts.seed}; "
+          "Ctrl-C to stop", file=out, flush=True)
+
+    def _stop(signum: int, frame: FrameType | None) -> None:
+        fleet.request_stop()
+
+    old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    last = [time.perf_counter()]
+    every = 0.5 if tty else max(args.status_every, 0.1)
+
+    def _status(f: Fleet) -> bool:
+        now = time.perf_counter()
+        if now - last[0] >= every:
+            last[0] = now
+            line = f.status_line()
+            if tty:
+                out.write("\r" + line + "\x1b[K")
+                out.flush()
+            else:
+                print(line, file=out, flush=True)
+        return False
+
+    try:
+        fleet.run(until=_status, max_sim_s=args.duration)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        fleet.close()
+    if tty:
+        out.write("\n")
+    print("stopped: " + fleet.status_line(), file=out, flush=True)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m sitl", description=DESCRIPTION)
+    add_arguments(p)
+    return p
+
+
+DESCRIPTION = ("Run one simulated PX4-style vehicle per UAV of SCENARIO in one process, "
+               "speaking MAVLink 2 over UDP on PX4 SITL's ports.")
+
+
+def main(argv: list[str] | None = None) -> int:
+    import logging
+
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.WARNING,
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    try:
+        return run(args)
+    except InputError as exc:
+        print(f"sitl: error: {exc}", file=sys.stderr)
+        return 2
+
+
+def register_into(sub: Any) -> None:
+    p = sub.add_parser("sitl", help="run simulated PX4-style vehicles for a scenario",
+                       description=DESCRIPTION)
+    add_arguments(p)
+    p.set_defaults(func=run)

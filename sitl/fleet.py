@@ -1,0 +1,366 @@
+"""Many simulated vehicles in one process, one thread, one selector over all their sockets.
+
+Vehicle i (0-based index in scenario.fleet.uavs) has MAVLink system id i + 1 and, as PX4
+SITL instance i (MAVLINK.md section 4.1), one UDP socket bound to 127.0.0.1:(14580 + i)
+that sends to 127.0.0.1:(14540 + i). `base_port` moves the local ports to base_port + i and
+the remote ones to base_port - 40 + i (the same offset as PX4's), unless `remote_base_port`
+is given. Like PX4, a vehicle latches onto the address of the first datagram it receives
+and answers there from then on.
+
+Simulated time advances in fixed steps of `dt` (default 20 ms) and is paced to `speedup`
+times wall time; physics, sensing, telemetry schedules and lethal draws depend only on
+simulated time and the seed, so a run is deterministic for a seed given the same commands.
+If the machine cannot keep up, simulated time falls behind instead of skipping steps
+(`achieved_speedup()` reports the real factor). The mission protocol's timers (250 ms
+re-request, 5 s abort) run on the wall clock by default (`protocol_clock="wall"`, what a
+non-lockstep PX4 does and what a real-time GCS on the other end expects), or on simulated
+time (`"sim"`).
+
+An optional fake link (mavlink_bridge.link.LinkModel) impairs every datagram each way.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import heapq
+import logging
+import math
+import selectors
+import socket
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from mavlink_bridge.link import LinkConfig, LinkModel
+from mission_planner.geodesy import georef_for
+from mission_planner.scenario import Scenario
+from sitl.flight_models import MODELS, ModelParams
+from sitl.vehicle import Vehicle, VehicleOptions
+
+log = logging.getLogger(__name__)
+
+LOCAL_BASE_PORT = 14580
+REMOTE_OFFSET = -40  # 14580 + i -> 14540 + i
+HOST = "127.0.0.1"
+
+
+@dataclass(frozen=True)
+class FleetOptions:
+    model: str = "ideal"
+    speedup: float = 1.0
+    seed: int = 0
+    base_port: int = LOCAL_BASE_PORT
+    remote_base_port: int | None = None
+    local_ports: tuple[int, ...] | None = None   # explicit per vehicle (0 = ephemeral)
+    remote_ports: tuple[int, ...] | None = None
+    host: str = HOST
+    remote_host: str = HOST
+    lethal: bool = False
+    telemetry: bool = True
+    telemetry_cap_hz: float | None = None
+    dt: float = 0.02
+    protocol_clock: str = "wall"
+    retry_s: float = 0.25
+    timeout_s: float = 5.0
+    link: LinkConfig | None = None
+    model_params: ModelParams | None = None
+    max_steps_per_batch: int = 200
+    flush_interval_s: float = 0.005  # wall time between periodic sends (replies go at once)
+
+    def __post_init__(self) -> None:
+        if self.model not in MODELS:
+            raise ValueError(f"model {self.model!r}: choose from {', '.join(MODELS)}")
+        if not (math.isfinite(self.speedup) and self.speedup > 0):
+            raise ValueError(f"speedup {self.speedup}: must be > 0")
+        if not (0 < self.dt <= 1.0):
+            raise ValueError(f"dt {self.dt}: must be in (0, 1] s")
+        if self.protocol_clock not in ("wall", "sim"):
+            raise ValueError("protocol_clock must be 'wall' or 'sim'")
+
+
+@dataclass
+class FleetStats:
+    ticks: int = 0
+    tx_datagrams: int = 0
+    tx_errors: int = 0
+    rx_datagrams: int = 0
+    link_dropped: int = 0
+    wall_started: float = 0.0
+    sim_started: float = 0.0
+    samples: list[tuple[float, float]] = field(default_factory=list)  # (wall, sim)
+
+
+class Fleet:
+    """One vehicle per UAV of `scenario`; run with start()/stop() (thread) or run()."""
+
+    def __init__(self, scenario: Scenario, options: FleetOptions | None = None,
+                 **kw: object) -> None:
+        if options is None:
+            options = FleetOptions(**kw)  # type: ignore[arg-type]
+        elif kw:
+            raise TypeError("give either options or keyword arguments")
+        self.scenario = scenario
+        self.opts = opts = options
+        hb = min(1.0, opts.speedup)  # >= 1 Hz in wall time too, so no GCS times out
+        vopts = VehicleOptions(model=opts.model, seed=opts.seed, lethal=opts.lethal,
+                               telemetry=opts.telemetry, telemetry_cap_hz=opts.telemetry_cap_hz,
+                               heartbeat_interval_s=hb, retry_s=opts.retry_s,
+                               timeout_s=opts.timeout_s, model_params=opts.model_params)
+        self.vehicles = [Vehicle(scenario, u, i + 1, vopts)
+                         for i, u in enumerate(scenario.fleet.uavs)]
+        self.georef = georef_for(scenario.grid)
+        n = len(self.vehicles)
+        local = list(opts.local_ports) if opts.local_ports is not None else [
+            opts.base_port + i for i in range(n)]
+        if opts.remote_ports is not None:
+            remote = list(opts.remote_ports)
+        else:
+            rb = (opts.remote_base_port if opts.remote_base_port is not None
+                  else opts.base_port + REMOTE_OFFSET)
+            remote = [rb + i for i in range(n)]
+        if len(local) != n or len(remote) != n:
+            raise ValueError(f"need {n} local and remote ports, got {len(local)}/{len(remote)}")
+        self.socks: list[socket.socket] = []
+        try:
+            for p in local:
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                s.setblocking(False)
+                with contextlib.suppress(OSError):
+                    s.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 1 << 20)
+                s.bind((opts.host, p))
+                self.socks.append(s)
+        except OSError:
+            for s in self.socks:
+                s.close()
+            raise
+        self.local_ports = [s.getsockname()[1] for s in self.socks]
+        self.remote: list[tuple[str, int]] = [(opts.remote_host, p) for p in remote]
+        self._latched = [False] * n
+        self.t = 0.0
+        self.stats = FleetStats()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._lock = threading.Lock()
+        self._calls: list[Callable[[], None]] = []
+        self._closed = False
+        self._links: list[tuple[LinkModel, LinkModel]] | None = None
+        if opts.link is not None and not opts.link.perfect:
+            self._links = [(LinkModel(opts.link, 2 * i), LinkModel(opts.link, 2 * i + 1))
+                           for i in range(n)]
+        self._delayed: list[tuple[float, int, int, bool, bytes]] = []
+        self._dseq = 0
+        self._wall0 = 0.0
+        self._sim0 = 0.0
+
+    # ------------------------------------------------------------------ lifecycle
+    def __enter__(self) -> Fleet:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def start(self) -> Fleet:
+        """Run the loop in a daemon thread."""
+        if self._thread is None:
+            self._thread = threading.Thread(target=self.run, name="sitl-fleet", daemon=True)
+            self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop the loop and close every socket (idempotent)."""
+        self._stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=5.0)
+        self.close()
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        for s in self.socks:
+            with contextlib.suppress(OSError):
+                s.close()
+
+    def request_stop(self) -> None:
+        """Ask the loop to end (safe from a signal handler)."""
+        self._stop.set()
+
+    def call_soon(self, fn: Callable[[], None]) -> None:
+        """Run fn in the loop thread between two steps (thread-safe)."""
+        with self._lock:
+            self._calls.append(fn)
+
+    # ------------------------------------------------------------------ the loop
+    def run(self, until: Callable[[Fleet], bool] | None = None,
+            max_sim_s: float | None = None, max_wall_s: float | None = None) -> None:
+        """Serve until stop(), `until(fleet)` is true, or a time limit passes."""
+        sel = selectors.DefaultSelector()
+        for i, s in enumerate(self.socks):
+            sel.register(s, selectors.EVENT_READ, i)
+        opts = self.opts
+        dt = opts.dt
+        self._wall0 = time.perf_counter()
+        self._sim0 = self.t
+        self.stats.wall_started, self.stats.sim_started = self._wall0, self.t
+        next_sample = self._wall0
+        last_flush = self._wall0
+        try:
+            while not self._stop.is_set():
+                now = time.perf_counter()
+                if now >= next_sample:
+                    self.stats.samples.append((now, self.t))
+                    next_sample = now + 0.5
+                target = self._sim0 + (now - self._wall0) * opts.speedup
+                if max_sim_s is not None:
+                    target = min(target, self._sim0 + max_sim_s)
+                n = 0
+                while self.t + dt <= target + 1e-9 and n < opts.max_steps_per_batch:
+                    self._tick(now)
+                    n += 1
+                self._run_calls()
+                if now - last_flush >= opts.flush_interval_s:
+                    self._flush(now, True)
+                    last_flush = now
+                else:
+                    self._flush(now, False)
+                self._deliver_delayed(time.perf_counter())
+                if until is not None and until(self):
+                    break
+                if max_sim_s is not None and self.t >= self._sim0 + max_sim_s - 1e-9:
+                    break
+                if max_wall_s is not None and now - self._wall0 >= max_wall_s:
+                    break
+                behind = n >= opts.max_steps_per_batch
+                wait = 0.0 if behind else max(
+                    0.0, (self.t + dt - target) / opts.speedup)
+                if self._delayed:
+                    wait = min(wait, max(0.0, self._delayed[0][0] - time.perf_counter()))
+                wait = min(wait, 0.05)
+                for key, _ in sel.select(wait):
+                    self._recv_all(int(key.data), time.perf_counter())
+        finally:
+            self.stats.samples.append((time.perf_counter(), self.t))
+            sel.close()
+
+    def _tick(self, now_wall: float) -> None:
+        proto = now_wall if self.opts.protocol_clock == "wall" else self.t
+        t, dt = self.t, self.opts.dt
+        alive = [v for v in self.vehicles if v.alive]
+        for v in alive:
+            v.step(t, dt, proto)
+        self.t = t + dt
+        self.stats.ticks += 1
+        if not alive:
+            return
+        for v in alive:
+            la, lo = v.latlon_fast()
+            v.telemetry(la, lo)
+
+    def _run_calls(self) -> None:
+        if not self._calls:
+            return
+        with self._lock:
+            calls, self._calls = self._calls, []
+        for fn in calls:
+            try:
+                fn()
+            except Exception:
+                log.exception("fleet call failed")
+
+    def _flush(self, now: float, all_: bool = True) -> None:
+        for i, v in enumerate(self.vehicles):
+            if not (all_ or v.urgent):
+                continue
+            dgrams = v.take_datagrams()
+            if not dgrams:
+                continue
+            if self._links is not None:
+                model = self._links[i][0]
+                for d in dgrams:
+                    times = model.transmit(len(d), now)
+                    if not times:
+                        self.stats.link_dropped += 1
+                    for t in times:
+                        self._push_delayed(t, i, True, d)
+                continue
+            self._send(i, dgrams)
+
+    def _send(self, i: int, dgrams: list[bytes]) -> None:
+        sock, addr = self.socks[i], self.remote[i]
+        for d in dgrams:
+            try:
+                sock.sendto(d, addr)
+                self.stats.tx_datagrams += 1
+            except OSError as exc:
+                # nobody listening (ICMP refused), or a full buffer: UDP drops, so do we
+                if exc.errno not in (errno.ECONNREFUSED, errno.EAGAIN, errno.ENOBUFS):
+                    log.debug("sendto %s failed: %s", addr, exc)
+                self.stats.tx_errors += 1
+
+    def _push_delayed(self, t: float, i: int, outgoing: bool, data: bytes) -> None:
+        self._dseq += 1
+        heapq.heappush(self._delayed, (t, self._dseq, i, outgoing, data))
+
+    def _deliver_delayed(self, now: float) -> None:
+        while self._delayed and self._delayed[0][0] <= now:
+            _, _, i, outgoing, data = heapq.heappop(self._delayed)
+            if outgoing:
+                self._send(i, [data])
+            else:
+                self.vehicles[i].receive(data, self._proto_now(now))
+
+    def _proto_now(self, now_wall: float) -> float:
+        return now_wall if self.opts.protocol_clock == "wall" else self.t
+
+    def _recv_all(self, i: int, now: float) -> None:
+        sock = self.socks[i]
+        for _ in range(256):
+            try:
+                data, addr = sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                return  # e.g. ICMP port unreachable reported on a later call
+            self.stats.rx_datagrams += 1
+            if not self._latched[i]:
+                self._latched[i] = True
+                if addr != self.remote[i]:
+                    log.info("vehicle %d: answering %s:%d", i + 1, addr[0], addr[1])
+                self.remote[i] = (addr[0], addr[1])
+            if self._links is not None:
+                times = self._links[i][1].transmit(len(data), now)
+                if not times:
+                    self.stats.link_dropped += 1
+                for t in times:
+                    self._push_delayed(t, i, False, data)
+                continue
+            self.vehicles[i].receive(data, self._proto_now(now))
+
+    # ------------------------------------------------------------------ reporting
+    def achieved_speedup(self, since_wall: float | None = None) -> float:
+        """Simulated seconds per wall second, over the whole run or since a wall time."""
+        samples = list(self.stats.samples)
+        if not samples:
+            return 0.0
+        if since_wall is not None:
+            recent = [s for s in samples if s[0] >= since_wall]
+            if len(recent) >= 2:
+                samples = recent
+        w0, s0 = samples[0]
+        w1, s1 = samples[-1]
+        return (s1 - s0) / (w1 - w0) if w1 > w0 else 0.0
+
+    def ports(self) -> list[tuple[int, int, tuple[str, int]]]:
+        """(system id, local port, remote address) per vehicle."""
+        return [(v.sysid, p, r) for v, p, r in zip(self.vehicles, self.local_ports,
+                                                   self.remote, strict=True)]
+
+    def status_line(self) -> str:
+        alive = sum(v.alive for v in self.vehicles)
+        done = sum(v.nav.complete for v in self.vehicles)
+        armed = sum(v.nav.armed for v in self.vehicles if v.alive)
+        obs = sum(v.stats.observations_sent for v in self.vehicles)
+        return (f"t={self.t:8.1f}s x{self.achieved_speedup(time.perf_counter() - 2.0):6.1f} "
+                f"alive {alive}/{len(self.vehicles)} armed {armed} done {done} obs {obs}")

@@ -1,0 +1,435 @@
+"""The vehicle side of the MAVLink mission protocol, as PX4's mavlink_mission.cpp behaves.
+
+Pure protocol logic, no sockets: messages come in through `handle(msg, now)`, replies go
+out through the `send` callback, and `tick(now)` drives the timers. Behaviour copied from
+PX4 (MAVLINK.md sections 1.3-1.5, 2.1, 3):
+
+- address check (target_system == own, target_component in {own, 190, 0});
+- one transfer at a time; a MISSION_COUNT while busy is answered MISSION_ACK(ERROR), except
+  a repeat from the same partner still waiting for item 0 (re-requests item 0);
+- the pending request is re-sent every `retry_s` (250 ms) with no cap; the transfer is
+  abandoned after `timeout_s` (5 s) without any message from the partner;
+- out-of-order items are dropped silently (the retry re-requests the expected seq);
+- exactly one final ACK, carrying opaque_id = PX4's running CRC32 of the items; a
+  duplicate last item after completion is re-ACKed with the same opaque_id;
+- the active plan is swapped only when the upload is complete; an upload whose CRC equals
+  the active mission's does not replace it (the current item is kept);
+- mission, fence and rally plans are stored apart; FENCE/RALLY items in a mission plan and
+  fence polygons with fewer than 3 vertices are refused with ERROR;
+- frame/command acceptance as PX4: positional commands in frames 0/3 (5/6 in INT mode),
+  others only in frame 2, anything else UNSUPPORTED_FRAME / UNSUPPORTED.
+
+Deliberate deviations, to follow the spec where PX4 does not: MISSION_REQUEST (legacy) is
+answered with MISSION_ITEM_INT; downloads return the items exactly as uploaded (PX4
+re-formats them, e.g. frame 3 comes back as 6), so verify-by-download compares exactly.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import struct
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from mavlink_bridge.dialect import mavlink
+from mission_planner.mission_items import MissionItem
+from sitl.wire import crc32part, item_crc_bytes
+
+log = logging.getLogger(__name__)
+
+MAV_COMP_ID_MISSIONPLANNER = 190
+UINT16_MAX = 0xFFFF
+
+# MAV_MISSION_RESULT
+ACCEPTED = 0
+ERROR = 1
+UNSUPPORTED_FRAME = 2
+UNSUPPORTED = 3
+NO_SPACE = 4
+INVALID_SEQUENCE = 13
+OPERATION_CANCELLED = 15
+
+MISSION, FENCE, RALLY, ALL = 0, 1, 2, 255
+
+# PX4 parse_mavlink_mission_item: commands with a position (frames 0/3/5/6)
+POSITION_COMMANDS = frozenset({
+    16, 17, 19, 21, 22, 31, 84, 85, 195,  # WAYPOINT, LOITER_UNLIM, LOITER_TIME, LAND,
+    # TAKEOFF, LOITER_TO_ALT, VTOL_TAKEOFF, VTOL_LAND, DO_SET_ROI_LOCATION
+    5000, 5001, 5002, 5003, 5004, 5100,       # fence items, rally point
+})
+# ... and commands without one (frame 2 only)
+MISSION_FRAME_COMMANDS = frozenset({
+    20, 93, 112, 177, 178, 179, 183, 189, 196, 197, 201, 203, 204, 205, 206, 211, 212, 214,
+    260, 530, 531, 532, 1000, 1001, 2000, 2001, 2003, 2500, 2501, 3000, 42600,
+})
+FENCE_OR_RALLY = frozenset({5000, 5001, 5002, 5003, 5004, 5100})
+GLOBAL_FRAMES_FLOAT = frozenset({0, 3})
+GLOBAL_FRAMES_INT = frozenset({0, 3, 5, 6})
+
+DEFAULT_CAPACITY = {MISSION: 2000, FENCE: 500, RALLY: 50}
+
+
+@dataclass(frozen=True)
+class Plan:
+    """One stored plan: its items (as uploaded) and PX4's CRC32 of them (0 when empty)."""
+
+    mission_type: int
+    items: tuple[MissionItem, ...] = ()
+    crc: int = 0
+
+    @property
+    def count(self) -> int:
+        return len(self.items)
+
+
+@dataclass
+class MissionServerStats:
+    wrong_target: int = 0
+    out_of_order_items: int = 0
+    busy_rejections: int = 0
+    timeouts: int = 0
+    requests_resent: int = 0
+    uploads_accepted: int = 0
+    uploads_rejected: int = 0
+    downloads: int = 0
+    stray: int = 0
+
+
+@dataclass
+class _Transfer:
+    kind: str  # "upload" | "download"
+    partner: tuple[int, int]
+    mission_type: int
+    count: int
+    next_seq: int = 0
+    items: list[MissionItem] = field(default_factory=list)
+    crc: int = 0
+    current_seq: int = -1
+    last_recv: float = 0.0
+    last_sent: float = 0.0
+
+
+def validate_item(item: MissionItem, int_mode: bool) -> int:
+    """PX4's frame/command acceptance (MAVLINK.md section 2.1): a MAV_MISSION_RESULT."""
+    frames = GLOBAL_FRAMES_INT if int_mode else GLOBAL_FRAMES_FLOAT
+    if item.frame in frames:
+        return ACCEPTED if item.command in POSITION_COMMANDS else UNSUPPORTED
+    if item.frame == 2:
+        return ACCEPTED if item.command in MISSION_FRAME_COMMANDS else UNSUPPORTED
+    return UNSUPPORTED_FRAME
+
+
+class MissionServer:
+    """PX4-faithful mission manager of one vehicle (see the module docstring)."""
+
+    def __init__(self, sysid: int, compid: int, send: Callable[[Any], None], *,
+                 retry_s: float = 0.25, timeout_s: float = 5.0,
+                 capacity: dict[int, int] | None = None,
+                 on_plan: Callable[[Plan, int], None] | None = None,
+                 get_current: Callable[[], int] | None = None,
+                 on_set_current: Callable[[int], bool] | None = None,
+                 statustext: Callable[[str, int], None] | None = None) -> None:
+        self.sysid = sysid
+        self.compid = compid
+        self._send = send
+        self.retry_s = retry_s
+        self.timeout_s = timeout_s
+        self.capacity = dict(DEFAULT_CAPACITY if capacity is None else capacity)
+        self.plans: dict[int, Plan] = {t: Plan(t) for t in (MISSION, FENCE, RALLY)}
+        self._on_plan = on_plan
+        self._get_current = get_current
+        self._on_set_current = on_set_current
+        self._statustext = statustext
+        self._xfer: _Transfer | None = None
+        self._int_mode = True
+        self._last_upload: tuple[tuple[int, int], int, int, int] | None = None
+        self.stats = MissionServerStats()
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def busy(self) -> bool:
+        return self._xfer is not None
+
+    def _text(self, text: str, severity: int = 4) -> None:
+        log.info("sys %d: %s", self.sysid, text)
+        if self._statustext is not None:
+            self._statustext(text, severity)
+
+    def _ack(self, partner: tuple[int, int], result: int, mission_type: int,
+             opaque_id: int = 0) -> None:
+        self._send(mavlink.MAVLink_mission_ack_message(
+            partner[0], partner[1], result, mission_type, opaque_id))
+
+    def _request(self, x: _Transfer, now: float) -> None:
+        x.last_sent = now
+        cls = (mavlink.MAVLink_mission_request_int_message if self._int_mode
+               else mavlink.MAVLink_mission_request_message)
+        self._send(cls(x.partner[0], x.partner[1], x.next_seq, x.mission_type))
+
+    def addressed(self, msg: Any) -> bool:
+        ok = (msg.target_system == self.sysid
+              and msg.target_component in (self.compid, MAV_COMP_ID_MISSIONPLANNER, 0))
+        if not ok:
+            self.stats.wrong_target += 1
+        return bool(ok)
+
+    def current_seq(self) -> int:
+        return self._get_current() if self._get_current is not None else 0
+
+    # ------------------------------------------------------------------ dispatch
+    def handle(self, msg: Any, now: float) -> bool:
+        """Handle one mission-protocol message; False if it is not one."""
+        mid = msg.get_msgId()
+        handler = self._HANDLERS.get(mid)
+        if handler is None:
+            return False
+        if not self.addressed(msg):
+            return True
+        handler(self, msg, now)
+        return True
+
+    def tick(self, now: float) -> None:
+        """Timers: re-request every retry_s; give up after timeout_s of silence."""
+        x = self._xfer
+        if x is None:
+            return
+        if now - x.last_recv > self.timeout_s:
+            self.stats.timeouts += 1
+            self._text("Operation timeout")
+            self._xfer = None
+            return
+        if x.kind == "upload" and now - x.last_sent >= self.retry_s:
+            self.stats.requests_resent += 1
+            self._request(x, now)
+
+    # ------------------------------------------------------------------ upload
+    def _on_count(self, msg: Any, now: float) -> None:
+        partner = (msg.get_srcSystem(), msg.get_srcComponent())
+        mtype = int(getattr(msg, "mission_type", 0) or 0)
+        x = self._xfer
+        if x is not None:
+            if x.kind == "upload" and x.partner == partner and x.next_seq == 0:
+                # a repeated MISSION_COUNT before item 0: restart with the new count
+                if mtype in self.capacity and 0 < msg.count <= self.capacity[mtype]:
+                    x.count, x.mission_type, x.last_recv = msg.count, mtype, now
+                    self._request(x, now)
+                    return
+            self.stats.busy_rejections += 1
+            self._text("IGN MISSION_COUNT: Busy" if x.kind == "download"
+                       else "WPM: REJ. CMD: Busy")
+            self._ack(partner, ERROR, mtype)
+            return
+        if mtype not in self.capacity:
+            self._ack(partner, ERROR, mtype)
+            return
+        if msg.count > self.capacity[mtype]:
+            self.stats.uploads_rejected += 1
+            self._ack(partner, NO_SPACE, mtype)
+            return
+        if msg.count == 0:
+            self._store(Plan(mtype), 0)
+            self._ack(partner, ACCEPTED, mtype, 0)
+            return
+        x = _Transfer("upload", partner, mtype, int(msg.count), last_recv=now)
+        self._xfer = x
+        self._request(x, now)
+
+    def _on_item(self, msg: Any, now: float) -> None:
+        is_int = msg.get_msgId() == mavlink.MAVLINK_MSG_ID_MISSION_ITEM_INT
+        self._int_mode = is_int
+        mtype = int(getattr(msg, "mission_type", 0) or 0)
+        partner = (msg.get_srcSystem(), msg.get_srcComponent())
+        x = self._xfer
+        if x is None or x.kind != "upload":
+            last = self._last_upload
+            if (x is None and last is not None and last[0] == partner and last[1] == mtype
+                    and msg.seq == last[2] - 1):
+                self._ack(partner, ACCEPTED, mtype, last[3])  # the GCS missed our final ACK
+            else:
+                self.stats.stray += 1
+            return
+        x.last_recv = now
+        if mtype != x.mission_type:
+            self._fail(x, ERROR)
+            return
+        if msg.seq != x.next_seq:
+            self.stats.out_of_order_items += 1
+            return
+        item = self._to_item(msg, is_int)
+        result = validate_item(item, is_int)
+        if result == ACCEPTED:
+            result = self._check_plan_item(item, mtype)
+        if result != ACCEPTED:
+            self._fail(x, result)
+            return
+        x.crc = crc32part(self._crc_bytes(msg, is_int), x.crc)
+        if msg.current:
+            x.current_seq = msg.seq
+        x.items.append(item)
+        x.next_seq += 1
+        if x.next_seq < x.count:
+            self._request(x, now)
+            return
+        self._finish_upload(x)
+
+    @staticmethod
+    def _check_plan_item(item: MissionItem, mtype: int) -> int:
+        if mtype == MISSION and item.command in FENCE_OR_RALLY:
+            return ERROR
+        if mtype == FENCE and item.command in (5001, 5002) and int(item.param1 + 0.5) < 3:
+            return ERROR
+        return ACCEPTED
+
+    def _fail(self, x: _Transfer, result: int) -> None:
+        self.stats.uploads_rejected += 1
+        self._ack(x.partner, result, x.mission_type)
+        self._xfer = None
+
+    def _finish_upload(self, x: _Transfer) -> None:
+        self._xfer = None
+        self.stats.uploads_accepted += 1
+        plan = Plan(x.mission_type, tuple(x.items), x.crc)
+        self._last_upload = (x.partner, x.mission_type, x.count, x.crc)
+        active = self.plans[x.mission_type]
+        if not (x.mission_type == MISSION and active.count and active.crc == plan.crc):
+            self._store(plan, max(x.current_seq, 0))
+        self._ack(x.partner, ACCEPTED, x.mission_type, plan.crc)
+
+    def _store(self, plan: Plan, current_seq: int) -> None:
+        self.plans[plan.mission_type] = plan
+        if self._on_plan is not None:
+            self._on_plan(plan, current_seq)
+
+    @staticmethod
+    def _to_item(msg: Any, is_int: bool) -> MissionItem:
+        x, y = msg.x, msg.y
+        if not is_int:
+            # legacy MISSION_ITEM: float degrees for global frames
+            if msg.frame in GLOBAL_FRAMES_INT and math.isfinite(x) and math.isfinite(y):
+                x, y = int(round(x * 1e7)), int(round(y * 1e7))
+            else:
+                x = int(x) if math.isfinite(x) else 0
+                y = int(y) if math.isfinite(y) else 0
+        return MissionItem(seq=msg.seq, frame=msg.frame, command=msg.command,
+                           current=msg.current, autocontinue=msg.autocontinue,
+                           param1=float(msg.param1), param2=float(msg.param2),
+                           param3=float(msg.param3), param4=float(msg.param4),
+                           x=int(x), y=int(y), z=float(msg.z),
+                           mission_type=int(getattr(msg, "mission_type", 0) or 0))
+
+    @staticmethod
+    def _crc_bytes(msg: Any, is_int: bool) -> bytes:
+        params = (msg.param1, msg.param2, msg.param3, msg.param4)
+        if is_int:
+            return item_crc_bytes(msg.frame, msg.command, msg.autocontinue, params,
+                                  msg.x, msg.y, msg.z)
+        head = struct.pack("<BHB4f", msg.frame, msg.command, msg.autocontinue, *params)
+        return head + struct.pack("<fff", msg.x, msg.y, msg.z)
+
+    def _on_gcs_ack(self, msg: Any, now: float) -> None:
+        x = self._xfer
+        partner = (msg.get_srcSystem(), msg.get_srcComponent())
+        if x is None or x.partner != partner:
+            self.stats.stray += 1
+            return
+        x.last_recv = now
+        if x.kind == "download":
+            self._xfer = None
+            return
+        if msg.type == UNSUPPORTED:  # the GCS does not do INT: toggle, as PX4 does
+            self._int_mode = not self._int_mode
+            self._request(x, now)
+            return
+        self._xfer = None  # cancelled or failed by the GCS: the stored plan is unchanged
+
+    # ------------------------------------------------------------------ download
+    def _on_request_list(self, msg: Any, now: float) -> None:
+        partner = (msg.get_srcSystem(), msg.get_srcComponent())
+        mtype = int(getattr(msg, "mission_type", 0) or 0)
+        x = self._xfer
+        if x is not None and not (x.kind == "download" and x.partner == partner):
+            self.stats.busy_rejections += 1
+            self._text("IGN REQUEST LIST: Busy")
+            return
+        if mtype not in self.plans:
+            self._ack(partner, ERROR, mtype)
+            return
+        plan = self.plans[mtype]
+        self._xfer = None
+        if plan.count:
+            self._xfer = _Transfer("download", partner, mtype, plan.count, last_recv=now,
+                                   last_sent=now)
+        self.stats.downloads += 1
+        self._send(mavlink.MAVLink_mission_count_message(
+            partner[0], partner[1], plan.count, mtype, plan.crc))
+
+    def _on_request(self, msg: Any, now: float) -> None:
+        is_int = msg.get_msgId() == mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_INT
+        if is_int:
+            self._int_mode = True
+        x = self._xfer
+        partner = (msg.get_srcSystem(), msg.get_srcComponent())
+        if x is None or x.kind != "download" or x.partner != partner:
+            self.stats.stray += 1
+            return
+        x.last_recv = now
+        mtype = int(getattr(msg, "mission_type", 0) or 0)
+        seq = int(msg.seq)
+        if mtype != x.mission_type or not (seq == x.next_seq or seq == x.next_seq - 1) \
+                or seq >= x.count:
+            self._ack(partner, ERROR, x.mission_type)
+            self._xfer = None
+            return
+        if seq == x.next_seq:
+            x.next_seq += 1
+        self._send_item(x, seq, now)
+
+    def _send_item(self, x: _Transfer, seq: int, now: float) -> None:
+        it = self.plans[x.mission_type].items[seq]
+        current = 1 if (x.mission_type == MISSION and seq == self.current_seq()) else 0
+        if x.mission_type != MISSION:
+            current = it.current
+        x.last_sent = now
+        self._send(mavlink.MAVLink_mission_item_int_message(
+            x.partner[0], x.partner[1], seq, it.frame, it.command, current, it.autocontinue,
+            it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z, x.mission_type))
+
+    # ------------------------------------------------------------------ clear / current
+    def _on_clear_all(self, msg: Any, now: float) -> None:
+        partner = (msg.get_srcSystem(), msg.get_srcComponent())
+        mtype = int(getattr(msg, "mission_type", 0) or 0)
+        if self._xfer is not None:
+            self.stats.busy_rejections += 1
+            self._text("WPM: IGN CLEAR CMD: Busy")
+            return
+        types = (MISSION, FENCE, RALLY) if mtype == ALL else (mtype,)
+        if any(t not in self.plans for t in types):
+            self._ack(partner, ERROR, mtype)
+            return
+        for t in types:
+            self._store(Plan(t), 0)
+        self._ack(partner, ACCEPTED, mtype, 0)
+
+    def _on_set_current(self, msg: Any, now: float) -> None:
+        if self._xfer is not None:
+            self._text("WPM: IGN WP CURR CMD: Busy")
+            return
+        if not 0 <= msg.seq < self.plans[MISSION].count:
+            self._text("WPM: WP CURR CMD: Not in list")
+            return
+        if self._on_set_current is not None:
+            self._on_set_current(int(msg.seq))
+
+    _HANDLERS: dict[int, Callable[[MissionServer, Any, float], None]] = {
+        mavlink.MAVLINK_MSG_ID_MISSION_COUNT: _on_count,
+        mavlink.MAVLINK_MSG_ID_MISSION_ITEM_INT: _on_item,
+        mavlink.MAVLINK_MSG_ID_MISSION_ITEM: _on_item,
+        mavlink.MAVLINK_MSG_ID_MISSION_ACK: _on_gcs_ack,
+        mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_LIST: _on_request_list,
+        mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_INT: _on_request,
+        mavlink.MAVLINK_MSG_ID_MISSION_REQUEST: _on_request,
+        mavlink.MAVLINK_MSG_ID_MISSION_CLEAR_ALL: _on_clear_all,
+        mavlink.MAVLINK_MSG_ID_MISSION_SET_CURRENT: _on_set_current,
+    }

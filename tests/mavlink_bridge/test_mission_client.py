@@ -1,0 +1,202 @@
+"""Mission client against the fake PX4/ArduPilot vehicle (issue 4 items 2, Reliability)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from mavlink_bridge.connection import MavConnection
+from mavlink_bridge.link import LinkConfig, sim_pair
+from mavlink_bridge.mission_client import (
+    MissionClient,
+    MissionTimeout,
+    MissionTransferError,
+    compare_plans,
+    mission_result_name,
+)
+from mission_planner.mission_items import MissionItem
+from tests.mavlink_bridge.helpers import make_mission, sim_rig
+
+BAD_LINK = dict(loss=0.2, dup=0.1, reorder=0.1, latency_ms=5.0, jitter_ms=2.0)
+
+
+def test_hundred_uploads_over_bad_link_all_succeed_and_download_identical() -> None:
+    """20 % loss each way + 10 % duplication + 10 % reordering: not one failure."""
+    failures = []
+    for seed in range(100):
+        r = sim_rig(LinkConfig(seed=seed, **BAD_LINK))
+        items = make_mission(50, salt=seed)
+        result = r.client.upload(items)
+        got = r.client.download()
+        if compare_plans(items, got) or result.count != 50:
+            failures.append(seed)
+        assert r.vehicle.plans[0] == got
+    assert failures == []
+
+
+def test_uploads_back_to_back_on_one_bad_link() -> None:
+    r = sim_rig(LinkConfig(seed=7, **BAD_LINK))
+    for k in range(10):
+        items = make_mission(30, salt=k)
+        r.client.upload(items)
+        assert compare_plans(items, r.client.download()) == []
+    assert r.gcs.stats.received > 0 and r.client.stats.resends > 0
+
+
+def test_upload_reports_opaque_id_and_progress() -> None:
+    r = sim_rig()
+    seen: list[tuple[int, int]] = []
+    res = r.client.upload(make_mission(20), progress=lambda d, t: seen.append((d, t)))
+    assert res.opaque_id == r.vehicle.opaque[0] != 0
+    assert seen[0] == (0, 20) and seen[-1] == (20, 20)
+    assert [d for d, _ in seen] == sorted(d for d, _ in seen)
+
+
+def test_ardupilot_flavour_legacy_requests_and_home_at_seq0() -> None:
+    r = sim_rig(LinkConfig(seed=3, **BAD_LINK), flavour="ardupilot")
+    items = make_mission(25)
+    r.client.upload(items)
+    got = r.client.download()
+    assert r.vehicle.stats.requests_sent > 0
+    assert compare_plans(items, got, skip_home=True) == []
+    assert got[0].x == r.vehicle.home[0]  # the vehicle overwrote seq 0 with its home
+    assert compare_plans(items, got) != []
+
+
+def test_lost_final_ack_px4_reacks_on_repeated_last_item() -> None:
+    r = sim_rig(drop_final_acks=1)
+    res = r.client.upload(make_mission(10))
+    assert not res.recovered and res.opaque_id == r.vehicle.opaque[0]
+    assert r.vehicle.stats.final_acks_suppressed == 1
+
+
+def test_lost_final_ack_recovered_by_download_when_vehicle_never_reacks() -> None:
+    r = sim_rig(flavour="ardupilot", drop_final_acks=1)
+    items = make_mission(10)
+    res = r.client.upload(items)
+    assert res.recovered
+    assert r.client.stats.recovered_by_download == 1
+
+
+def test_vehicle_refusal_carries_mission_result_name() -> None:
+    r = sim_rig(capacity=5)
+    with pytest.raises(MissionTransferError) as exc:
+        r.client.upload(make_mission(6))
+    assert exc.value.result_name == "MAV_MISSION_NO_SPACE"
+    assert "MAV_MISSION_NO_SPACE" in str(exc.value)
+
+
+def test_unsupported_frame_rejected_mid_upload() -> None:
+    items = make_mission(5)
+    items[3] = MissionItem(3, 1, 16, 0, 1, 0, 0, 0, 0, 0, 0, 0.0)  # LOCAL_NED
+    r = sim_rig()
+    with pytest.raises(MissionTransferError) as exc:
+        r.client.upload(items)
+    assert exc.value.result_name == "MAV_MISSION_UNSUPPORTED_FRAME"
+    assert r.vehicle.plans[0] == []  # atomic: nothing replaced
+
+
+def test_no_vehicle_times_out_after_retries() -> None:
+    sched, a, _b = sim_pair()
+    client = MissionClient(MavConnection(a, 245, 190), target_system=1)
+    with pytest.raises(MissionTimeout):
+        client.upload(make_mission(3))
+    assert 7.0 <= sched.now() <= 9.0  # 5 retries x 1.5 s of silence
+    assert client.stats.resends >= 25
+
+
+def test_fence_and_rally_kept_apart_from_mission() -> None:
+    r = sim_rig(LinkConfig(seed=11, **BAD_LINK))
+    mission = make_mission(8)
+    fence = [MissionItem(i, 0, 5001, 0, 1, 4.0, 0, 0, 0, 473970000 + 100 * (i % 2),
+                         85450000 + 100 * (i // 2), 0.0, 1) for i in range(4)]
+    rally = [MissionItem(0, 3, 5100, 0, 1, 0, 0, 0, 0, 473975000, 85452000, 30.0, 2)]
+    r.client.upload(mission)
+    r.client.upload(fence)
+    r.client.upload(rally)
+    assert compare_plans(fence, r.client.download(1)) == []
+    assert compare_plans(rally, r.client.download(2)) == []
+    assert compare_plans(mission, r.client.download(0)) == []
+    r.client.clear(1)
+    assert r.client.download(1) == [] and len(r.client.download(0)) == 8
+
+
+def test_empty_upload_clears() -> None:
+    r = sim_rig()
+    r.client.upload(make_mission(4))
+    r.client.upload([])
+    assert r.client.download() == []
+
+
+def test_set_current_and_out_of_range() -> None:
+    r = sim_rig(LinkConfig(seed=5, **BAD_LINK))
+    r.client.upload(make_mission(6))
+    r.client.set_current(4)
+    with pytest.raises(MissionTransferError) as exc:
+        r.client.set_current(40)
+    assert exc.value.result_name == "MAV_RESULT_DENIED"
+
+
+def test_stale_accepted_ack_does_not_end_upload_early() -> None:
+    r = sim_rig()
+    r.client.upload(make_mission(3))
+    # a late duplicate of that ACK is already queued when the next upload starts
+    r.veh.mav.mission_ack_send(245, 190, 0, 0, 1234)
+    items = make_mission(12, salt=5)
+    res = r.client.upload(items)
+    assert res.opaque_id != 1234
+    assert r.vehicle.plans[0] == items
+
+
+def test_vehicle_stuck_in_download_is_released_before_upload() -> None:
+    r = sim_rig()
+    r.client.upload(make_mission(4))
+    r.vehicle.state, r.vehicle.partner, r.vehicle.mtype = "sending", (245, 190), 0
+    items = make_mission(7, salt=1)
+    r.client.upload(items)
+    assert r.vehicle.plans[0] == items
+
+
+def test_mission_result_names() -> None:
+    assert mission_result_name(0) == "MAV_MISSION_ACCEPTED"
+    assert mission_result_name(13) == "MAV_MISSION_INVALID_SEQUENCE"
+    assert mission_result_name(99) == "MAV_MISSION_RESULT(99)"
+
+
+def test_compare_plans_tolerates_nan_and_rounding() -> None:
+    a = make_mission(3)
+    b = [MissionItem(**{**it.__dict__, "z": it.z + 1e-5, "current": 0}) for it in a]
+    assert compare_plans(a, b) == []
+    c = list(b)
+    c[1] = MissionItem(**{**b[1].__dict__, "param1": 5.0})
+    assert compare_plans(a, c) == ["item 1 param1: sent 0, vehicle has 5"]
+    assert math.isnan(a[0].param4)
+
+
+def test_items_must_be_numbered() -> None:
+    r = sim_rig()
+    items = make_mission(3)
+    with pytest.raises(ValueError):
+        r.client.upload([items[1], items[0]])
+
+
+def test_upload_survives_hostile_bytes_injected_into_the_link() -> None:
+    import random
+
+    from mavlink_bridge.observations import PAYLOAD_TYPE_OBSERVATION
+
+    r = sim_rig(LinkConfig(seed=21, **BAD_LINK))
+    rng = random.Random(5)
+
+    def inject() -> None:
+        junk = bytes(rng.randrange(256) for _ in range(rng.randrange(1, 60)))
+        r.veh_end.write(b"\xfd" + junk if rng.random() < 0.5 else junk)
+        r.veh.mav.tunnel_send(245, 190, PAYLOAD_TYPE_OBSERVATION, 128, [0xFF] * 128)
+
+    r.sched.every(0.01, inject)
+    items = make_mission(40)
+    r.client.upload(items)
+    assert compare_plans(items, r.client.download()) == []
+    s = r.gcs.stats
+    assert s.garbage + s.bad_crc + s.malformed + s.truncated > 50

@@ -1,0 +1,164 @@
+"""`mavplan upload` / `download` / `link` against a fake vehicle over loopback UDP."""
+
+from __future__ import annotations
+
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from mavlink_bridge.connection import open_connection
+from mavlink_bridge.signing import SigningConfig, write_key
+from mavlink_bridge.testing import FakeVehicle, VehicleThread
+from mavplan.cli import main
+from mission_planner.mission_items import MissionItem
+from mission_planner.plan_file import make_plan, read_plan, write_plan
+from mission_planner.wpl_file import read_wpl
+from tests.mavlink_bridge.helpers import make_mission
+
+pytestmark = pytest.mark.slow
+
+HOME = (47.397742, 8.545594, 488.0)
+
+
+def free_port() -> int:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = int(s.getsockname()[1])
+    s.close()
+    return port
+
+
+class Vehicle:
+    """A FakeVehicle bound to its own port, sending to the GCS port (PX4 style)."""
+
+    def __init__(self, key: bytes | None = None, **kw) -> None:
+        self.gcs_port, self.port = free_port(), free_port()
+        signing = SigningConfig(key) if key else None
+        self.conn = open_connection(f"udpin:127.0.0.1:{self.port}", 1, 1, signing,
+                                    clients=[("127.0.0.1", self.gcs_port)])
+        self.vehicle = FakeVehicle(self.conn, heartbeat_period=0.1, **kw)
+        self.thread = VehicleThread(self.vehicle)
+
+    @property
+    def url(self) -> str:
+        return f"udpin:127.0.0.1:{self.gcs_port}"
+
+    def __enter__(self) -> Vehicle:
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.thread.stop()
+        self.conn.close()
+
+
+def fence_items() -> list[MissionItem]:
+    return [MissionItem(i, 0, 5001, int(i == 0), 0, 4.0, 0, 0, 0, 473970000 + 3000 * (i % 2),
+                        85450000 + 3000 * (i // 2), 0.0, 1) for i in range(4)]
+
+
+@pytest.fixture
+def plan_file(tmp_path: Path) -> Path:
+    p = tmp_path / "m.plan"
+    write_plan(p, make_plan(make_mission(12), HOME, "px4", fence=fence_items()))
+    return p
+
+
+def test_upload_plan_with_verify(plan_file: Path, capsys) -> None:
+    with Vehicle() as v:
+        rc = main(["upload", str(plan_file), "--connect", v.url, "--verify", "--timeout", "3"])
+        out, err = capsys.readouterr()
+        assert rc == 0, err
+        assert "uploaded 12 mission item(s)" in out and "verified 4 fence item(s)" in out
+        assert "12/12" in err  # progress bar
+        data = read_plan(plan_file)
+        assert v.vehicle.plans[0] == [it for it in data.mission]
+        assert len(v.vehicle.plans[1]) == 4
+
+
+def test_upload_type_then_download_plan_and_waypoints(plan_file: Path, tmp_path: Path,
+                                                      capsys) -> None:
+    with Vehicle() as v:
+        assert main(["upload", str(plan_file), "--connect", v.url, "--type", "mission"]) == 0
+        assert v.vehicle.plans[1] == []
+        out_plan, out_wpl = tmp_path / "got.plan", tmp_path / "got.waypoints"
+        assert main(["download", "--connect", v.url, "-o", str(out_plan)]) == 0
+        assert main(["download", "--connect", v.url, "-o", str(out_wpl)]) == 0
+    sent = read_plan(plan_file).mission
+    assert [(i.command, i.x, i.y) for i in read_plan(out_plan).mission] == [
+        (i.command, i.x, i.y) for i in sent]
+    assert [(i.command, i.x, i.y) for i in read_wpl(out_wpl).items] == [
+        (i.command, i.x, i.y) for i in sent]
+
+
+def test_vehicle_refusal_is_one_line_exit_2(plan_file: Path, capsys) -> None:
+    with Vehicle(capacity=3) as v:
+        rc = main(["upload", str(plan_file), "--connect", v.url, "--type", "mission"])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert err.strip().splitlines()[-1].endswith("MAV_MISSION_NO_SPACE")
+    assert "mavplan: error: vehicle refused the mission upload" in err
+
+
+def test_no_vehicle_is_one_line_exit_2(plan_file: Path, capsys) -> None:
+    url = f"udpin:127.0.0.1:{free_port()}"
+    rc = main(["upload", str(plan_file), "--connect", url, "--timeout", "0.5"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err == f"mavplan: error: --connect {url}: no vehicle heard within 0.5 s\n"
+
+
+def test_bad_url_is_one_line_exit_2(plan_file: Path, capsys) -> None:
+    assert main(["upload", str(plan_file), "--connect", "udp:nowhere"]) == 2
+    assert "--connect 'udp:nowhere'" in capsys.readouterr().err
+
+
+def test_bad_key_file_exit_2(plan_file: Path, tmp_path: Path, capsys) -> None:
+    key = tmp_path / "k.key"
+    key.write_text("not a key")
+    assert main(["upload", str(plan_file), "--connect", "udpin:127.0.0.1:1", "--key",
+                 str(key)]) == 2
+    assert "k.key" in capsys.readouterr().err
+
+
+def test_signed_upload(plan_file: Path, tmp_path: Path, capsys) -> None:
+    key = write_key(tmp_path / "team.key")
+    with Vehicle(key=key) as v:
+        assert main(["upload", str(plan_file), "--connect", v.url, "--key",
+                     str(tmp_path / "team.key"), "--type", "mission"]) == 0
+        assert len(v.vehicle.plans[0]) == 12
+        assert v.conn.guard.stats.accepted_signed > 0 and v.conn.stats.unsigned == 0
+        # the same vehicle ignores an unsigned GCS
+        rc = main(["upload", str(plan_file), "--connect", v.url, "--timeout", "0.5"])
+    assert rc == 2 and "give its key with --key" in capsys.readouterr().err
+
+
+def test_link_command_proxies_an_upload(plan_file: Path, capsys) -> None:
+    with Vehicle() as v:
+        # vehicle -> proxy(listen = GCS port) -> our GCS on another port
+        gcs_port = free_port()
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "mavplan", "link", "--listen", f"127.0.0.1:{v.gcs_port}",
+             "--to", f"127.0.0.1:{gcs_port}", "--link-loss", "0.2", "--link-dup", "0.1",
+             "--seed", "3", "--duration", "30"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            assert proc.stdout is not None
+            assert "link 127.0.0.1" in proc.stdout.readline()
+            t0 = time.monotonic()
+            rc = main(["upload", str(plan_file), "--connect", f"udpin:127.0.0.1:{gcs_port}",
+                       "--type", "mission", "--verify"])
+            assert rc == 0, capsys.readouterr().err
+            assert time.monotonic() - t0 < 25
+        finally:
+            proc.terminate()
+            proc.wait(timeout=10)
+    assert len(v.vehicle.plans[0]) == 12
+
+
+def test_link_command_bad_address(capsys) -> None:
+    assert main(["link", "--listen", "nowhere", "--to", "127.0.0.1:1"]) == 2
+    assert "--listen 'nowhere'" in capsys.readouterr().err

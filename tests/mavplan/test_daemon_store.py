@@ -1,0 +1,64 @@
+"""The agent's observation store and its durable log."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from mavlink_bridge.observations import Observation
+from mavplan.daemon.store import ObservationStore, StateLog, obs_from_record, obs_record
+
+
+def obs(o: int, s: int) -> Observation:
+    return Observation(o, s, 1000 * s, (((s, 1), bool(s % 2)),))
+
+
+def test_store_dedupes_and_tracks_prefix() -> None:
+    st = ObservationStore()
+    assert st.add(obs(1, 0)) and st.add(obs(1, 2)) and not st.add(obs(1, 0))
+    assert st.contiguous(1) == 1 and st.total == 2
+    assert st.add(obs(1, 1))
+    assert st.contiguous(1) == 3 and st.digest() == ((1, 3),)
+
+
+def test_missing_for_peer() -> None:
+    st = ObservationStore()
+    for s in range(5):
+        st.add(obs(2, s))
+    st.add(obs(3, 0))
+    missing = st.missing_for({2: 3}, limit=10)
+    assert [(m.observer, m.seq) for m in missing] == [(2, 3), (2, 4), (3, 0)]
+    assert len(st.missing_for({}, limit=2)) == 2
+
+
+def test_record_round_trip() -> None:
+    o = Observation(4, 17, 123456, (((1, 2), True), ((3, 4), False)), kind=2)
+    assert obs_from_record(obs_record(o)) == o
+
+
+def test_log_survives_sigkill(tmp_path: Path) -> None:
+    path = tmp_path / "uav1.jsonl"
+    code = (
+        "import os, signal, sys\n"
+        "from mavplan.daemon.store import StateLog\n"
+        f"log = StateLog(__import__('pathlib').Path({str(path)!r}))\n"
+        "for i in range(50):\n"
+        "    log.append({'r': 'obs', 'i': i})\n"
+        "os.kill(os.getpid(), signal.SIGKILL)\n")
+    res = subprocess.run([sys.executable, "-c", code], timeout=60)
+    assert res.returncode == -9
+    recs = StateLog.replay(path)
+    assert [r["i"] for r in recs] == list(range(50))
+
+
+def test_cut_last_line_is_skipped(tmp_path: Path) -> None:
+    path = tmp_path / "log.jsonl"
+    log = StateLog(path)
+    log.append({"r": "obs", "i": 1})
+    log.close()
+    with open(path, "a") as fh:
+        fh.write('{"r": "ob')
+    assert StateLog.replay(path) == [{"r": "obs", "i": 1}]
+    assert os.path.getsize(path) > 0

@@ -1,0 +1,136 @@
+"""Danger maps and belief (MODEL.md sections 2-4) against hand-computed values."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mission_planner.habitat import (
+    Belief,
+    Kernel,
+    danger_map,
+    path_danger,
+    sense_block,
+    truth_danger,
+    uniform_psi,
+)
+from mission_planner.scenario import Grid, Threat, parse_scenario
+
+GRID = Grid(nx=5, ny=4, cell_size_m=10.0, origin_lat=47.0, origin_lon=8.0)
+
+
+def strength(cells: list[tuple[int, int]], fs: float = 0.5, grid: Grid = GRID) -> np.ndarray:
+    a = np.zeros((grid.ny, grid.nx))
+    for x, y in cells:
+        a[y, x] = fs
+    return a
+
+
+def test_single_agent_in_corner_rings() -> None:
+    d = danger_map(strength([(0, 0)]), Kernel())
+    assert d[0, 0] == pytest.approx(0.5)          # O: fs * 1
+    assert d[0, 1] == pytest.approx(0.25)         # N1 east
+    assert d[1, 0] == pytest.approx(0.25)         # N1 north
+    assert d[1, 1] == pytest.approx(0.125)        # N2 diagonal
+    assert d[0, 2] == pytest.approx(0.125)        # N2 two east
+    assert d[2, 0] == pytest.approx(0.125)        # N2 two north
+    assert d[1, 2] == 0.0 and d[2, 1] == 0.0 and d[0, 3] == 0.0
+    assert np.count_nonzero(d) == 6               # the other rings fall off the grid
+
+
+def test_agent_on_far_edge() -> None:
+    d = danger_map(strength([(4, 3)]), Kernel())
+    assert d[3, 4] == pytest.approx(0.5)
+    assert d[3, 3] == pytest.approx(0.25) and d[2, 4] == pytest.approx(0.25)
+    assert d[2, 3] == pytest.approx(0.125) and d[3, 2] == pytest.approx(0.125)
+    assert d[1, 4] == pytest.approx(0.125)
+
+
+def test_two_agents_combine_as_independent_shots() -> None:
+    d = danger_map(strength([(1, 1), (2, 1)]), Kernel())
+    assert d[1, 1] == pytest.approx(1 - (1 - 0.5) * (1 - 0.25))
+    # (1, 2) is N1 of (1, 1) and N2 (diagonal) of (2, 1)
+    assert d[2, 1] == pytest.approx(1 - (1 - 0.25) * (1 - 0.125))
+
+
+def test_kernel_weights_are_configurable() -> None:
+    d = danger_map(strength([(2, 2)], fs=1.0), Kernel(k_o=0.9, k_n1=0.3, k_n2=0.1))
+    assert d[2, 2] == pytest.approx(0.9)
+    assert d[2, 3] == pytest.approx(0.3)
+    assert d[3, 3] == pytest.approx(0.1)
+    assert d[2, 0] == pytest.approx(0.1)
+
+
+def test_prior_before_and_after_observations() -> None:
+    b = Belief(GRID, Threat(n_hostile=4))
+    assert b.prior == pytest.approx(4 / 20)
+    b.observe([((0, 0), True), ((1, 0), False), ((2, 0), False)])
+    assert b.prior == pytest.approx((4 - 1) / (20 - 3))
+    occ = b.occupancy()
+    assert occ[0, 0] == 1.0 and occ[0, 1] == 0.0 and occ[3, 4] == pytest.approx(3 / 17)
+
+
+def test_prior_clamped_and_fully_observed() -> None:
+    b = Belief(GRID, Threat(n_hostile=1))
+    b.observe([((0, 0), True), ((1, 0), True)])   # more found than announced
+    assert b.prior == 0.0
+    b.observe([((x, y), False) for x in range(5) for y in range(4)])
+    assert b.prior == 0.0 and b.n_observed == 20
+
+
+def test_repeated_observation_is_idempotent() -> None:
+    b = Belief(GRID, Threat(n_hostile=3))
+    obs = [((1, 1), True), ((2, 1), False)]
+    assert len(b.observe(obs)) == 2
+    state, version, d = b.state.copy(), b.version, b.danger().copy()
+    assert b.observe(obs) == []
+    assert b.version == version
+    assert np.array_equal(b.state, state) and np.array_equal(b.danger(), d)
+
+
+def test_merge_is_order_independent() -> None:
+    a, b = Belief(GRID, Threat(n_hostile=3)), Belief(GRID, Threat(n_hostile=3))
+    a.observe([((1, 1), False)])
+    a.observe([((1, 1), True)])
+    b.observe([((1, 1), True)])
+    b.observe([((1, 1), False)])
+    assert np.array_equal(a.state, b.state) and a.prior == b.prior
+
+
+def test_full_knowledge_reduces_eq3_to_eq2() -> None:
+    sc = parse_scenario({
+        "grid": {"nx": 8, "ny": 6, "cell_size_m": 10.0, "origin_lat": 1.0, "origin_lon": 2.0},
+        "threat": {"n_hostile": 3, "agents": [[0, 0], [4, 3], [7, 5]]},
+        "fleet": {"altitude_m": 30.0, "speed_mps": 10.0,
+                  "uav": [{"id": 1, "start": [0, 5], "goal": [7, 0]}]},
+    }, "t.toml")
+    b = Belief(sc.grid, sc.threat)
+    agents = set(sc.threat.agents)
+    b.observe([((x, y), (x, y) in agents) for x in range(8) for y in range(6)])
+    assert np.allclose(b.danger(), truth_danger(sc))
+
+
+def test_uniform_psi_interior_value() -> None:
+    grid = Grid(nx=30, ny=30, cell_size_m=1.0, origin_lat=0.0, origin_lon=0.0)
+    threat = Threat(n_hostile=90)
+    q = 90 / 900
+    interior = 1 - (1 - q * 0.5) * (1 - q * 0.25) ** 4 * (1 - q * 0.125) ** 8
+    b = Belief(grid, threat)
+    assert b.danger()[15, 15] == pytest.approx(interior)
+    assert uniform_psi(grid, threat) == pytest.approx(float(b.danger().mean()))
+    assert uniform_psi(grid, threat) < interior   # edges have fewer neighbours
+
+
+def test_sense_block_clips_at_corner() -> None:
+    truth = np.zeros((4, 5), dtype=bool)
+    truth[0, 1] = True
+    block = dict(sense_block((0, 0), truth))
+    assert set(block) == {(0, 0), (1, 0), (0, 1), (1, 1)}
+    assert block[(1, 0)] is True and block[(0, 0)] is False
+
+
+def test_path_danger_excludes_start() -> None:
+    d = np.array([[0.5, 0.1, 0.2]])
+    r, s = path_danger(d, [(0, 0), (1, 0), (2, 0)])
+    assert r == pytest.approx(0.3)
+    assert s == pytest.approx(0.9 * 0.8)
