@@ -77,9 +77,6 @@ class MavutilTransport:
                 self.conn.clients.add(c)
                 self.conn.clients_last_alive[c] = time.time()
 
-    def fileno(self) -> int:
-        return int(self.conn.port.fileno())
-
     def write(self, data: bytes) -> None:
         try:
             self.conn.write(bytes(data))
@@ -88,14 +85,19 @@ class MavutilTransport:
 
     def read(self, timeout: float) -> bytes | None:
         try:
-            ready, _, _ = select.select([self.conn.port], [], [], max(timeout, 0.0))
+            # mavfile.fd follows tcpin's accepted socket; udp/tcp use their only socket
+            ready, _, _ = select.select([self.conn.fd], [], [], max(timeout, 0.0))
             if not ready:
                 return None
-            data = self.conn.recv()
-        except (OSError, ValueError) as exc:
+            data = self.conn.recv(4096)
+        except Exception as exc:  # a closed/reset peer must not kill a receive loop
             log.debug("receive on %s failed: %s", self.url, exc)
             return None
-        return bytes(data) if data else None
+        if not data:
+            if not self.datagram:  # accept() just happened, or the peer closed: don't spin
+                time.sleep(min(max(timeout, 0.0), 0.02))
+            return None
+        return bytes(data)
 
     def now(self) -> float:
         return time.monotonic()

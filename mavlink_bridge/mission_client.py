@@ -21,7 +21,9 @@ MAVSDK's gives up (issue 4). The rules that make it robust:
 * Final ACK lost: re-sending the last item makes PX4 re-send its ACK; if the vehicle stays
   silent for `ack_timeout`, we download the plan and compare (asking the vehicle, not
   failing).
-* A download the vehicle aborts (PX4 aborts on an unexpected request) is restarted.
+* A download the vehicle aborts (PX4 aborts on an unexpected request) or abandons (a
+  duplicated ACK ended it) is restarted from MISSION_REQUEST_LIST after `ack_timeout` of
+  silence; a phantom upload the vehicle started from a stale MISSION_COUNT is cancelled.
 """
 
 from __future__ import annotations
@@ -248,7 +250,7 @@ class MissionClient:
         requested = -1
         sent_last = n == 0
         pending_error: tuple[int, float] | None = None
-        tried_download = False
+        confirms = 0
         if progress:
             progress(0, n)
         while True:
@@ -260,15 +262,21 @@ class MissionClient:
                     raise MissionTransferError(what, pending_error[0],
                                                mission_result_name(pending_error[0]))
                 if now >= retry.due:
-                    if (sent_last and n and not tried_download
-                            and retry.silent_for() >= self.timing.ack_timeout):
-                        tried_download = True
-                        if self._confirm_by_download(plan, mtype):
+                    if sent_last and n and retry.silent_for() >= self.timing.ack_timeout:
+                        confirms += 1
+                        held = self._confirm_by_download(plan, mtype)
+                        if held:
                             self.stats.recovered_by_download += 1
                             if progress:
                                 progress(n, n)
                             return UploadResult(n, mtype, 0, recovered=True)
-                        retry.heard()  # the vehicle answered the download
+                        if held is False:
+                            raise MissionTimeout(f"{what}: no final MISSION_ACK and the "
+                                                 "vehicle holds a different plan")
+                        if confirms >= self.timing.max_retries:
+                            raise MissionTimeout(f"{what}: no final MISSION_ACK and the plan "
+                                                 "could not be downloaded to check it")
+                        retry.heard()
                     retry.tick()
                 continue
             if getattr(msg, "mission_type", 0) != mtype:
@@ -312,14 +320,14 @@ class MissionClient:
                 self.stats.error_acks_ignored += 1
             # a MISSION_COUNT from the vehicle during an upload is a stale duplicate
 
-    def _confirm_by_download(self, plan: list[MissionItem], mtype: int) -> bool:
-        """Final ACK lost: does the vehicle hold `plan` now?"""
+    def _confirm_by_download(self, plan: list[MissionItem], mtype: int) -> bool | None:
+        """Final ACK lost: does the vehicle hold `plan` now? None if it cannot be told."""
         log.info("no final MISSION_ACK; downloading to check the upload")
         try:
             got = self.download(mtype)
         except MissionError as exc:
             log.info("check download failed: %s", exc)
-            return False
+            return None
         return not compare_plans(plan, got, skip_home=self.is_ardupilot and mtype == 0)
 
     # ---------------------------------------------------------------- download
@@ -328,17 +336,21 @@ class MissionClient:
                  progress: Progress | None = None) -> list[MissionItem]:
         """The vehicle's plan of `mission_type` (items as the vehicle reports them)."""
         what = f"{_MISSION_TYPE_NAMES.get(mission_type, mission_type)} download"
+        pace = 0.0
         for attempt in range(self.timing.max_retries + 1):
             try:
-                return self._download_once(mission_type, what, progress)
+                return self._download_once(mission_type, what, progress, pace)
             except _Restart:
                 self.stats.download_restarts += 1
+                # PX4 aborts when a duplicate of an old request arrives late: leave the
+                # link time to deliver duplicates before asking for the next item
+                pace = min(0.05, max(0.005, 2 * pace))
                 log.debug("%s aborted by the vehicle, restart %d", what, attempt + 1)
         raise MissionTimeout(f"{what}: the vehicle aborted it {self.timing.max_retries + 1} "
                              "times")
 
-    def _download_once(self, mtype: int, what: str,
-                       progress: Progress | None) -> list[MissionItem]:
+    def _download_once(self, mtype: int, what: str, progress: Progress | None,
+                       pace: float) -> list[MissionItem]:
         types = frozenset({"MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK",
                            "MISSION_REQUEST_INT", "MISSION_REQUEST"})
         mav = self.conn.mav
@@ -355,6 +367,9 @@ class MissionClient:
         while True:
             msg = self._next(retry.due, types)
             if msg is None:
+                if count is not None and retry.silent_for() >= self.timing.ack_timeout:
+                    # e.g. a duplicated ACK ended the vehicle's side: ask again from 0
+                    raise _Restart()
                 retry.tick()
                 continue
             kind = msg.get_type()
@@ -394,10 +409,12 @@ class MissionClient:
             if progress:
                 progress(len(items), count)
             if len(items) == count:
-                # twice: if the vehicle misses it, it stays busy until its own timeout
-                self._ack(mtype, MAV_MISSION_ACCEPTED)
+                # if this ACK is lost the vehicle stays in its download until its own
+                # timeout; the next upload's error path releases it (see upload)
                 self._ack(mtype, MAV_MISSION_ACCEPTED)
                 return items
+            if pace > 0:
+                self._next(self.conn.now() + pace, frozenset())  # drain, discard
             state["last"] = self._requester(len(items), mtype)
             state["last"]()
             retry.sent()

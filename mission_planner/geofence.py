@@ -8,7 +8,8 @@ corners mapped to WGS84 with the grid georeference (MODEL.md section 1).
 Holes: a MAVLink fence polygon cannot have a hole, and filling the hole would fence free
 cells the planner may route through. A component whose outline is not one simple loop
 (it encloses free cells, or touches itself at a corner) is therefore cut along the grid
-column through the hole (or through the touching corner) and each side is handled again;
+column through a hole (or through the touching corner), the one nearest the component's
+middle so that cuts stay shallow, and each side is handled again;
 the pieces cover exactly the occupied cells and share only edges. Pieces of one
 component are then separate polygons that abut.
 
@@ -106,13 +107,14 @@ def _boundary_loops(cells: set[Cell]) -> list[list[Vertex]]:
         return (b, left if left in outs else outs[0])
 
     loops: list[list[Vertex]] = []
-    remaining = set(edges)
-    while remaining:
-        first = min(remaining)
+    used: set[tuple[Vertex, Vertex]] = set()
+    for first in sorted(edges):  # the first loop found starts at the outline's lowest vertex
+        if first in used:
+            continue
         loop: list[Vertex] = []
         e = first
         while True:
-            remaining.discard(e)
+            used.add(e)
             loop.append(e[0])
             e = successor(e)
             if e == first:
@@ -162,14 +164,20 @@ def _outline_or_cut(comp: set[Cell]) -> tuple[list[Vertex] | None, int]:
     loops = _boundary_loops(comp)
     outer = [lp for lp in loops if _area2(lp) > 0]
     holes = [lp for lp in loops if _area2(lp) < 0]
-    if holes:
-        return None, min(v[0] for v in holes[0])  # first hole column: x < cut | x >= cut
-    seen: set[Vertex] = set()
-    for v in outer[0]:
-        if v in seen:
-            return None, v[0]  # the corner where the component touches itself
-        seen.add(v)
-    return _simplify(outer[0])[::-1], 0  # counter-clockwise -> clockwise
+    # cut columns: a hole's first column (cells x < cut | x >= cut), or the x of a corner
+    # where the component touches itself; the one nearest the middle keeps cuts shallow
+    cuts = [min(v[0] for v in h) for h in holes]
+    if not cuts:
+        seen: set[Vertex] = set()
+        for v in outer[0]:
+            if v in seen:
+                cuts.append(v[0])
+            seen.add(v)
+    if not cuts:
+        return _simplify(outer[0])[::-1], 0  # counter-clockwise -> clockwise
+    xs = [c[0] for c in comp]
+    mid = (min(xs) + max(xs) + 1) / 2
+    return None, min(cuts, key=lambda c: (abs(c - mid), c))
 
 
 def n1_ring(cells: Iterable[Cell], grid: Grid) -> set[Cell]:

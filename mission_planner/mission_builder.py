@@ -104,9 +104,7 @@ def build_mission(scenario: Scenario, uav_id: int, path: Sequence[Cell],
     home = home_of(scenario, uav_id)
 
     cells = reduce_path(path, grid.cell_size_m, fleet.max_leg_m)
-    wp_cells = cells[1:] if include_takeoff and len(cells) > 1 else cells
-    if include_takeoff and len(cells) == 1:
-        wp_cells = []
+    wp_cells = cells[1:] if include_takeoff else cells
     items: list[MissionItem] = []
     if autopilot == "ardupilot":
         items.append(home_item(home))

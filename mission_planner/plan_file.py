@@ -131,8 +131,8 @@ def _fence_json(fence: Sequence[MissionItem], src: str) -> dict[str, Any]:
             n = int(it.param1 + 0.5)
             group = fence[i:i + n]
             if n < 3 or len(group) != n or any(g.command != it.command for g in group):
-                raise ValueError(f"{src}: fence item {i}: polygon of {n} vertices is "
-                                 f"inconsistent")
+                raise MissionFileError(f"{src}: fence item {i}: polygon of {n} vertices is "
+                                       f"inconsistent (run mavplan check)")
             polygons.append({"inclusion": it.command == CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
                              "polygon": [[_deg(g.x), _deg(g.y)] for g in group],
                              "version": 1})
@@ -147,7 +147,8 @@ def _fence_json(fence: Sequence[MissionItem], src: str) -> dict[str, Any]:
             out["breachReturn"] = [_deg(it.x), _deg(it.y), _num(it.z)]
             i += 1
         else:
-            raise ValueError(f"{src}: fence item {i}: command {it.command} is not a fence item")
+            raise MissionFileError(f"{src}: fence item {i}: command {it.command} is not a "
+                                   f"fence item")
     return out
 
 
@@ -159,7 +160,18 @@ def plan_to_json(data: PlanData, src: str = "<plan>") -> str:
         mission = mission[1:]  # seq-0 home placeholder lives in plannedHomePosition
         offset = 1
     seq_to_jump = {i + offset: i + 1 for i in range(len(mission))}
-    items = [_simple_item(it, i + 1, seq_to_jump) for i, it in enumerate(mission)]
+    items = []
+    for i, it in enumerate(mission):
+        try:
+            items.append(_simple_item(it, i + 1, seq_to_jump))
+        except ValueError as exc:
+            raise MissionFileError(f"{src}: item {i + offset}: {exc}") from None
+    try:
+        home = [_num(v) for v in data.home]
+        rally = [[_deg(r.x), _deg(r.y), _num(r.z)] for r in data.rally]
+        fence = _fence_json(data.fence, src)
+    except ValueError as exc:
+        raise MissionFileError(f"{src}: {exc}") from None
     doc: dict[str, Any] = {
         "fileType": "Plan",
         "version": 1,
@@ -171,12 +183,11 @@ def plan_to_json(data: PlanData, src: str = "<plan>") -> str:
             "cruiseSpeed": _num(data.cruise_speed),
             "hoverSpeed": _num(data.hover_speed),
             "globalPlanAltitudeMode": ALT_MODE_RELATIVE,
-            "plannedHomePosition": [_num(v) for v in data.home],
+            "plannedHomePosition": home,
             "items": items,
         },
-        "geoFence": _fence_json(data.fence, src),
-        "rallyPoints": {"version": 2,
-                        "points": [[_deg(r.x), _deg(r.y), _num(r.z)] for r in data.rally]},
+        "geoFence": fence,
+        "rallyPoints": {"version": 2, "points": rally},
     }
     return json.dumps(doc, indent=4, sort_keys=True, allow_nan=False) + "\n"
 
@@ -195,6 +206,7 @@ def atomic_write_text(path: Path, text: str) -> None:
 
 
 def write_plan(path: Path, data: PlanData) -> None:
+    """Write `data` atomically; MissionFileError if it cannot be represented."""
     atomic_write_text(Path(path), plan_to_json(data, str(path)))
 
 

@@ -8,29 +8,29 @@ Two searches, compiled with numba (cached on disk, so the JIT cost is paid once 
   step * octile(n, goal) (MODEL.md section 5);
 - `GoalTree`: a Dijkstra rooted at the goal over reversed edges, which gives the least-cost
   path to that goal from every cell it settles: one search serves every UAV heading to the
-  same goal (MODEL.md section 6 sweeps w for a whole fleet). It stops once all requested
-  starts are settled.
+  same goal (the w sweep of MODEL.md section 6 for a whole fleet). It stops once all
+  requested starts are settled.
 
 Costs are lexicographic: (cost, then length). Ties are broken by a rule that depends only on
-the final labels, never on the order cells are processed in: among neighbours offering equal
-(cost, length), a cell's successor (goal tree) or parent (A*) is the one with the lowest
-flat index y * nx + x. The tie on length matters at w = 1, where zero-danger cells make long
-detours as cheap as direct routes; the index rule matters at w = 0, where many shortest
-paths tie exactly. Because every cell's label is the lexicographic minimum over its already
-final neighbours, the goal tree's paths are a function of (ncost, step, goal) alone: a UAV's
-path is the same whether it is planned alone or with the fleet, and whichever queue
-discipline (`method`) the tree used.
+the final labels, never on the order cells are processed in: among neighbours offering the
+same least (cost, length), a cell's successor (goal tree) or parent (A*) is the one with the
+lowest flat index y * nx + x. The tie on length matters at w = 1, where zero-danger cells
+make long detours as cheap as direct routes; the index rule matters at w = 0, where many
+shortest paths tie exactly. Every cell's label is the lexicographic minimum over neighbours
+that are all final before it (their (dist, length) is strictly smaller), so a goal tree's
+paths are a function of (ncost, step, goal) alone: a UAV's path is the same whether it is
+planned alone or with the fleet, and whichever queue discipline (`method`) the tree used.
 
-Implementation (all single-threaded): the grid is padded with a one-cell border marked
+Implementation (single-threaded): the grid is padded with a one-cell border that looks
 settled, so neighbours are flat offsets without bounds checks; dist and length are
-interleaved in one float64 array; successors are one direction byte per cell. The goal
-tree's queue is a ring of buckets of width `width` (chunked FIFO lists). When the width is
-below the least edge cost (`fifo`), no cell can be improved from its own bucket, so every
-cell of the current bucket is final and the bucket is drained first-in first-out (Dial's
-algorithm with real-valued buckets). Otherwise (zero-cost edges, e.g. w = 1 over cells
-known to be safe, or a huge ratio of largest to least edge cost) the current bucket is
-drained through a small binary heap keyed (dist, length, index), which is exact for any
-width; width = inf makes it a plain heap Dijkstra.
+interleaved in one float64 array, a settled cell stores its length negated; successors are
+one direction byte per cell. The goal tree's queue is a ring of buckets of width just under
+the least positive edge cost (chunked FIFO lists; Dial's algorithm with real-valued
+buckets): no cell can be improved from its own bucket, so every cell of the current bucket
+is final and the bucket is drained first-in first-out, without a heap. Cells whose cheapest
+out-edge is below the width (zero danger at w = 1) mark their bucket "hot", and a hot bucket
+is drained through a binary heap keyed (dist, length, index), which is exact for any width;
+width = inf makes the whole search one heap Dijkstra (`method="heap"`).
 """
 
 from __future__ import annotations
@@ -50,6 +50,7 @@ SURVIVAL_CLAMP = 1.0 - 1e-12
 
 FloatMap = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
+ByteArray = npt.NDArray[np.int8]
 
 # neighbour order (dx, dy): fixed (the tie rule itself is by cell index, not by this order)
 _DX = np.array([1, 0, -1, 0, 1, -1, -1, 1], dtype=np.int64)
@@ -107,7 +108,8 @@ def _pad(ncost: FloatMap, nx: int, ny: int) -> FloatMap:  # pragma: no cover - j
 
 
 @numba.njit(cache=True)
-def _fresh_state(nx: int, ny: int):  # type: ignore[no-untyped-def]  # pragma: no cover - jit
+def _fresh_state(nx: int,
+                 ny: int) -> tuple[FloatMap, npt.NDArray[np.int32], ByteArray]:  # pragma: no cover
     """dist/length interleaved (inf), state (unseen; border settled), successor (-1)."""
     pw, ph = nx + 2, ny + 2
     p = pw * ph
@@ -181,24 +183,12 @@ def _hpop(k1: FloatMap, k2: FloatMap, ids: IntArray, size: int) -> int:  # pragm
     return size
 
 
-@numba.njit(cache=True)
-def _grow_heap(k1: FloatMap, k2: FloatMap, ids: IntArray):  # type: ignore[no-untyped-def]  # pragma: no cover
-    n = len(ids)
-    a = np.empty(2 * n)
-    b = np.empty(2 * n)
-    c = np.empty(2 * n, dtype=np.int64)
-    a[:n] = k1
-    b[:n] = k2
-    c[:n] = ids
-    return a, b, c
-
-
 # ----------------------------------------------------------------------------- A*
 
 
 @numba.njit(cache=True)
-def _astar_kernel(nx: int, ny: int, flat: FloatMap, step: float, start: int,
-                  goal: int):  # type: ignore[no-untyped-def]  # pragma: no cover - jit
+def _astar_kernel(nx: int, ny: int, flat: FloatMap, step: float, start: int, goal: int,
+                  cap: int) -> tuple[IntArray, float, float, int]:  # pragma: no cover - jit
     pw = nx + 2
     nc = _pad(flat, nx, ny)
     dl, tag, succ = _fresh_state(nx, ny)
@@ -208,7 +198,6 @@ def _astar_kernel(nx: int, ny: int, flat: FloatMap, step: float, start: int,
     gx, gy = goal % nx, goal // nx
     s = (sy + 1) * pw + sx + 1
     g = (gy + 1) * pw + gx + 1
-    cap = 1024
     k1 = np.empty(cap)
     k2 = np.empty(cap)
     ids = np.empty(cap, dtype=np.int64)
@@ -218,7 +207,14 @@ def _astar_kernel(nx: int, ny: int, flat: FloatMap, step: float, start: int,
     h = r2 * min(ax, ay) + max(ax, ay)
     size = _hpush(k1, k2, ids, 0, step * h, h, s)
     expanded = 0
+    reached = False
+    gf = gl = 0.0
     while size > 0:
+        if cap - size < 8:
+            return np.empty(0, dtype=np.int64), 0.0, 0.0, -1  # overflow: rerun with more room
+        top1, top2 = k1[0], k2[0]
+        if reached and (top1 != gf or top2 != gl):
+            break  # every cell keyed like the goal is expanded: its parent is final
         cur = ids[0]
         size = _hpop(k1, k2, ids, size)
         if tag[cur] == _DONE:
@@ -226,26 +222,30 @@ def _astar_kernel(nx: int, ny: int, flat: FloatMap, step: float, start: int,
         tag[cur] = _DONE
         expanded += 1
         if cur == g:
-            break
+            reached = True
+            gf, gl = top1, top2
+            continue
         cyp = cur // pw
         cx, cy = cur - cyp * pw - 1, cyp - 1
         gc, lc = dl[2 * cur], dl[2 * cur + 1]
         for k in range(8):
             m = cur + dlt[k]
-            if tag[m] == _DONE:
-                continue
             cand = gc + step * _DD[k] + nc[m]
             clen = lc + _DD[k]
             d0 = dl[2 * m]
             l0 = dl[2 * m + 1]
+            if tag[m] == _DONE:
+                # a closed cell keeps its label, but an equal offer may still give it a
+                # lower-index parent (parents strictly shorten the length: no cycle)
+                if cand == d0 and clen == l0 and cur < m - dlt[succ[m]]:
+                    succ[m] = k
+                continue
             if cand < d0 or (cand == d0 and clen < l0):
                 dl[2 * m] = cand
                 dl[2 * m + 1] = clen
                 succ[m] = k
                 ax, ay = abs(cx + _DX[k] - gx), abs(cy + _DY[k] - gy)
                 h = r2 * min(ax, ay) + max(ax, ay)
-                if size == len(ids):
-                    k1, k2, ids = _grow_heap(k1, k2, ids)
                 size = _hpush(k1, k2, ids, size, cand + step * h, clen + h, m)
             elif cand == d0 and clen == l0 and cur < m - dlt[succ[m]]:
                 succ[m] = k  # same (cost, length): the lower-index parent wins
@@ -271,71 +271,42 @@ _FIFO = 0      # every bucket drained first-in first-out (no cheap cell exists)
 _FIFO_HOT = 1  # FIFO, except buckets holding a cheap cell ("hot"), drained through the heap
 _HEAPED = 2    # every bucket drained through the heap (width = inf: plain heap Dijkstra)
 
-
-@numba.njit(cache=True)
-def _grow_pool(ent: npt.NDArray[np.int32],
-               cnext: npt.NDArray[np.int32]):  # type: ignore[no-untyped-def]  # pragma: no cover
-    old = len(cnext)
-    e2 = np.empty(2 * old * _CHUNK, dtype=np.int32)
-    e2[:old * _CHUNK] = ent
-    n2 = np.empty(2 * old, dtype=np.int32)
-    n2[:old] = cnext
-    for q in range(old, 2 * old - 1):
-        n2[q] = q + 1
-    n2[2 * old - 1] = -1
-    return e2, n2, old
+# Kernels never reallocate inside their loops (numba makes a loop that may rebind an array
+# several times slower); they report OVERFLOW instead and are rerun with more room.
+_OK = 0
+_OVERFLOW = 1
 
 
 @numba.njit(cache=True)
-def _tree_state(nx: int, ny: int):  # type: ignore[no-untyped-def]  # pragma: no cover - jit
-    """Interleaved (dist, length), inf; the border is marked settled (length < 0)."""
+def _tree_state(nx: int, ny: int) -> FloatMap:  # pragma: no cover - jit
+    """Interleaved (dist, length), inf; border cells: settled (length < 0) at dist -1."""
     pw, ph = nx + 2, ny + 2
     dl = np.full(2 * pw * ph, np.inf)
     for x in range(pw):
-        dl[2 * x + 1] = -1.0
-        dl[2 * ((ph - 1) * pw + x) + 1] = -1.0
+        for c in (x, (ph - 1) * pw + x):
+            dl[2 * c] = -1.0
+            dl[2 * c + 1] = -1.0
     for y in range(ph):
-        dl[2 * (y * pw) + 1] = -1.0
-        dl[2 * (y * pw + pw - 1) + 1] = -1.0
+        for c in (y * pw, y * pw + pw - 1):
+            dl[2 * c] = -1.0
+            dl[2 * c + 1] = -1.0
     return dl
-
-
-@numba.njit(cache=True, inline="always")
-def _ring_push(ent: npt.NDArray[np.int32], cnext: npt.NDArray[np.int32],
-               head: npt.NDArray[np.int32], tail: npt.NDArray[np.int32],
-               fill: npt.NDArray[np.int32], s: int, m: int, free: int) -> int:  # pragma: no cover
-    """Append cell m to the FIFO list of slot s (the pool has a free chunk); returns free."""
-    t = tail[s]
-    f = fill[s]
-    if t == -1 or f == _CHUNK:
-        c = free
-        free = cnext[c]
-        cnext[c] = -1
-        if t == -1:
-            head[s] = c
-        else:
-            cnext[t] = c
-        tail[s] = c
-        t = c
-        f = 0
-    ent[t * _CHUNK + f] = m
-    fill[s] = f + 1
-    return free
 
 
 @numba.njit(cache=True)
 def _tree_kernel(nx: int, ny: int, flat: FloatMap, step: float, goal: int, targets: IntArray,
-                 width: float, nslots: int, mode: int,
-                 cheap: float):  # type: ignore[no-untyped-def]  # pragma: no cover - jit
+                 width: float, nslots: int, mode: int, cheap: float, pool_chunks: int,
+                 heap_cap: int) -> tuple[FloatMap, ByteArray, int, int]:  # pragma: no cover
     # A cell is settled when its length is stored negated (-0.0 for the goal, which no
     # relaxation can improve anyway). An entry of a bucket is stale exactly when its cell is
-    # settled: improvements only move a cell to an earlier bucket, drained before.
+    # settled: improvements only move a cell to an earlier bucket, drained before. Indices
+    # are cast to uint64 in the hot loops: numba then skips its negative-index wraparound.
     pw = nx + 2
     nc = _pad(flat, nx, ny)
     dl = _tree_state(nx, ny)
-    succ = np.full(pw * (ny + 2), -1, dtype=np.int8)
-    dlt = _deltas(pw)
     p = pw * (ny + 2)
+    succ = np.full(p, -1, dtype=np.int8)
+    dlt = _deltas(pw)
     sd = np.empty(8)
     for k in range(8):
         sd[k] = step * _DD[k]
@@ -350,32 +321,41 @@ def _tree_kernel(nx: int, ny: int, flat: FloatMap, step: float, goal: int, targe
     mask = nslots - 1
     check = mode == _FIFO_HOT
     # bucket ring: each slot a FIFO list of chunks from one pool (cnext doubles as free list)
-    ncap = max(64, p // (_CHUNK * 16)) + nslots
-    ent = np.empty(ncap * _CHUNK, dtype=np.int32)
-    cnext = np.empty(ncap, dtype=np.int32)
-    for c in range(ncap - 1):
+    ch = _CHUNK
+    ent = np.empty(pool_chunks * ch, dtype=np.int32)
+    cnext = np.empty(pool_chunks, dtype=np.int32)
+    for c in range(pool_chunks - 1):
         cnext[c] = c + 1
-    cnext[ncap - 1] = -1
+    cnext[pool_chunks - 1] = -1
     free = 0
+    nfree = pool_chunks
     head = np.full(nslots, -1, dtype=np.int32)
     tail = np.full(nslots, -1, dtype=np.int32)
     fill = np.zeros(nslots, dtype=np.int32)
     hot = np.zeros(nslots, dtype=np.uint8)
     # heap that drains a bucket whose cells may improve each other
-    k1 = np.empty(1024)
-    k2 = np.empty(1024)
-    ids = np.empty(1024, dtype=np.int64)
+    k1 = np.empty(heap_cap)
+    k2 = np.empty(heap_cap)
+    ids = np.empty(heap_cap, dtype=np.int64)
     hsize = 0
 
     g = (goal // nx + 1) * pw + goal % nx + 1
     dl[2 * g] = 0.0
     dl[2 * g + 1] = 0.0
-    free = _ring_push(ent, cnext, head, tail, fill, 0, g, free)
+    c = free
+    free = cnext[c]
+    nfree -= 1
+    cnext[c] = -1
+    ent[c * ch] = g
+    head[0] = c
+    tail[0] = c
+    fill[0] = 1
     if check and nc[g] + step < cheap:
         hot[0] = 1
     queued = 1
     curb = 0
     settled = 0
+    status = _OK
     stop = False
     while queued > 0 and not stop:
         s = curb & mask
@@ -391,54 +371,63 @@ def _tree_kernel(nx: int, ny: int, flat: FloatMap, step: float, goal: int, targe
         heaped = mode == _HEAPED or hot[s] != 0
         hot[s] = 0
         while c != -1:  # walk the bucket's chunks
-            cnt = lastfill if c == last else _CHUNK
+            cnt = lastfill if c == last else ch
             for j in range(cnt):
-                cur = ent[c * _CHUNK + j]
+                cur = ent[np.uint64(c * ch + j)]
                 queued -= 1
-                lc = dl[2 * cur + 1]
+                lc = dl[np.uint64(2 * cur + 1)]
                 if lc < 0.0:
                     continue  # stale
                 if heaped:
-                    if hsize == len(ids):
-                        k1, k2, ids = _grow_heap(k1, k2, ids)
+                    if hsize == heap_cap:
+                        status = _OVERFLOW
+                        stop = True
+                        break
                     hsize = _hpush(k1, k2, ids, hsize, dl[2 * cur], lc, cur)
                     continue
+                if nfree < 8:
+                    status = _OVERFLOW  # no room for this cell's pushes
+                    stop = True
+                    break
                 # FIFO: cur is final (every cell that could improve it is in an earlier bucket)
-                dl[2 * cur + 1] = -lc
+                dl[np.uint64(2 * cur + 1)] = -lc
                 settled += 1
-                if want[cur]:
+                if want[np.uint64(cur)]:
                     remaining -= 1
                     if remaining == 0:
                         stop = True
                         break
-                base = dl[2 * cur] + nc[cur]  # reversed edge m -> cur enters cur
+                base = dl[np.uint64(2 * cur)] + nc[np.uint64(cur)]  # edge m -> cur enters cur
                 for k in range(8):
+                    # no test for settled neighbours: their dist is at most dist[cur] < cand
+                    # and their length is negative, so neither branch below can fire
                     m = cur + dlt[k]
-                    l0 = dl[2 * m + 1]
-                    if l0 < 0.0:
-                        continue  # settled
+                    i0 = np.uint64(2 * m)
+                    i1 = np.uint64(2 * m + 1)
                     cand = base + sd[k]
+                    d0 = dl[i0]
+                    if cand > d0:
+                        continue
                     clen = lc + _DD[k]
-                    d0 = dl[2 * m]
-                    if cand < d0 or (cand == d0 and clen < l0):
-                        dl[2 * m] = cand
-                        dl[2 * m + 1] = clen
-                        succ[m] = k
+                    l0 = dl[i1]
+                    if cand < d0 or clen < l0:
+                        dl[i0] = cand
+                        dl[i1] = clen
+                        succ[np.uint64(m)] = k
                         b = int(cand * inv)
                         if d0 < np.inf and int(d0 * inv) == b:
                             continue  # already queued in that bucket
                         if b <= curb:
                             b = curb + 1  # rounding guard: never into the bucket being drained
-                        s2 = b & mask
-                        if check and nc[m] + step < cheap:
+                        s2 = np.uint64(b & mask)
+                        if check and nc[np.uint64(m)] + step < cheap:
                             hot[s2] = 1
-                        if free == -1:
-                            ent, cnext, free = _grow_pool(ent, cnext)
                         t2 = tail[s2]
                         f2 = fill[s2]
-                        if t2 == -1 or f2 == _CHUNK:  # open a new chunk (inlined: a helper call is much slower)
+                        if t2 == -1 or f2 == ch:  # open a chunk (inlined: calls cost here)
                             c2 = free
                             free = cnext[c2]
+                            nfree -= 1
                             cnext[c2] = -1
                             if t2 == -1:
                                 head[s2] = c2
@@ -447,14 +436,15 @@ def _tree_kernel(nx: int, ny: int, flat: FloatMap, step: float, goal: int, targe
                             tail[s2] = c2
                             t2 = c2
                             f2 = 0
-                        ent[t2 * _CHUNK + f2] = m
+                        ent[np.uint64(t2 * ch + f2)] = m
                         fill[s2] = f2 + 1
                         queued += 1
-                    elif cand == d0 and clen == l0 and cur < m - dlt[succ[m]]:
+                    elif clen == l0 and cur < m - dlt[succ[m]]:
                         succ[m] = k  # same (cost, length): the lower-index successor wins
             nxt = cnext[c]
             cnext[c] = free
             free = c
+            nfree += 1
             c = nxt
             if stop:
                 break
@@ -462,6 +452,10 @@ def _tree_kernel(nx: int, ny: int, flat: FloatMap, step: float, goal: int, targe
             break
         # heap drain of this bucket: exact Dijkstra order (dist, length, index)
         while hsize > 0:
+            if nfree < 8 or heap_cap - hsize < 8:
+                status = _OVERFLOW
+                stop = True
+                break
             cur = ids[0]
             hsize = _hpop(k1, k2, ids, hsize)
             lc = dl[2 * cur + 1]
@@ -477,34 +471,31 @@ def _tree_kernel(nx: int, ny: int, flat: FloatMap, step: float, goal: int, targe
             base = dl[2 * cur] + nc[cur]
             for k in range(8):
                 m = cur + dlt[k]
-                l0 = dl[2 * m + 1]
-                if l0 < 0.0:
-                    continue
                 cand = base + sd[k]
-                clen = lc + _DD[k]
                 d0 = dl[2 * m]
-                if cand < d0 or (cand == d0 and clen < l0):
+                if cand > d0:
+                    continue
+                clen = lc + _DD[k]
+                l0 = dl[2 * m + 1]
+                if cand < d0 or clen < l0:
                     dl[2 * m] = cand
                     dl[2 * m + 1] = clen
                     succ[m] = k
                     b = int(cand * inv)
                     if b <= curb:
-                        if hsize == len(ids):
-                            k1, k2, ids = _grow_heap(k1, k2, ids)
                         hsize = _hpush(k1, k2, ids, hsize, cand, clen, m)
                         continue
                     if d0 < np.inf and int(d0 * inv) == b:
                         continue
-                    s2 = b & mask
+                    s2 = np.uint64(b & mask)
                     if check and nc[m] + step < cheap:
                         hot[s2] = 1
-                    if free == -1:
-                        ent, cnext, free = _grow_pool(ent, cnext)
                     t2 = tail[s2]
                     f2 = fill[s2]
-                    if t2 == -1 or f2 == _CHUNK:  # open a new chunk (inlined: a helper call is much slower)
+                    if t2 == -1 or f2 == ch:
                         c2 = free
                         free = cnext[c2]
+                        nfree -= 1
                         cnext[c2] = -1
                         if t2 == -1:
                             head[s2] = c2
@@ -513,40 +504,39 @@ def _tree_kernel(nx: int, ny: int, flat: FloatMap, step: float, goal: int, targe
                         tail[s2] = c2
                         t2 = c2
                         f2 = 0
-                    ent[t2 * _CHUNK + f2] = m
+                    ent[t2 * ch + f2] = m
                     fill[s2] = f2 + 1
                     queued += 1
-                elif cand == d0 and clen == l0 and cur < m - dlt[succ[m]]:
+                elif clen == l0 and cur < m - dlt[succ[m]]:
                     succ[m] = k
         curb += 1
-    return dl, succ, settled
+    return dl, succ, settled, status
 
 
 @numba.njit(cache=True)
 def _walk(dl: FloatMap, succ: npt.NDArray[np.int8], nx: int, start: int,
-          goal: int):  # type: ignore[no-untyped-def]  # pragma: no cover - jit
-    """Cells (x, y) from start to goal along the successors; empty if start is not settled."""
+          goal: int) -> IntArray:  # pragma: no cover - jit
+    """x0, y0, x1, y1, ... from start to goal along the successors; empty if not settled."""
     pw = nx + 2
     dlt = _deltas(pw)
     s = (start // nx + 1) * pw + start % nx + 1
     g = (goal // nx + 1) * pw + goal % nx + 1
     if s != g and not dl[2 * s + 1] < 0.0:
-        return np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64)
+        return np.empty(0, dtype=np.int64)
     count = 1
     node = s
     while node != g:
         node -= dlt[succ[node]]
         count += 1
-    xs = np.empty(count, dtype=np.int64)
-    ys = np.empty(count, dtype=np.int64)
+    out = np.empty(2 * count, dtype=np.int64)
     node = s
     for i in range(count):
         yp = node // pw
-        xs[i] = node - yp * pw - 1
-        ys[i] = yp - 1
+        out[2 * i] = node - yp * pw - 1
+        out[2 * i + 1] = yp - 1
         if i + 1 < count:
             node -= dlt[succ[node]]
-    return xs, ys
+    return out
 
 
 # ----------------------------------------------------------------------------- API
@@ -581,7 +571,12 @@ def astar(ncost: FloatMap, step: float, start: Cell, goal: Cell) -> SearchResult
     """Exact least-cost path from start to goal (eq. 5 costs precomputed in `ncost`)."""
     ny, nx = ncost.shape
     s, g = _check(ncost.shape, start), _check(ncost.shape, goal)
-    flat, cost, length, expanded = _astar_kernel(nx, ny, _flat(ncost), float(step), s, g)
+    cap = 1 << 16
+    while True:
+        flat, cost, length, expanded = _astar_kernel(nx, ny, _flat(ncost), float(step), s, g, cap)
+        if expanded >= 0:
+            break
+        cap *= 4
     return SearchResult([(int(i % nx), int(i // nx)) for i in flat], float(cost), float(length),
                         int(expanded))
 
@@ -624,10 +619,7 @@ def bucket_plan(ncost: FloatMap, step: float, method: str | None = None) -> Buck
     hi = step * SQRT2 + float(ncost.max())
     if method == "heap" or not hi > 0.0:
         return BucketPlan(math.inf, 1, _HEAPED, 0.0)
-    if lo > 0.0:
-        lo_pos = lo
-    else:
-        lo_pos = step + float(ncost[ncost + step > 0.0].min())
+    lo_pos = lo if lo > 0.0 else step + float(ncost[ncost + step > 0.0].min())
     width = max(lo_pos * (1.0 - _FIFO_MARGIN), hi / MAX_BUCKET_SLOTS)
     cheap = width / (1.0 - _FIFO_MARGIN)
     mode = _FIFO_HOT if lo < cheap else _FIFO
@@ -662,9 +654,15 @@ class GoalTree:
         flat = _flat(ncost)
         plan = bucket_plan(flat, float(step), method)
         self.method = plan.method
-        self._dl, self._succ, settled = _tree_kernel(
-            nx, ny, flat, float(step), self._g, targets, plan.width, plan.nslots, plan.mode,
-            plan.cheap)
+        pool = (nx + 2) * (ny + 2) // (_CHUNK * 8) + min(plan.nslots, 1 << 12) + 64
+        heap_cap = 1 << 14
+        while True:
+            self._dl, self._succ, settled, status = _tree_kernel(
+                nx, ny, flat, float(step), self._g, targets, plan.width, plan.nslots,
+                plan.mode, plan.cheap, pool, heap_cap)
+            if status == _OK:
+                break
+            pool, heap_cap = 4 * pool, 4 * heap_cap  # rare: rerun with more room
         self.settled = int(settled)
         self.dist: FloatMap = self._dl.reshape(ny + 2, nx + 2, 2)[1:-1, 1:-1, 0]
 
@@ -674,14 +672,16 @@ class GoalTree:
                     or cell == self.goal)
 
     def path_from(self, start: Cell) -> SearchResult:
-        s = _check(self.dist.shape, start)
-        xs, ys = _walk(self._dl, self._succ, self.nx, s, self._g)
-        if len(xs) == 0:
-            raise ValueError(f"cell {start} was not settled by this goal tree")
         x, y = start
-        length = -float(self._dl[2 * ((y + 1) * (self.nx + 2) + x + 1) + 1])
-        return SearchResult(list(zip(xs.tolist(), ys.tolist(), strict=True)),
-                            float(self.dist[y, x]), length + 0.0, self.settled)
+        if not (0 <= x < self.nx and 0 <= y < self.dist.shape[0]):
+            raise ValueError(f"cell {start} outside the grid")
+        flat = _walk(self._dl, self._succ, self.nx, y * self.nx + x, self._g)
+        if len(flat) == 0:
+            raise ValueError(f"cell {start} was not settled by this goal tree")
+        it = iter(flat.tolist())
+        i = 2 * ((y + 1) * (self.nx + 2) + x + 1)
+        return SearchResult(list(zip(it, it, strict=True)), float(self._dl[i]),
+                            -float(self._dl[i + 1]) + 0.0, self.settled)
 
 
 def goal_tree_paths(ncost: FloatMap, step: float, goal: Cell,

@@ -69,23 +69,25 @@ def _row(index: int, it: MissionItem) -> str:
 
 
 def format_wpl(items: Sequence[MissionItem], home: tuple[float, float, float],
-               autopilot: str = "px4") -> str:
+               autopilot: str = "px4", src: str = "<wpl>") -> str:
     """WPL text; see the module docstring for how row 0 is chosen."""
     items = list(items)
     own_home = (autopilot == "ardupilot" and bool(items)
                 and all(it.mission_type == MISSION_TYPE_MISSION for it in items))
+    rows = list(enumerate(items)) if own_home else \
+        [(0, home_item(home))] + [(i + 1, it) for i, it in enumerate(items)]
     lines = [HEADER]
-    if own_home:
-        lines += [_row(i, it) for i, it in enumerate(items)]
-    else:
-        lines.append(_row(0, home_item(home)))
-        lines += [_row(i + 1, it) for i, it in enumerate(items)]
+    for index, it in rows:
+        try:
+            lines.append(_row(index, it))
+        except ValueError as exc:
+            raise MissionFileError(f"{src}: row {index}: {exc}") from None
     return "\n".join(lines) + "\n"
 
 
 def write_wpl(path: Path | str, items: Sequence[MissionItem], home: tuple[float, float, float],
               autopilot: str = "px4") -> None:
-    atomic_write_text(Path(path), format_wpl(items, home, autopilot))
+    atomic_write_text(Path(path), format_wpl(items, home, autopilot, str(path)))
 
 
 def _parse_row(src: str, lineno: int, line: str) -> tuple[int, MissionItem]:

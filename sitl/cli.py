@@ -26,6 +26,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", metavar="SCENARIO", help="bundled name or path to a .toml file")
     p.add_argument("--speedup", type=float, default=1.0, metavar="X",
                    help="simulated time runs at X times real time (default 1)")
+    p.add_argument("--lockstep", action="store_true",
+                   help="hold simulated time at every event until each vehicle's planning "
+                        "agent acknowledges it (TUNNEL lockstep, docs/protocol.md); "
+                        "otherwise as fast as possible, --speedup is ignored")
     p.add_argument("--model", choices=MODELS, default="ideal",
                    help="flight model (default ideal: MODEL.md section 7 timing)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
@@ -65,7 +69,7 @@ def options_from_args(args: argparse.Namespace) -> FleetOptions:
                         base_port=args.base_port, remote_base_port=args.remote_base_port,
                         lethal=args.lethal, telemetry=not args.no_telemetry,
                         telemetry_cap_hz=args.telemetry_cap, dt=args.dt,
-                        protocol_clock=args.protocol_clock,
+                        protocol_clock=args.protocol_clock, lockstep=args.lockstep,
                         link=None if link.perfect else link)
 
 
@@ -74,7 +78,7 @@ def _check_ports(args: argparse.Namespace, n: int) -> None:
                        ("--remote-base-port", args.remote_base_port
                         if args.remote_base_port is not None
                         else args.base_port + REMOTE_OFFSET)):
-        if not (1 <= base and base + n - 1 <= 65535):
+        if not (base >= 1 and base + n - 1 <= 65535):
             raise InputError(f"{flag} {base}: ports {base}..{base + n - 1} are not all valid "
                              f"UDP ports for {n} vehicles")
 
@@ -88,35 +92,36 @@ def run(args: argparse.Namespace) -> int:
     except OSError as exc:
         raise InputError(f"--base-port {args.base_port}: cannot bind the vehicles' UDP "
                          f"ports: {exc.strerror or exc}") from None
-    out = sys.stdout
-    tty = out.isatty()
-    for v, (sysid, port, remote) in zip(fleet.vehicles, fleet.ports(), strict=True):
-        print(f"vehicle {sysid} (uav {v.uav.id}, start {list(v.uav.start)}): "
-              f"udp {opts.host}:{port} -> {remote[0]}:{remote[1]} sysid {sysid} compid 1 "
-              f"model {opts.model}", file=out)
-    print(f"{len(fleet.vehicles)} vehicles, speedup {opts.speedup:g}, seed {opts.seed}; "
-          "Ctrl-C to stop", file=out, flush=True)
-
     def _stop(signum: int, frame: FrameType | None) -> None:
         fleet.request_stop()
 
+    # before anything is printed: whoever reads our ports may signal us at once
     old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    last = [time.perf_counter()]
-    every = 0.5 if tty else max(args.status_every, 0.1)
-
-    def _status(f: Fleet) -> bool:
-        now = time.perf_counter()
-        if now - last[0] >= every:
-            last[0] = now
-            line = f.status_line()
-            if tty:
-                out.write("\r" + line + "\x1b[K")
-                out.flush()
-            else:
-                print(line, file=out, flush=True)
-        return False
-
+    out = sys.stdout
+    tty = out.isatty()
     try:
+        for v, (sysid, port, remote) in zip(fleet.vehicles, fleet.ports(), strict=True):
+            print(f"vehicle {sysid} (uav {v.uav.id}, start {list(v.uav.start)}): "
+                  f"udp {opts.host}:{port} -> {remote[0]}:{remote[1]} sysid {sysid} compid 1 "
+                  f"model {opts.model}", file=out)
+        pace = "lockstep" if opts.lockstep else f"speedup {opts.speedup:g}"
+        print(f"{len(fleet.vehicles)} vehicles, {pace}, seed {opts.seed}; "
+              "Ctrl-C to stop", file=out, flush=True)
+        last = [time.perf_counter()]
+        every = 0.5 if tty else max(args.status_every, 0.1)
+
+        def _status(f: Fleet) -> bool:
+            now = time.perf_counter()
+            if now - last[0] >= every:
+                last[0] = now
+                line = f.status_line()
+                if tty:
+                    out.write("\r" + line + "\x1b[K")
+                    out.flush()
+                else:
+                    print(line, file=out, flush=True)
+            return False
+
         fleet.run(until=_status, max_sim_s=args.duration)
     finally:
         for s, h in old.items():

@@ -33,6 +33,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from mavlink_bridge import lockstep as ls
 from mavlink_bridge.link import LinkConfig, LinkModel
 from mission_planner.geodesy import georef_for
 from mission_planner.scenario import Scenario
@@ -67,6 +68,8 @@ class FleetOptions:
     link: LinkConfig | None = None
     model_params: ModelParams | None = None
     max_steps_per_batch: int = 200
+    lockstep: bool = False  # hold simulated time at each event until every agent acks
+    lockstep_resend_s: float = 0.25  # wall time between re-sends of an unacknowledged STEP
     flush_interval_s: float = 0.005  # wall time between periodic sends (replies go at once)
 
     def __post_init__(self) -> None:
@@ -153,6 +156,17 @@ class Fleet:
         self._dseq = 0
         self._wall0 = 0.0
         self._sim0 = 0.0
+        # lockstep: the current step, who has still to ack it, who is out of the loop
+        self.ls_step = -1
+        self.ls_waiting: set[int] = set()
+        self._ls_finished: set[int] = set()
+        self._ls_event = False
+        self._ls_centre: set[int] = set()
+        self._ls_msgs: dict[int, ls.Step] = {}
+        self._ls_sent = 0.0
+        self._ls_hb = 0.0
+        for i, v in enumerate(self.vehicles):
+            v.on_lockstep_ack = self._ack_handler(i)
 
     # ------------------------------------------------------------------ lifecycle
     def __enter__(self) -> Fleet:
@@ -212,13 +226,24 @@ class Fleet:
                 if now >= next_sample:
                     self.stats.samples.append((now, self.t))
                     next_sample = now + 0.5
-                target = self._sim0 + (now - self._wall0) * opts.speedup
+                if opts.lockstep:
+                    target = math.inf if not self.ls_waiting else self.t
+                    if self.ls_step < 0:
+                        self._issue_step(now)  # step 0: everyone on the ground
+                        target = self.t
+                else:
+                    target = self._sim0 + (now - self._wall0) * opts.speedup
                 if max_sim_s is not None:
                     target = min(target, self._sim0 + max_sim_s)
                 n = 0
                 while self.t + dt <= target + 1e-9 and n < opts.max_steps_per_batch:
                     self._tick(now)
                     n += 1
+                    if opts.lockstep and self._ls_event:
+                        self._issue_step(now)
+                        break
+                if opts.lockstep and self.ls_waiting:
+                    self._lockstep_keepalive(now)
                 self._run_calls()
                 if now - last_flush >= opts.flush_interval_s:
                     self._flush(now, True)
@@ -233,8 +258,11 @@ class Fleet:
                 if max_wall_s is not None and now - self._wall0 >= max_wall_s:
                     break
                 behind = n >= opts.max_steps_per_batch
-                wait = 0.0 if behind else max(
-                    0.0, (self.t + dt - target) / opts.speedup)
+                if opts.lockstep:
+                    wait = 0.05 if self.ls_waiting else 0.0
+                else:
+                    wait = 0.0 if behind else max(
+                        0.0, (self.t + dt - target) / opts.speedup)
                 if self._delayed:
                     wait = min(wait, max(0.0, self._delayed[0][0] - time.perf_counter()))
                 wait = min(wait, 0.05)
@@ -248,15 +276,72 @@ class Fleet:
         proto = now_wall if self.opts.protocol_clock == "wall" else self.t
         t, dt = self.t, self.opts.dt
         alive = [v for v in self.vehicles if v.alive]
+        if self.opts.lockstep:
+            before = [(v.obs_seq, v.nav.goal_reached, v.nav.complete) for v in alive]
         for v in alive:
             v.step(t, dt, proto)
         self.t = t + dt
+        if self.opts.lockstep:
+            for k, v in enumerate(alive):
+                if v.obs_seq != before[k][0]:
+                    self._ls_centre.add(v.sysid - 1)
+                if (v.obs_seq, v.nav.goal_reached, v.nav.complete) != before[k] or not v.alive:
+                    self._ls_event = True
         self.stats.ticks += 1
         if not alive:
             return
         for v in alive:
             la, lo = v.latlon_fast()
             v.telemetry(la, lo)
+
+    # ------------------------------------------------------------------ lockstep
+    def _ack_handler(self, i: int) -> Callable[[int], None]:
+        def on_ack(step: int) -> None:
+            if step == self.ls_step and i in self.ls_waiting:
+                self.ls_waiting.discard(i)
+                v = self.vehicles[i]
+                state = v.lockstep_state(False)[0]
+                if state in (ls.STATE_DONE, ls.STATE_LOST):  # acknowledged: out of the loop
+                    self._ls_finished.add(i)
+        return on_ack
+
+    def _issue_step(self, now: float) -> None:
+        """Freeze simulated time: tell every vehicle's agent where it is, wait for acks.
+
+        A step is issued at t = 0 and after every physics step in which a vehicle reported
+        a cell, reached its goal, completed its mission or was shot down. Agents of
+        vehicles that are done or lost (once told) are not waited for."""
+        self.ls_step += 1
+        self._ls_event = False
+        total = sum(v.obs_seq for v in self.vehicles)
+        self.ls_waiting = set()
+        for i, v in enumerate(self.vehicles):
+            if i in self._ls_finished:
+                continue
+            centre = i in self._ls_centre
+            state, cell, nxt = v.lockstep_state(centre)
+            t = v.last_report_time if centre else self.t
+            step = ls.Step(self.ls_step, t, state, cell, nxt, total, v.sysid)
+            v.send_step(step)
+            self._ls_msgs[i] = step
+            if state == ls.STATE_LOST:
+                self._ls_finished.add(i)  # it cannot hear an ack any more
+            else:
+                self.ls_waiting.add(i)
+        self._ls_centre = set()
+        self._ls_sent = now
+
+    def _lockstep_keepalive(self, now: float) -> None:
+        """While time is held: re-send the pending STEP (lost, or the agent not up yet),
+        and keep HEARTBEATs going in wall time so that no client declares a timeout."""
+        if now - self._ls_sent >= self.opts.lockstep_resend_s:
+            self._ls_sent = now
+            for i in self.ls_waiting:
+                self.vehicles[i].send_step(self._ls_msgs[i])
+        if now - self._ls_hb >= 0.5:
+            self._ls_hb = now
+            for v in self.vehicles:
+                v.heartbeat_now()
 
     def _run_calls(self) -> None:
         if not self._calls:
@@ -362,5 +447,8 @@ class Fleet:
         done = sum(v.nav.complete for v in self.vehicles)
         armed = sum(v.nav.armed for v in self.vehicles if v.alive)
         obs = sum(v.stats.observations_sent for v in self.vehicles)
-        return (f"t={self.t:8.1f}s x{self.achieved_speedup(time.perf_counter() - 2.0):6.1f} "
+        line = (f"t={self.t:8.1f}s x{self.achieved_speedup(time.perf_counter() - 2.0):6.1f} "
                 f"alive {alive}/{len(self.vehicles)} armed {armed} done {done} obs {obs}")
+        if len(self.vehicles) <= 6:  # few enough to show each: sysid:mode[*armed] item/total
+            line += " | " + " ".join(v.status() for v in self.vehicles)
+        return line

@@ -17,7 +17,8 @@ PX4 (MAVLINK.md sections 1.3-1.5, 2.1, 3):
 - mission, fence and rally plans are stored apart; FENCE/RALLY items in a mission plan and
   fence polygons with fewer than 3 vertices are refused with ERROR;
 - frame/command acceptance as PX4: positional commands in frames 0/3 (5/6 in INT mode),
-  others only in frame 2, anything else UNSUPPORTED_FRAME / UNSUPPORTED.
+  others only in frame 2, anything else UNSUPPORTED_FRAME / UNSUPPORTED; positions off the
+  globe or non-finite altitudes are INVALID_PARAM5_X / 6_Y / 7.
 
 Deliberate deviations, to follow the spec where PX4 does not: MISSION_REQUEST (legacy) is
 answered with MISSION_ITEM_INT; downloads return the items exactly as uploaded (PX4
@@ -48,6 +49,9 @@ ERROR = 1
 UNSUPPORTED_FRAME = 2
 UNSUPPORTED = 3
 NO_SPACE = 4
+INVALID_PARAM5_X = 10
+INVALID_PARAM6_Y = 11
+INVALID_PARAM7 = 12
 INVALID_SEQUENCE = 13
 OPERATION_CANCELLED = 15
 
@@ -68,6 +72,7 @@ FENCE_OR_RALLY = frozenset({5000, 5001, 5002, 5003, 5004, 5100})
 GLOBAL_FRAMES_FLOAT = frozenset({0, 3})
 GLOBAL_FRAMES_INT = frozenset({0, 3, 5, 6})
 
+MAX_ALT_M = 100_000.0
 DEFAULT_CAPACITY = {MISSION: 2000, FENCE: 500, RALLY: 50}
 
 
@@ -115,7 +120,16 @@ def validate_item(item: MissionItem, int_mode: bool) -> int:
     """PX4's frame/command acceptance (MAVLINK.md section 2.1): a MAV_MISSION_RESULT."""
     frames = GLOBAL_FRAMES_INT if int_mode else GLOBAL_FRAMES_FLOAT
     if item.frame in frames:
-        return ACCEPTED if item.command in POSITION_COMMANDS else UNSUPPORTED
+        if item.command not in POSITION_COMMANDS:
+            return UNSUPPORTED
+        # a position must be a position (PX4 would store nonsense; we refuse it)
+        if not -900_000_000 <= item.x <= 900_000_000:
+            return INVALID_PARAM5_X
+        if not -1_800_000_000 <= item.y <= 1_800_000_000:
+            return INVALID_PARAM6_Y
+        if not (math.isfinite(item.z) and abs(item.z) <= MAX_ALT_M):
+            return INVALID_PARAM7
+        return ACCEPTED
     if item.frame == 2:
         return ACCEPTED if item.command in MISSION_FRAME_COMMANDS else UNSUPPORTED
     return UNSUPPORTED_FRAME
@@ -140,7 +154,7 @@ class MissionServer:
         self.plans: dict[int, Plan] = {t: Plan(t) for t in (MISSION, FENCE, RALLY)}
         self._on_plan = on_plan
         self._get_current = get_current
-        self._on_set_current = on_set_current
+        self._set_current_cb = on_set_current
         self._statustext = statustext
         self._xfer: _Transfer | None = None
         self._int_mode = True
@@ -210,12 +224,12 @@ class MissionServer:
         mtype = int(getattr(msg, "mission_type", 0) or 0)
         x = self._xfer
         if x is not None:
-            if x.kind == "upload" and x.partner == partner and x.next_seq == 0:
-                # a repeated MISSION_COUNT before item 0: restart with the new count
-                if mtype in self.capacity and 0 < msg.count <= self.capacity[mtype]:
-                    x.count, x.mission_type, x.last_recv = msg.count, mtype, now
-                    self._request(x, now)
-                    return
+            # a repeated MISSION_COUNT before item 0: restart with the new count
+            if (x.kind == "upload" and x.partner == partner and x.next_seq == 0
+                    and mtype in self.capacity and 0 < msg.count <= self.capacity[mtype]):
+                x.count, x.mission_type, x.last_recv = msg.count, mtype, now
+                self._request(x, now)
+                return
             self.stats.busy_rejections += 1
             self._text("IGN MISSION_COUNT: Busy" if x.kind == "download"
                        else "WPM: REJ. CMD: Busy")
@@ -419,8 +433,8 @@ class MissionServer:
         if not 0 <= msg.seq < self.plans[MISSION].count:
             self._text("WPM: WP CURR CMD: Not in list")
             return
-        if self._on_set_current is not None:
-            self._on_set_current(int(msg.seq))
+        if self._set_current_cb is not None:
+            self._set_current_cb(int(msg.seq))
 
     _HANDLERS: dict[int, Callable[[MissionServer, Any, float], None]] = {
         mavlink.MAVLINK_MSG_ID_MISSION_COUNT: _on_count,

@@ -40,6 +40,9 @@ TAKEOFF_ALT_DEFAULT = 2.5  # PX4 MIS_TAKEOFF_ALT (SITL rcS)
 DISARM_AFTER_LAND_S = 2.0  # PX4 COM_DISARM_LAND
 
 
+_GOTO = Setpoint("goto")
+
+
 def custom_mode(main: int, sub: int = 0) -> int:
     return (main << 16) | (sub << 24)
 
@@ -88,7 +91,7 @@ class Navigator:
 
     def __init__(self, model: FlightModel, georef: GridGeoref, home_xy: tuple[float, float],
                  cruise_speed: float, *, home_amsl: float = 0.0, fence_action: str = "hold",
-                 on_reached: Callable[[int], None] | None = None,
+                 on_reached: Callable[[int, float], None] | None = None,
                  on_current: Callable[[int], None] | None = None,
                  on_text: Callable[[str, int], None] | None = None) -> None:
         self.model = model
@@ -329,8 +332,7 @@ class Navigator:
         if st.on_ground:
             return None
         hx, hy = self.home
-        if math.hypot(hx - st.x, hy - st.y) > max(self.model.accept_radius(
-                Setpoint("goto")), 1.0) and self._rtl_phase == 0:
+        if math.hypot(hx - st.x, hy - st.y) > self._near() and self._rtl_phase == 0:
             return Setpoint("goto", hx, hy, max(st.alt, 1.0), self.speed, final=False)
         self._rtl_phase = 1
         return Setpoint("land", hx, hy, 0.0, self.speed)
@@ -367,8 +369,7 @@ class Navigator:
             return sp
         if cmd == 21:  # NAV_LAND at its position (or here without one)
             x, y = (n.x, n.y) if n.has_pos and (it.x or it.y) else (st.x, st.y)
-            if math.hypot(x - st.x, y - st.y) > max(self.model.accept_radius(Setpoint("goto")),
-                                                    1.0) and not st.on_ground:
+            if math.hypot(x - st.x, y - st.y) > self._near() and not st.on_ground:
                 return Setpoint("goto", x, y, st.alt, self.speed, final=False)
             return Setpoint("land", x, y, 0.0, self.speed)
         if cmd == 20:  # NAV_RETURN_TO_LAUNCH inside the mission
@@ -378,10 +379,14 @@ class Navigator:
         self._reached(now)
         return self._mission_setpoint(now) if not self.complete else None
 
+    def _near(self) -> float:
+        """Distance at which an approach leg hands over to landing / loitering: twice the
+        model's acceptance radius (a plane circles at its turn radius), at least 1 m."""
+        return max(2.0 * self.model.accept_radius(_GOTO), 1.0)
+
     def _at(self, n: NavItem) -> bool:
         st = self.st
-        return math.hypot(n.x - st.x, n.y - st.y) <= max(
-            self.model.accept_radius(Setpoint("goto")), 1.0) + 1e-6
+        return math.hypot(n.x - st.x, n.y - st.y) <= self._near() + 1e-6
 
     def _do_command(self, it: MissionItem) -> None:
         if it.command == 178 and int(it.param1) in (0, 1):
@@ -412,7 +417,7 @@ class Navigator:
         if self.current == self.last_waypoint_seq:
             self.goal_reached = True
         if self._on_reached is not None:
-            self._on_reached(self.current)
+            self._on_reached(self.current, now)
         if n.item.autocontinue == 0 and self.current + 1 < len(self.items):
             self.current += 1
             if self._on_current is not None:

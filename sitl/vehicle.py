@@ -21,12 +21,14 @@ from __future__ import annotations
 import logging
 import math
 import struct
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
 import fastcrc
 import numpy as np
 
+from mavlink_bridge import lockstep as ls
 from mavlink_bridge.dialect import mavlink
 from mavlink_bridge.observations import (
     PAYLOAD_TYPE_OBSERVATION,
@@ -75,7 +77,8 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0,
     M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
 }
-SENSORS_BITS = 1 | 2 | 4 | 8 | 32 | 0x200000  # gyro, accel, mag, baro, GPS, AHRS
+# gyro, accel, mag, baro, GPS, AHRS, and the pre-arm check bit MAVSDK reads as "armable"
+SENSORS_BITS = 1 | 2 | 4 | 8 | 32 | 0x200000 | 0x10000000
 
 
 @dataclass
@@ -168,6 +171,9 @@ class Vehicle:
         self._tail_gpi = bytes((sysid, self.compid)) + _GPI.to_bytes(3, "little")
         self._tail_att = bytes((sysid, self.compid)) + _ATT.to_bytes(3, "little")
         self.urgent = False  # output that should not wait for the next periodic flush
+        self.on_lockstep_ack: Callable[[int], None] | None = None
+        self.last_report_time = 0.0
+        self._forced: list[bytes] = []
 
     # ------------------------------------------------------------------ output
     def _capped(self, interval: float) -> float:
@@ -193,8 +199,12 @@ class Vehicle:
             self._dgrams.append(b"".join(self._cur))
             self._cur, self._cur_len = [], 0
         out, self._dgrams = self._dgrams, []
+        if not self.alive:
+            out = []
+        if self._forced:
+            out, self._forced = out + self._forced, []
         self.stats.tx_datagrams += len(out)
-        return out if self.alive else []
+        return out
 
     def statustext(self, text: str, severity: int = 6) -> None:
         self.send_msg(M.MAVLink_statustext_message(severity, text.encode()[:50], 0, 0))
@@ -238,13 +248,74 @@ class Vehicle:
             self._command(msg)
         elif mid == M.MAVLINK_MSG_ID_TUNNEL:
             self.stats.tunnel_rx += 1
+            if msg.payload_type == ls.PAYLOAD_TYPE_LOCKSTEP:
+                self._lockstep_in(msg)
+                return
             before = self.obs_rx.stats.malformed
             self.obs_rx.handle_message(msg)
             self.stats.tunnel_malformed += self.obs_rx.stats.malformed - before
-        elif mid == M.MAVLINK_MSG_ID_SET_MODE:
-            if msg.target_system == self.sysid:
-                main, sub = (msg.custom_mode >> 16) & 0xFF, (msg.custom_mode >> 24) & 0xFF
-                self.nav.set_mode(main, sub)
+        elif mid == M.MAVLINK_MSG_ID_SET_MODE and msg.target_system == self.sysid:
+            main, sub = (msg.custom_mode >> 16) & 0xFF, (msg.custom_mode >> 24) & 0xFF
+            self.nav.set_mode(main, sub)
+
+    def _lockstep_in(self, msg: Any) -> None:
+        if msg.target_system not in (self.sysid, 0):
+            self.stats.rx_not_for_us += 1
+            return
+        try:
+            m = ls.decode(bytes(msg.payload)[:min(int(msg.payload_length), 128)])
+        except ValueError:
+            self.stats.tunnel_malformed += 1
+            return
+        if isinstance(m, ls.Ack) and self.on_lockstep_ack is not None:
+            self.on_lockstep_ack(m.step)
+
+    # ------------------------------------------------------------------ lockstep
+    def lockstep_state(self, at_centre: bool) -> tuple[int, tuple[int, int], tuple[int, int]]:
+        """(state, last cell centre reached, next centre) for a lockstep STEP."""
+        nav = self.nav
+        last = self.tracker.last or self.uav.start
+        if not self.alive:
+            return ls.STATE_LOST, self.shot_at or last, (-1, -1)
+        if nav.goal_reached or (nav.complete and nav.items):
+            return ls.STATE_DONE, last, (-1, -1)
+        if not (nav.armed and nav.started):
+            return ls.STATE_GROUND, last, (-1, -1)
+        return (ls.STATE_AT_CENTRE if at_centre else ls.STATE_FLYING), last, self._next_centre(last)
+
+    def _next_centre(self, last: tuple[int, int]) -> tuple[int, int]:
+        """The next cell centre on the way to the current mission item's position: one
+        8-connected step from the last centre toward it (legs join cell centres)."""
+        nav = self.nav
+        if not nav.items or nav.current >= len(nav.items):
+            return (-1, -1)
+        s = self.scenario.grid.cell_size_m
+        for n in nav.items[nav.current:]:
+            if not n.has_pos:
+                continue
+            tx, ty = math.floor(n.x / s), math.floor(n.y / s)
+            if (tx, ty) == last:
+                continue
+            dx = (tx > last[0]) - (tx < last[0])
+            dy = (ty > last[1]) - (ty < last[1])
+            return (last[0] + dx, last[1] + dy)
+        return (-1, -1)
+
+    def send_step(self, step: ls.Step) -> None:
+        """A lockstep STEP to this vehicle's agent (sent even once shot down: it is the
+        simulator telling the agent, not the vehicle talking)."""
+        payload = ls.encode_step(step)
+        n, data = ls.tunnel_fields(payload)
+        frame = self.enc.pack_msg(M.MAVLink_tunnel_message(0, 0, ls.PAYLOAD_TYPE_LOCKSTEP, n,
+                                                           data))
+        self._forced.append(frame)
+        self.urgent = True
+
+    def heartbeat_now(self) -> None:
+        """A HEARTBEAT outside the simulated-time schedule (while lockstep holds time)."""
+        if self.alive:
+            self._emit(self.enc.pack_values(M.MAVLink_heartbeat_message, *self.heartbeat_values()))
+            self.urgent = True
 
     # ------------------------------------------------------------------ commands
     def _command(self, msg: Any) -> None:
@@ -276,9 +347,10 @@ class Vehicle:
                 self.send_msg(f)
 
     def _cmd_request_message(self, p: list[float], out: list[Any]) -> int:
-        if not math.isfinite(p[0]):
+        mid = _as_int(p[0], 0, 0xFFFFFF)
+        if mid is None:
             return R_DENIED
-        m = self.message_for(int(p[0]))
+        m = self.message_for(mid)
         if m is None:
             return R_UNSUPPORTED
         out.append(m)
@@ -289,9 +361,10 @@ class Vehicle:
         return R_ACCEPTED
 
     def _cmd_set_interval(self, p: list[float], out: list[Any]) -> int:
-        if not (math.isfinite(p[0]) and math.isfinite(p[1])):
+        mid_ = _as_int(p[0], 0, 0xFFFF)
+        if mid_ is None or not math.isfinite(p[1]):
             return R_DENIED
-        mid, us = int(p[0]), p[1]
+        mid, us = mid_, p[1]
         if mid == M.MAVLINK_MSG_ID_HEARTBEAT or mid not in self.intervals:
             return R_UNSUPPORTED if mid not in self.intervals else R_DENIED
         if us < 0:
@@ -306,20 +379,24 @@ class Vehicle:
         return R_ACCEPTED
 
     def _cmd_get_interval(self, p: list[float], out: list[Any]) -> int:
-        if not math.isfinite(p[0]):
+        mid_ = _as_int(p[0], 0, 0xFFFF)
+        if mid_ is None:
             return R_DENIED
-        mid = int(p[0])
+        mid = mid_
         iv = self.intervals.get(mid)
-        us = 0 if iv is None else (-1 if iv <= 0 else int(iv * 1e6))
+        us = 0 if iv is None else (-1 if iv <= 0 else min(int(iv * 1e6), 2**31 - 1))
         out.append(M.MAVLink_message_interval_message(mid, us))
         return R_ACCEPTED
 
     def _cmd_arm(self, p: list[float], out: list[Any]) -> int:
         force = p[1] == FORCE_MAGIC
+        if p[0] not in (0.0, 1.0):
+            return R_DENIED
         return R_ACCEPTED if self.nav.arm(p[0] == 1.0, force) else R_DENIED
 
     def _cmd_takeoff(self, p: list[float], out: list[Any]) -> int:
-        return R_ACCEPTED if self.nav.takeoff(p[6]) else R_TEMP_REJECTED
+        alt = p[6] if math.isfinite(p[6]) and 0 < p[6] <= 10000 else math.nan
+        return R_ACCEPTED if self.nav.takeoff(alt) else R_TEMP_REJECTED
 
     def _cmd_land(self, p: list[float], out: list[Any]) -> int:
         self.nav.set_mode(MAIN_AUTO, SUB_LAND)
@@ -330,11 +407,12 @@ class Vehicle:
         return R_ACCEPTED
 
     def _cmd_set_mode(self, p: list[float], out: list[Any]) -> int:
-        if not all(math.isfinite(v) for v in p[:3]):
+        base, main, sub = (_as_int(v, 0, 255) for v in p[:3])
+        if base is None or main is None or sub is None:
             return R_DENIED
-        if not int(p[0]) & 1:
+        if not base & 1:
             return R_UNSUPPORTED  # only custom modes, as PX4
-        ok = self.nav.set_mode(int(p[1]), int(p[2]))
+        ok = self.nav.set_mode(main, sub)
         if ok:
             self._on_current(self.nav.current)
         return R_ACCEPTED if ok else R_DENIED
@@ -342,13 +420,14 @@ class Vehicle:
     def _cmd_mission_start(self, p: list[float], out: list[Any]) -> int:
         if not self.nav.items:
             return R_DENIED
-        first = int(p[0]) if math.isfinite(p[0]) else 0
+        first = _as_int(p[0], 0, 0xFFFF) or 0
         if 0 < first < len(self.nav.items):
             self.nav.set_current(first)
         return R_ACCEPTED if self.nav.set_mode(MAIN_AUTO, SUB_MISSION) else R_DENIED
 
     def _cmd_set_current(self, p: list[float], out: list[Any]) -> int:
-        seq = int(p[0]) if math.isfinite(p[0]) else -1
+        seq_ = _as_int(p[0], -1, 0xFFFF)
+        seq = -1 if seq_ is None else seq_
         if seq == -1:
             seq = self.nav.current
         if not self.nav.items:
@@ -358,8 +437,10 @@ class Vehicle:
     def _cmd_change_speed(self, p: list[float], out: list[Any]) -> int:
         if p[1] == -2:
             self.nav.speed = self.nav.cruise
-        elif math.isfinite(p[1]) and p[1] > 0:
+        elif math.isfinite(p[1]) and 0 < p[1] <= 300.0:
             self.nav.speed = float(p[1])
+        elif p[1] != -1:
+            return R_DENIED
         return R_ACCEPTED
 
     def _cmd_pause_continue(self, p: list[float], out: list[Any]) -> int:
@@ -370,7 +451,10 @@ class Vehicle:
 
     def _cmd_reposition(self, p: list[float], out: list[Any]) -> int:
         lat, lon, alt = p[4], p[5], p[6]
-        if not (math.isfinite(lat) and math.isfinite(lon)) or not self.nav.armed:
+        if not (math.isfinite(lat) and math.isfinite(lon) and abs(lat) <= 90
+                and abs(lon) <= 180) or not self.nav.armed:
+            return R_DENIED
+        if math.isfinite(alt) and not -1000 <= alt <= 20000:
             return R_DENIED
         u, v = self.georef.latlon_to_grid(lat, lon)
         s = self.scenario.grid.cell_size_m
@@ -479,7 +563,9 @@ class Vehicle:
         self._mc_due = self.t  # MISSION_CURRENT goes out at once on a change
         self._next_due = min(self._next_due, self.t - 1e-9)
 
-    def _on_reached(self, seq: int) -> None:
+    def _on_reached(self, seq: int, now: float) -> None:
+        if seq == self.nav.last_waypoint_seq and self.nav.started:
+            self._sense_goal(seq, now)
         self.send_msg(M.MAVLink_mission_item_reached_message(seq))
         self._reached_seq, self._reached_left = seq, 10
         self._reached_due = self.t + 1.0
@@ -508,12 +594,26 @@ class Vehicle:
         for ev in self.tracker.update(st.x / s, st.y / s, now, st.vx / s, st.vy / s):
             self._report(ev.cell, ev.time_s)
 
+    def _sense_goal(self, seq: int, now: float) -> None:
+        """The goal waypoint was reached (within its acceptance radius, which a quad or a
+        plane may keep farther than a quarter cell): the goal cell is sensed then at the
+        latest, as MODEL.md section 7 has a UAV sense at its goal."""
+        for ev in self.tracker.flush():
+            self._report(ev.cell, ev.time_s)
+        n = self.nav.items[seq]
+        s = self.scenario.grid.cell_size_m
+        goal = (math.floor(n.x / s), math.floor(n.y / s))
+        if self.alive and self.tracker.last != goal and self.scenario.grid.contains(goal):
+            self.tracker.last = goal
+            self._report(goal, now)
+
     def _report(self, cell: tuple[int, int], t: float) -> None:
         cells = tuple(self.sensor.read(cell))
         obs = Observation(self.sysid, self.obs_seq, int(round(t * 1000)) & 0xFFFFFFFF, cells)
         self.obs_seq += 1
         self.observations.append(obs)
         self.stats.sensed_cells.append(cell)
+        self.last_report_time = t
         payload = encode_observation(obs)
         self.send_msg(M.MAVLink_tunnel_message(0, 0, PAYLOAD_TYPE_OBSERVATION, len(payload),
                                                tunnel_payload(payload)))
@@ -563,7 +663,7 @@ class Vehicle:
         if self._reached_left > 0:
             nxt_any = min(nxt_any, self._reached_due)
         for mid, iv in self.intervals.items():
-            if iv <= 0 or mid == _GPI or mid == _ATT:
+            if iv <= 0 or mid in (_GPI, _ATT):
                 continue
             if t >= due[mid] - 1e-9:
                 for f in self._telemetry_frames(mid, lat, lon):
@@ -594,7 +694,7 @@ class Vehicle:
             if not (-32768 <= vn <= 32767 and -32768 <= ve <= 32767 and -32768 <= vd <= 32767):
                 vn, ve, vd = _i16(vn), _i16(ve), _i16(vd)
             hdg = int((st.yaw + self._heading) * 5729.5779513082325) % 36000
-            alt = st.alt
+            alt = st.alt if -1e6 < st.alt < 1e6 else max(-1e6, min(1e6, st.alt))
             vals = (tb, round(lat * 1e7), round(lon * 1e7),
                     int((self.opts.home_amsl + alt) * 1000), int(alt * 1000), vn, ve, vd, hdg)
             if hdg >= 256:
@@ -689,7 +789,8 @@ class Vehicle:
 
 
 _HDR = struct.Struct("<BBBBBBBHB").pack  # magic, len, flags x2, seq, sys, comp, id (3 bytes)
-_GPI_FULL = struct.Struct("<BBBBBBBHB" + M.MAVLink_global_position_int_message.unpacker.format[1:]).pack
+_GPI_FULL = struct.Struct(
+    "<BBBBBBBHB" + M.MAVLink_global_position_int_message.unpacker.format[1:]).pack
 _ATT_FULL = struct.Struct("<BBBBBBBHB" + M.MAVLink_attitude_message.unpacker.format[1:]).pack
 _ATT_16 = struct.Struct("<BBBBBBBHBIfff").pack
 _GPI_X = bytes((M.MAVLink_global_position_int_message.crc_extra,))
@@ -706,6 +807,13 @@ class _RawFrames:
 
     def pack(self, mav: Any) -> bytes:
         return b"".join(self.frames)
+
+
+def _as_int(v: float, lo: int, hi: int) -> int | None:
+    """A command parameter as an integer in [lo, hi], or None (NaN, inf, out of range)."""
+    if not math.isfinite(v) or v != int(v) or not lo <= v <= hi:
+        return None
+    return int(v)
 
 
 def _i16(v: float) -> int:

@@ -51,8 +51,8 @@ class FrameEncoder:
     def pack_msg(self, msg: Any) -> bytes:
         """Any pymavlink message object, through pymavlink, sharing this encoder's seq."""
         self._mav.seq = self.seq
-        data: bytes = msg.pack(self._mav)
-        self.seq = self._mav.seq & 0xFF
+        data: bytes = msg.pack(self._mav)  # pack() uses mav.seq; MAVLink.send() would bump it
+        self.seq = (self.seq + 1) & 0xFF
         return bytes(data)
 
 

@@ -198,7 +198,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     for cfg in configs:
         last = [0.0]
 
-        def progress(t: float, done: int, total: int, label: str = cfg.label) -> None:
+        def progress(t: float, done: int, total: int, label: str = cfg.label,
+                     last: list[float] = last) -> None:
             now = time.monotonic()
             if interactive and now - last[0] > 0.2:
                 last[0] = now

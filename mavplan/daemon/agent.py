@@ -147,6 +147,8 @@ class Agent:
         self.step: ls.Step | None = None
         self.step_acked = -1
         self.own_reports: deque[Observation] = deque()
+        self.position_e7: tuple[int, int] | None = None
+        self._passed: set[Cell] = set()
         self._last_digest = 0.0
 
         self.statelog: StateLog | None = None
@@ -197,6 +199,9 @@ class Agent:
                                                                    strict=False))
                 if cells[-1] in self.plan:
                     self.plan = self.plan[self.plan.index(cells[-1]):]
+                else:
+                    self.plan = [cells[-1]]
+                self._passed = set(cells[:-1])
             self.log.info("resumed from the state log: %d observations, %d visits",
                           self.store.total, len(visits))
 
@@ -218,6 +223,8 @@ class Agent:
             self.vehicle_mode = int(msg.custom_mode)
         elif kind == "MISSION_CURRENT":
             self.mission_state = int(getattr(msg, "mission_state", 0))
+        elif kind == "GLOBAL_POSITION_INT":
+            self.position_e7 = (int(msg.lat), int(msg.lon))
         elif kind == "TUNNEL":
             ptype = int(msg.payload_type)
             if ptype == PAYLOAD_TYPE_OBSERVATION:
@@ -229,15 +236,15 @@ class Agent:
                     m = ls.decode(bytes(msg.payload)[:int(msg.payload_length)])
                 except ValueError:
                     return
-                if isinstance(m, ls.Step) and m.sysid == self.sysid:
-                    if self.step is None or m.step >= self.step.step:
-                        self.step = m
-                        visits = self.report.flight.visits
-                        if (m.state in (ls.STATE_AT_CENTRE, ls.STATE_DONE) and visits
-                                and visits[-1].cell == m.cell):
-                            # the exact simulated time of the visit (reports carry ms)
-                            v = visits[-1]
-                            visits[-1] = Visit(m.time_s, v.cell, v.sensed)
+                if (isinstance(m, ls.Step) and m.sysid == self.sysid
+                        and (self.step is None or m.step >= self.step.step)):
+                    self.step = m
+                    visits = self.report.flight.visits
+                    if (m.state in (ls.STATE_AT_CENTRE, ls.STATE_DONE) and visits
+                            and visits[-1].cell == m.cell):
+                        # the exact simulated time of the visit (reports carry ms)
+                        v = visits[-1]
+                        visits[-1] = Visit(m.time_s, v.cell, v.sensed)
 
     def _on_swarm(self, msg: Any) -> None:
         if msg.get_type() != "TUNNEL" or msg.get_srcSystem() == self.sysid:
@@ -263,15 +270,37 @@ class Agent:
         new = self._learn(obs, "own")
         if centre is not None and new is not None:
             visits = self.report.flight.visits
-            if not visits or visits[-1].cell != centre or not visits:
-                visit = Visit(obs.time_ms / 1000.0, centre, obs.cells)
-                visits.append(visit)
-                self._persist({"r": "visit", "t": visit.time_s, "c": list(centre),
-                               "s": [[x, y, int(o)] for (x, y), o in obs.cells]})
+            if not visits or visits[-1].cell != centre:
+                t = obs.time_ms / 1000.0
+                if visits:
+                    # reports missed (e.g. while the daemon was down): the cells in between
+                    # come from the plan the vehicle flew
+                    for cell in self._between(visits[-1].cell, centre):
+                        self._add_visit(Visit(t, cell, ()))
+                self._add_visit(Visit(t, centre, obs.cells))
                 self._advance_to(centre)
         # relay to the swarm as the same (observer, seq)
         self.sender.send_observation(
             Observation(obs.observer, obs.seq, obs.time_ms, obs.cells, KIND_SHARED))
+
+    def _add_visit(self, visit: Visit) -> None:
+        self.report.flight.visits.append(visit)
+        self._persist({"r": "visit", "t": visit.time_s, "c": list(visit.cell),
+                       "s": [[x, y, int(o)] for (x, y), o in visit.sensed]})
+
+    def _between(self, a: Cell, b: Cell) -> list[Cell]:
+        """Cells strictly between two visited centres: along the plan, else a straight line."""
+        if max(abs(a[0] - b[0]), abs(a[1] - b[1])) <= 1:
+            return []
+        if a in self.plan and b in self.plan and self.plan.index(a) < self.plan.index(b):
+            return self.plan[self.plan.index(a) + 1:self.plan.index(b)]
+        out = []
+        x, y = a
+        while max(abs(x - b[0]), abs(y - b[1])) > 1:
+            x += (b[0] > x) - (b[0] < x)
+            y += (b[1] > y) - (b[1] < y)
+            out.append((x, y))
+        return out
 
     def _learn(self, obs: Observation, source: str) -> Observation | None:
         """Store, log (durably) and apply; returns obs if it was not held before."""
@@ -286,15 +315,17 @@ class Agent:
 
     def _advance_to(self, cell: Cell) -> None:
         """The vehicle reached `cell`'s centre: move along the plan (count what was flown)."""
-        if cell == self.plan[0]:
+        if cell == self.plan[0] or cell in self._passed:
             return
         if cell in self.plan:
             k = self.plan.index(cell)
             for a, b in zip(self.plan[:k], self.plan[1:k + 1], strict=True):
                 self.flown += step_length(a, b)
+                self._passed.add(a)
             self.plan = self.plan[k:]
         else:  # off plan (e.g. a foreign mission): count the straight step
             self.flown += math.hypot(cell[0] - self.plan[0][0], cell[1] - self.plan[0][1])
+            self._passed.add(self.plan[0])
             self.plan = [cell]
 
     # ------------------------------------------------------------------ commands
@@ -331,10 +362,47 @@ class Agent:
                 return st.next_cell, self.flown + step_length(st.cell, st.next_cell), [st.cell]
             self._advance_to(st.cell)
             return st.cell, self.flown, []
+        pos = self._grid_position()
+        if pos is not None and self.vehicle_armed:
+            k, dist = self._segment_at(pos)
+            if k is not None and dist <= 0.75:
+                self._advance_to(self.plan[k])
+                if len(self.plan) > 1:
+                    nxt = self.plan[1]
+                    return nxt, self.flown + step_length(self.plan[0], nxt), [self.plan[0]]
+                return self.plan[0], self.flown, []
+            # off the known plan (a restart, a foreign mission): plan from the cell below
+            cell = (min(max(int(math.floor(pos[0])), 0), self.opts.scenario.grid.nx - 1),
+                    min(max(int(math.floor(pos[1])), 0), self.opts.scenario.grid.ny - 1))
+            self._advance_to(cell)
+            return cell, self.flown, []
         if len(self.plan) > 1 and self.vehicle_armed:
             nxt = self.plan[1]
             return nxt, self.flown + step_length(self.plan[0], nxt), [self.plan[0]]
         return self.plan[0], self.flown, []
+
+    def _grid_position(self) -> tuple[float, float] | None:
+        if self.position_e7 is None:
+            return None
+        u, v = self.georef.latlon_to_grid(self.position_e7[0] / 1e7, self.position_e7[1] / 1e7)
+        return float(u), float(v)
+
+    def _segment_at(self, pos: tuple[float, float]) -> tuple[int | None, float]:
+        """Index k of the plan edge plan[k] -> plan[k+1] nearest the vehicle, and how far."""
+        best: tuple[int | None, float] = (None, math.inf)
+        px, py = pos
+        for k in range(max(len(self.plan) - 1, 0)):
+            ax, ay = self.plan[k][0] + 0.5, self.plan[k][1] + 0.5
+            bx, by = self.plan[k + 1][0] + 0.5, self.plan[k + 1][1] + 0.5
+            dx, dy = bx - ax, by - ay
+            t = max(0.0, min(1.0, ((px - ax) * dx + (py - ay) * dy) / (dx * dx + dy * dy)))
+            d = math.hypot(px - (ax + t * dx), py - (ay + t * dy))
+            if d < best[1] - 1e-12:
+                best = (k, d)
+        if len(self.plan) == 1:
+            c = self.plan[0]
+            return 0, math.hypot(px - c[0] - 0.5, py - c[1] - 0.5)
+        return best
 
     def replan(self, trigger: str, first: bool = False) -> bool:
         """Plan from the current belief; upload if the path changed. True if the vehicle

@@ -56,6 +56,9 @@ class FleetDaemon:
         self.started = 0.0
 
     def start(self) -> FleetDaemon:
+        from mission_planner.search import warm_up
+
+        log.info("search kernels ready in %.2f s", warm_up())  # before any agent needs them
         self.started = time.monotonic()
         for a in self.agents:
             t = threading.Thread(target=a.run, name=f"agent-uav{a.uav_id}", daemon=True)

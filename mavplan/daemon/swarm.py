@@ -7,6 +7,7 @@ with deliveries kept in a small timer heap that every read and write flushes.
 
 from __future__ import annotations
 
+import contextlib
 import heapq
 import select
 import socket
@@ -50,10 +51,9 @@ class SwarmTransport:
         return time.monotonic()
 
     def _send(self, addr: tuple[str, int], data: bytes) -> None:
-        try:
+        # a peer not (yet) listening: datagrams are best effort
+        with contextlib.suppress(OSError):
             self.sock.sendto(data, addr)
-        except OSError:
-            pass  # a peer not (yet) listening: datagrams are best effort
 
     def flush(self) -> None:
         now = self.now()

@@ -170,3 +170,24 @@ def test_udpin_can_be_preseeded_with_a_peer() -> None:
     finally:
         vehicle.close()
         peer.close()
+
+
+def test_tcp_stream_round_trip_split_across_chunks() -> None:
+    s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    server = open_connection(f"tcpin:127.0.0.1:{port}", 1, 1)
+    client = open_connection(f"tcp:127.0.0.1:{port}", 245, 190)
+    try:
+        for i in range(20):
+            client.mav.mission_count_send(1, 1, i, 0, 0)
+        got: list[int] = []
+        while len(got) < 20:
+            m = server.recv_match(lambda m: m.get_type() == "MISSION_COUNT", 2.0)
+            assert m is not None
+            got.append(m.count)
+        assert got == list(range(20)) and server.stats.truncated == 0
+    finally:
+        client.close()
+        server.close()

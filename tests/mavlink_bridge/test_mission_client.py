@@ -200,3 +200,40 @@ def test_upload_survives_hostile_bytes_injected_into_the_link() -> None:
     assert compare_plans(items, r.client.download()) == []
     s = r.gcs.stats
     assert s.garbage + s.bad_crc + s.malformed + s.truncated > 50
+
+
+def test_legacy_float_mission_item_converted_to_int_item() -> None:
+    from mavlink_bridge.dialect import mavlink
+    from mavlink_bridge.mission_client import _item_from_msg
+
+    msg = mavlink.MAVLink_mission_item_message(245, 190, 4, 3, 16, 0, 1, 0.0, 2.0, 0.0,
+                                               float("nan"), 47.3977421, 8.5455938, 30.0, 0)
+    it = _item_from_msg(msg, 0)
+    assert (it.seq, it.frame, it.x, it.y, it.z) == (4, 3, 473977421, 85455938, 30.0)
+
+
+def test_download_progress_counts_items() -> None:
+    r = sim_rig()
+    r.client.upload(make_mission(9))
+    seen: list[tuple[int, int]] = []
+    assert len(r.client.download(progress=lambda d, t: seen.append((d, t)))) == 9
+    assert seen[0] == (0, 9) and seen[-1] == (9, 9)
+
+
+def test_download_restarted_when_vehicle_aborts() -> None:
+    r = sim_rig()
+    r.client.upload(make_mission(6))
+    orig = r.vehicle._on_mission_request_int
+    hits = {"n": 0}
+
+    def flaky(msg, sender, mtype) -> None:
+        hits["n"] += 1
+        if hits["n"] == 3:  # answer as PX4 does to an unexpected seq: ERROR, abort
+            r.vehicle._ack(sender, mtype, 1)
+            r.vehicle.state = "idle"
+            return
+        orig(msg, sender, mtype)
+
+    r.vehicle._on_mission_request_int = flaky  # type: ignore[method-assign]
+    assert r.client.download() == r.vehicle.plans[0]
+    assert r.client.stats.download_restarts == 1

@@ -162,3 +162,57 @@ def test_link_command_proxies_an_upload(plan_file: Path, capsys) -> None:
 def test_link_command_bad_address(capsys) -> None:
     assert main(["link", "--listen", "nowhere", "--to", "127.0.0.1:1"]) == 2
     assert "--listen 'nowhere'" in capsys.readouterr().err
+
+
+def _free_block(n: int = 12) -> int:
+    """A base port P with P..P+n and P-40..P-40+n free on 127.0.0.1."""
+    import random
+
+    rng = random.Random()
+    for _ in range(50):
+        base = rng.randrange(20000, 60000)
+        socks = []
+        try:
+            for p in [*range(base, base + n), *range(base - 40, base - 40 + n)]:
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(s)
+                s.bind(("127.0.0.1", p))
+            return base
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    raise RuntimeError("no free port block")
+
+
+def test_upload_verify_download_against_the_sitl_vehicle(plan_file: Path, tmp_path: Path,
+                                                         capsys) -> None:
+    pytest.importorskip("sitl.cli")
+    base = _free_block()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mavplan", "sitl", "paper", "--base-port", str(base),
+         "--duration", "60"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None
+        assert "vehicle 1" in proc.stdout.readline()
+        url = f"udpin:127.0.0.1:{base - 40}"
+        rc = main(["upload", str(plan_file), "--connect", url, "--verify", "--timeout", "10"])
+        assert rc == 0, capsys.readouterr().err
+        out = tmp_path / "back.plan"
+        assert main(["download", "--connect", url, "-o", str(out)]) == 0
+        sent, got = read_plan(plan_file), read_plan(out)
+        assert [(i.command, i.x, i.y, i.z) for i in got.mission] == [
+            (i.command, i.x, i.y, i.z) for i in sent.mission]
+        assert len(got.fence) == len(sent.fence) == 4
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+
+
+def test_upload_with_udpout_to_the_vehicle_port(plan_file: Path, capsys) -> None:
+    with Vehicle() as v:
+        rc = main(["upload", str(plan_file), "--connect", f"udpout:127.0.0.1:{v.port}",
+                   "--type", "mission", "--timeout", "3"])
+        assert rc == 0, capsys.readouterr().err
+        assert len(v.vehicle.plans[0]) == 12

@@ -167,3 +167,17 @@ def test_write_mission_outputs(tmp_path: Path, autopilot: str,
         assert main(["check", str(plan)]) == 0
         assert main(["check", str(tmp_path / "out" / f"uav{u.id}.fence.waypoints"),
                      "--autopilot", autopilot]) == 0
+
+
+def test_convert_of_unwritable_values_is_an_error_not_a_traceback(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    b = build_mission(make_scenario(), 1, PATH, "px4")
+    wpl = tmp_path / "inf.waypoints"
+    write_wpl(wpl, b.items, b.home)
+    wpl.write_text(wpl.read_text().replace("\t60.0\t", "\tinf\t", 1))
+    assert main(["check", str(wpl)]) == 2
+    assert "z is infinite" in capsys.readouterr().out
+    out = tmp_path / "inf.plan"
+    assert main(["convert", str(wpl), str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("mavplan: error: ") and "infinite" in err and not out.exists()

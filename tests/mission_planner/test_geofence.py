@@ -129,3 +129,12 @@ def test_keep_clear_cells_are_not_fenced() -> None:
 
 def test_no_cells_no_fence() -> None:
     assert build_fence(make_scenario(), []) == []
+
+
+def test_comb_with_many_holes_is_cut_exactly() -> None:
+    # a 3-row strip with a hole in every other column of its middle row
+    cells = {(x, y) for x in range(41) for y in range(3)} - {(x, 1) for x in range(1, 40, 2)}
+    polys = cell_polygons(cells)
+    assert covered(polys, 41, 3) == cells
+    wide = {(x, y) for x in range(3001) for y in range(3)} - {(x, 1) for x in range(1, 3000, 2)}
+    assert sum(len(p) for p in cell_polygons(wide)) >= 4 * 1500  # no recursion limit hit

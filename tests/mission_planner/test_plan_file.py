@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
@@ -45,7 +44,6 @@ def mavsdk_importer() -> Iterator[Any]:
     The importer is a method of the MissionRaw plugin, which needs a System: we make
     one appear by feeding a single HEARTBEAT into a `raw://` connection (no sockets).
     """
-    os.environ.setdefault("MAVLINK20", "1")
     from mavsdk import ComponentType, Configuration, Mavsdk
     from mavsdk.plugins.mission_raw import MissionRaw
     from pymavlink.dialects.v20 import common as mav

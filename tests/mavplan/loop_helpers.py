@@ -1,0 +1,102 @@
+"""Start and stop `mavplan sitl` and `mavplan replan` processes on free loopback ports."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import random
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+PY = [sys.executable, "-m", "mavplan"]
+
+
+def _free(port: int) -> bool:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        s.bind(("127.0.0.1", port))
+        return True
+    except OSError:
+        return False
+    finally:
+        s.close()
+
+
+def free_port_blocks(n: int) -> tuple[int, int]:
+    """(sitl base port, swarm port) with base+i, base-40+i and swarm+i all free."""
+    rng = random.Random(os.getpid() ^ int(time.time() * 1000))
+    for _ in range(200):
+        base = rng.randrange(21000, 60000, 100)
+        swarm = base + 50
+        ports = [base + i for i in range(n)] + [base - 40 + i for i in range(n)] + [
+            swarm + i for i in range(n)]
+        if all(_free(p) for p in ports):
+            return base, swarm
+    raise RuntimeError("no free port block on 127.0.0.1")
+
+
+def stop(proc: subprocess.Popen[Any], sig: int = signal.SIGTERM, grace: float = 10.0) -> None:
+    if proc.poll() is not None:
+        return
+    with contextlib.suppress(ProcessLookupError):
+        os.kill(proc.pid, sig)
+    try:
+        proc.wait(timeout=grace)
+    except subprocess.TimeoutExpired:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=grace)
+
+
+@dataclass
+class Loop:
+    scenario: str
+    tmp: Path
+    n: int
+    sitl_args: list[str] = field(default_factory=list)
+    base: int = 0
+    swarm: int = 0
+    procs: list[subprocess.Popen[Any]] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.base, self.swarm = free_port_blocks(self.n)
+
+    def start_sitl(self, *extra: str) -> subprocess.Popen[Any]:
+        log = open(self.tmp / "sitl.log", "a")  # noqa: SIM115 - closed with the process
+        p = subprocess.Popen(PY + ["sitl", self.scenario, "--base-port", str(self.base),
+                                   "--status-every", "5", *extra],
+                             stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        self.procs.append(p)
+        return p
+
+    def start_daemon(self, *extra: str, report: str = "report.json") -> subprocess.Popen[Any]:
+        log = open(self.tmp / "replan.log", "a")  # noqa: SIM115
+        p = subprocess.Popen(PY + ["-v", "replan", self.scenario, "--connect-base",
+                                   str(self.base - 40), "--swarm-port", str(self.swarm),
+                                   "--report", str(self.tmp / report), *extra],
+                             stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        self.procs.append(p)
+        return p
+
+    def report(self, name: str = "report.json") -> dict[str, Any]:
+        doc: dict[str, Any] = json.loads((self.tmp / name).read_text())
+        return doc
+
+    def close(self) -> None:
+        for p in reversed(self.procs):
+            stop(p)
+
+    def logs(self) -> str:
+        out = []
+        for name in ("sitl.log", "replan.log"):
+            f = self.tmp / name
+            if f.exists():
+                out.append(f"--- {name}\n" + f.read_text()[-4000:])
+        return "\n".join(out)

@@ -1,0 +1,394 @@
+"""A* and the goal tree against a plain reference Dijkstra (MODEL.md section 5)."""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from mission_planner.search import (
+    METHODS,
+    SQRT2,
+    GoalTree,
+    _tree_kernel,
+    astar,
+    bucket_plan,
+    goal_tree_paths,
+    node_costs,
+    octile,
+    warm_up,
+)
+
+Cell = tuple[int, int]
+MOVES = [(dx, dy) for dx in (-1, 0, 1) for dy in (-1, 0, 1) if (dx, dy) != (0, 0)]
+FAST = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+# ----------------------------------------------------------------------------- reference
+
+
+def neighbours(cell: Cell, nx: int, ny: int) -> list[tuple[Cell, float]]:
+    out = []
+    for dx, dy in MOVES:
+        x, y = cell[0] + dx, cell[1] + dy
+        if 0 <= x < nx and 0 <= y < ny:
+            out.append(((x, y), SQRT2 if dx and dy else 1.0))
+    return out
+
+
+def edge_cost(ncost: np.ndarray, step: float, n: Cell, d: float) -> float:
+    """C(m, n) = step * d(m, n) + ncost[n] (eq. 5 with the node part precomputed)."""
+    return step * d + float(ncost[n[1], n[0]])
+
+
+def ref_from(ncost: np.ndarray, step: float, src: Cell) -> dict[Cell, float]:
+    """Plain heapq Dijkstra over the explicit 8-connected graph: least cost src -> cell."""
+    ny, nx = ncost.shape
+    dist = {src: 0.0}
+    heap = [(0.0, src)]
+    done: set[Cell] = set()
+    while heap:
+        d, c = heapq.heappop(heap)
+        if c in done:
+            continue
+        done.add(c)
+        for n, dd in neighbours(c, nx, ny):
+            nd = d + edge_cost(ncost, step, n, dd)
+            if nd < dist.get(n, math.inf):
+                dist[n] = nd
+                heapq.heappush(heap, (nd, n))
+    return dist
+
+
+def ref_to(ncost: np.ndarray, step: float, goal: Cell) -> np.ndarray:
+    """Least cost cell -> goal for every cell (Dijkstra over the reversed edges)."""
+    ny, nx = ncost.shape
+    dist = np.full((ny, nx), math.inf)
+    dist[goal[1], goal[0]] = 0.0
+    heap = [(0.0, goal)]
+    done: set[Cell] = set()
+    while heap:
+        d, c = heapq.heappop(heap)
+        if c in done:
+            continue
+        done.add(c)
+        for m, dd in neighbours(c, nx, ny):  # edge m -> c enters c
+            nd = d + edge_cost(ncost, step, c, dd)
+            if nd < dist[m[1], m[0]]:
+                dist[m[1], m[0]] = nd
+                heapq.heappush(heap, (nd, m))
+    return dist
+
+
+def path_cost(ncost: np.ndarray, step: float, path: list[Cell]) -> tuple[float, float]:
+    cost = length = 0.0
+    for a, b in zip(path, path[1:], strict=False):
+        d = SQRT2 if a[0] != b[0] and a[1] != b[1] else 1.0
+        cost += edge_cost(ncost, step, b, d)
+        length += d
+    return cost, length
+
+
+def assert_valid(path: list[Cell], start: Cell, goal: Cell, shape: tuple[int, int]) -> None:
+    assert path[0] == start and path[-1] == goal
+    ny, nx = shape
+    for a, b in zip(path, path[1:], strict=False):
+        assert max(abs(a[0] - b[0]), abs(a[1] - b[1])) == 1, (a, b)
+        assert 0 <= b[0] < nx and 0 <= b[1] < ny
+    assert len(set(path)) == len(path)
+
+
+def close(a: float, b: float) -> bool:
+    return math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12)
+
+
+# ----------------------------------------------------------------------------- strategies
+
+
+@st.composite
+def problems(draw: st.DrawFn, max_side: int = 9, zeros: bool = True):
+    nx = draw(st.integers(1, max_side))
+    ny = draw(st.integers(1, max_side))
+    if nx * ny == 1:
+        nx = 2
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    kind = draw(st.sampled_from(["uniform", "levels", "sparse"]))
+    if kind == "uniform":
+        danger = rng.random((ny, nx))
+    elif kind == "levels":  # few distinct values: many exact ties
+        danger = rng.choice([0.0, 0.25, 0.5, 1.0] if zeros else [0.25, 0.5, 1.0], (ny, nx))
+    else:  # mostly safe cells, a few dangerous ones
+        danger = np.where(rng.random((ny, nx)) < 0.2, rng.random((ny, nx)),
+                          0.0 if zeros else 1e-3)
+    w = draw(st.sampled_from([0.0, 0.5, 1.0]) | st.floats(0.0, 1.0))
+    psi = draw(st.sampled_from([1.0, 0.05]) | st.floats(1e-3, 2.0))
+    mode = draw(st.sampled_from(["linear", "survival"]))
+    cells = st.tuples(st.integers(0, nx - 1), st.integers(0, ny - 1))
+    start = draw(cells)
+    goal = draw(cells.filter(lambda c: c != start))
+    return node_costs(danger, w, mode), (1.0 - w) * psi, start, goal, danger, w, mode
+
+
+# ----------------------------------------------------------------------------- A*
+
+
+@FAST
+@given(problems())
+def test_astar_cost_equals_reference_dijkstra(prob) -> None:
+    ncost, step, start, goal, *_ = prob
+    res = astar(ncost, step, start, goal)
+    ref = ref_from(ncost, step, start)[goal]
+    assert close(res.cost, ref)
+    assert_valid(res.path, start, goal, ncost.shape)
+    cost, length = path_cost(ncost, step, res.path)
+    assert close(cost, res.cost) and close(length, res.length)
+
+
+@FAST
+@given(problems())
+def test_goal_tree_cost_equals_astar_and_reference(prob) -> None:
+    ncost, step, start, goal, *_ = prob
+    res = GoalTree(ncost, step, goal, [start]).path_from(start)
+    assert close(res.cost, astar(ncost, step, start, goal).cost)
+    assert close(res.cost, ref_from(ncost, step, start)[goal])
+    assert_valid(res.path, start, goal, ncost.shape)
+    cost, length = path_cost(ncost, step, res.path)
+    assert close(cost, res.cost) and close(length, res.length)
+
+
+@pytest.mark.parametrize("method", [None, *METHODS[1:]])
+@pytest.mark.parametrize("mode", ["linear", "survival"])
+def test_whole_grid_tree_matches_reference_everywhere(method: str | None, mode: str) -> None:
+    rng = np.random.default_rng(3)
+    danger = rng.random((17, 23)) * (rng.random((17, 23)) < 0.5)
+    for w in (0.0, 0.3, 0.9, 1.0):
+        ncost, step = node_costs(danger, w, mode), (1.0 - w) * 0.1
+        tree = GoalTree(ncost, step, (20, 3), None, method=method)
+        ref = ref_to(ncost, step, (20, 3))
+        assert np.allclose(tree.dist, ref, rtol=1e-9, atol=1e-12)
+        assert tree.settled == 17 * 23
+
+
+def test_start_equals_goal_is_an_empty_trip() -> None:
+    ncost = np.full((4, 4), 0.3)
+    res = astar(ncost, 1.0, (2, 2), (2, 2))
+    assert res.path == [(2, 2)] and res.cost == 0.0 and res.length == 0.0
+    tree = GoalTree(ncost, 1.0, (2, 2), [(2, 2)])
+    assert tree.path_from((2, 2)).path == [(2, 2)]
+
+
+# ----------------------------------------------------------------------------- w = 0, ties
+
+
+@FAST
+@given(problems())
+def test_w0_paths_have_the_octile_length(prob) -> None:
+    _, _, start, goal, danger, _, mode = prob
+    ncost = node_costs(danger, 0.0, mode)
+    assert not ncost.any()
+    want = octile(start, goal)
+    assert math.isclose(astar(ncost, 0.7, start, goal).length, want, rel_tol=1e-12)
+    res = GoalTree(ncost, 0.7, goal, [start]).path_from(start)
+    assert math.isclose(res.length, want, rel_tol=1e-12)
+
+
+@FAST
+@given(problems())
+def test_same_input_gives_the_same_path(prob) -> None:
+    ncost, step, start, goal, *_ = prob
+    assert astar(ncost, step, start, goal) == astar(ncost.copy(), step, start, goal)
+    a = GoalTree(ncost, step, goal, [start]).path_from(start)
+    b = GoalTree(ncost.copy(), step, goal, [start]).path_from(start)
+    assert a == b
+
+
+def test_ties_on_a_uniform_grid_take_the_lower_index_neighbour() -> None:
+    # (0,0) -> (2,1): straight-then-diagonal and diagonal-then-straight tie exactly in cost
+    # and length; the documented rule takes the neighbour of lower index y * nx + x.
+    ncost = np.zeros((3, 3))
+    assert astar(ncost, 1.0, (0, 0), (2, 1)).path == [(0, 0), (1, 0), (2, 1)]
+    assert GoalTree(ncost, 1.0, (2, 1), [(0, 0)]).path_from((0, 0)).path == [
+        (0, 0), (1, 0), (2, 1)]
+    # mirrored: from the top row the lower-index neighbour is the diagonal one
+    assert GoalTree(ncost, 1.0, (2, 1), [(0, 2)]).path_from((0, 2)).path == [
+        (0, 2), (1, 1), (2, 1)]
+
+
+def test_w1_prefers_the_shorter_of_equally_safe_paths() -> None:
+    # zero danger everywhere: every path costs 0 at w = 1; the length tie-break gives the
+    # straight line, not a detour
+    ncost = node_costs(np.zeros((5, 9)), 1.0)
+    for method in (None, "heap"):
+        res = GoalTree(ncost, 0.0, (8, 2), [(0, 2)], method=method).path_from((0, 2))
+        assert res.length == 8.0 and res.cost == 0.0
+        assert res.path == [(x, 2) for x in range(9)]
+    assert astar(ncost, 0.0, (0, 2), (8, 2)).length == 8.0
+
+
+# ----------------------------------------------------------------------------- grouping
+
+
+@st.composite
+def fleets(draw: st.DrawFn):
+    ncost, step, start, goal, *_ = draw(problems(max_side=12))
+    ny, nx = ncost.shape
+    cells = st.tuples(st.integers(0, nx - 1), st.integers(0, ny - 1))
+    others = draw(st.lists(cells, min_size=1, max_size=6))
+    return ncost, step, start, goal, others
+
+
+@FAST
+@given(fleets(), st.sampled_from([None, "bucket+heap", "heap"]))
+def test_path_is_the_same_alone_or_with_other_starts(fleet, method) -> None:
+    ncost, step, start, goal, others = fleet
+    alone = GoalTree(ncost, step, goal, [start], method=method).path_from(start)
+    together = GoalTree(ncost, step, goal, [*others, start], method=method).path_from(start)
+    assert alone.path == together.path and alone.cost == together.cost
+    assert alone.length == together.length
+
+
+@FAST
+@given(fleets())
+def test_every_queue_method_gives_the_same_paths(fleet) -> None:
+    ncost, step, start, goal, others = fleet
+    starts = [start, *others]
+    base = GoalTree(ncost, step, goal, starts, method="heap")
+    for method in METHODS[:-1]:
+        try:
+            tree = GoalTree(ncost, step, goal, starts, method=method)
+        except ValueError:
+            assert method == "bucket"  # pure FIFO refused: zero-cost or cheap edges
+            continue
+        for s in starts:
+            a, b = tree.path_from(s), base.path_from(s)
+            assert a.path == b.path and close(a.cost, b.cost)
+
+
+def test_zero_cost_edges_at_w1_use_the_hot_bucket_variant() -> None:
+    danger = np.zeros((8, 8))
+    danger[3, 2:6] = 0.5
+    ncost = node_costs(danger, 1.0)
+    assert GoalTree(ncost, 0.0, (7, 7), [(0, 0)]).method == "bucket/hot"
+    assert GoalTree(node_costs(danger, 0.5), 0.05, (7, 7), [(0, 0)]).method == "bucket"
+    with pytest.raises(ValueError):
+        bucket_plan(ncost, 0.0, "bucket")
+
+
+def test_goal_tree_paths_serves_every_start() -> None:
+    rng = np.random.default_rng(5)
+    ncost = node_costs(rng.random((12, 12)), 0.6)
+    starts = [(0, 0), (11, 0), (0, 11), (3, 7)]
+    for s, res in zip(starts, goal_tree_paths(ncost, 0.04, (6, 6), starts), strict=True):
+        assert close(res.cost, astar(ncost, 0.04, s, (6, 6)).cost)
+        assert_valid(res.path, s, (6, 6), ncost.shape)
+
+
+def test_unsettled_and_outside_cells_are_refused() -> None:
+    ncost = np.full((1, 50), 0.1)
+    tree = GoalTree(ncost, 1.0, (0, 0), [(2, 0)])  # stops once (2, 0) is settled
+    assert tree.is_settled((2, 0)) and not tree.is_settled((40, 0))
+    assert tree.settled < 50
+    with pytest.raises(ValueError, match="not settled"):
+        tree.path_from((40, 0))
+    with pytest.raises(ValueError, match="outside"):
+        tree.path_from((50, 0))
+    with pytest.raises(ValueError, match="outside"):
+        astar(ncost, 1.0, (0, 0), (0, 1))
+
+
+def test_kernel_reports_overflow_and_the_tree_retries() -> None:
+    rng = np.random.default_rng(9)
+    ncost = node_costs(rng.random((40, 40)), 0.5)
+    plan = bucket_plan(ncost.ravel(), 0.05)
+    *_, status = _tree_kernel(40, 40, ncost.ravel(), 0.05, 0, np.array([1599]), plan.width,
+                              plan.nslots, plan.mode, plan.cheap, 9, 16)
+    assert status != 0
+    res = GoalTree(ncost, 0.05, (0, 0), [(39, 39)]).path_from((39, 39))
+    assert close(res.cost, ref_from(ncost, 0.05, (39, 39))[(0, 0)])
+
+
+# ----------------------------------------------------------------------------- survival
+
+
+def simple_paths(a: Cell, b: Cell, nx: int, ny: int) -> list[list[Cell]]:
+    out: list[list[Cell]] = []
+    path = [a]
+    seen = {a}
+
+    def walk(c: Cell) -> None:
+        if c == b:
+            out.append(list(path))
+            return
+        for n, _ in neighbours(c, nx, ny):
+            if n not in seen:
+                seen.add(n)
+                path.append(n)
+                walk(n)
+                path.pop()
+                seen.remove(n)
+
+    walk(a)
+    return out
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_survival_w1_gives_the_safest_path(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    danger = rng.random((3, 3)) ** 2
+    danger[1, 1] = 1.0  # clamped to 1 - 1e-12: finite but prohibitive
+    ncost = node_costs(danger, 1.0, "survival")
+    assert np.isfinite(ncost).all()
+
+    def safety(p: list[Cell]) -> float:
+        return float(np.prod([1.0 - danger[y, x] for x, y in p[1:]]))
+
+    best = max(safety(p) for p in simple_paths((0, 0), (2, 2), 3, 3))
+    for res in (astar(ncost, 0.0, (0, 0), (2, 2)),
+                GoalTree(ncost, 0.0, (2, 2), [(0, 0)]).path_from((0, 0))):
+        assert math.isclose(safety(res.path), best, rel_tol=1e-12)
+
+
+def test_linear_w1_is_only_an_approximation_of_safety() -> None:
+    # every path crosses columns 1 and 2: the least linear sum is 0.0 + 0.95 (south), the
+    # greatest safety 0.45 * 0.45 (north): eq. 5's sum is only the small-P approximation
+    danger = np.array([[0.0, 0.55, 0.55, 0.0],
+                       [0.0, 1.0, 1.0, 0.0],
+                       [0.0, 0.0, 0.95, 0.0]])
+    lin = astar(node_costs(danger, 1.0, "linear"), 0.0, (0, 1), (3, 1))
+    sur = astar(node_costs(danger, 1.0, "survival"), 0.0, (0, 1), (3, 1))
+    assert lin.path != sur.path
+
+    def s(p: list[Cell]) -> float:
+        return float(np.prod([1.0 - danger[y, x] for x, y in p[1:]]))
+
+    assert s(sur.path) > s(lin.path)
+
+
+# ----------------------------------------------------------------------------- misc
+
+
+def test_node_costs_modes() -> None:
+    danger = np.array([[0.0, 0.5, 1.0]])
+    assert np.array_equal(node_costs(danger, 0.5), [[0.0, 0.25, 0.5]])
+    sur = node_costs(danger, 1.0, "survival")
+    assert sur[0, 0] == 0.0 and math.isclose(sur[0, 1], math.log(2.0))
+    assert math.isclose(sur[0, 2], -math.log(1e-12), rel_tol=1e-6)
+    with pytest.raises(ValueError):
+        node_costs(danger, 1.0, "quadratic")
+
+
+def test_octile() -> None:
+    assert octile((0, 0), (3, 1)) == pytest.approx(2 + SQRT2)
+    assert octile((5, 5), (5, 5)) == 0.0
+    assert all(octile(a, b) == octile(b, a)
+               for a, b in itertools.product([(0, 0), (2, 7), (9, 1)], repeat=2))
+
+
+def test_warm_up_compiles_every_kernel() -> None:
+    assert warm_up() >= 0.0

@@ -1,0 +1,156 @@
+"""The w sweep within a time bound, and fixed-w mode (MODEL.md section 6)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from mission_planner.habitat import path_danger
+from mission_planner.search import GoalTree, astar, node_costs, octile
+from mission_planner.sweep import (
+    BUDGET_EPS,
+    PathPlan,
+    Planner,
+    PlanRequest,
+    budget_for,
+    l_min,
+    select,
+    sweep_weights,
+)
+
+FAST = settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+def test_sweep_weights_run_from_one_down_to_zero() -> None:
+    assert sweep_weights(0.1) == [1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2, 0.1, 0.0]
+    assert sweep_weights(0.25) == [1.0, 0.75, 0.5, 0.25, 0.0]
+    assert sweep_weights(0.3) == [1.0, 0.7, 0.4, 0.1, 0.0]  # 0 always included
+    assert sweep_weights(1.0) == [1.0, 0.0]
+
+
+def test_budget_and_base_length() -> None:
+    assert l_min((0, 0), (3, 4)) == pytest.approx(4 + 3 * (math.sqrt(2) - 1))  # octile
+    assert budget_for(1.2, 10.0, 3.5) == pytest.approx(8.5)
+
+
+@st.composite
+def worlds(draw: st.DrawFn):
+    n = draw(st.integers(6, 14))
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    danger = np.where(rng.random((n, n)) < 0.3, rng.random((n, n)), 0.02)
+    goal = (n - 1, int(rng.integers(0, n)))
+    starts = [(0, int(y)) for y in rng.choice(n, size=int(rng.integers(1, 4)), replace=False)]
+    bound = draw(st.sampled_from([1.0, 1.1, 1.5, 3.0]))
+    return danger, goal, starts, bound
+
+
+def requests_for(goal, starts, bound):
+    return [PlanRequest(s, goal, bound * l_min(s, goal)) for s in starts]
+
+
+@FAST
+@given(worlds(), st.sampled_from(["risk", "distance"]), st.sampled_from(["linear", "survival"]))
+def test_bound_mode_paths_fit_their_budget_and_follow_the_criterion(world, criterion,
+                                                                   cost) -> None:
+    danger, goal, starts, bound = world
+    planner = Planner(0.05, cost)
+    reqs = requests_for(goal, starts, bound)
+    choices = planner.choose(danger, reqs, criterion=criterion)
+    per_w = [planner.paths_at(danger, w, reqs) for w in sweep_weights(0.1)]
+    for j, (req, ch) in enumerate(zip(reqs, choices, strict=True)):
+        assert req.budget is not None
+        assert ch.budget == req.budget
+        assert ch.chosen.length <= req.budget + BUDGET_EPS
+        assert ch.candidates and all(p.length <= req.budget + BUDGET_EPS for p in ch.candidates)
+        fitting = [p[j] for p in per_w if p[j].length <= req.budget + BUDGET_EPS]
+        assert [p.w for p in ch.candidates] == [p.w for p in fitting]
+        if criterion == "risk":
+            assert ch.chosen.danger_sum == min(p.danger_sum for p in fitting)
+        else:
+            assert ch.chosen.length == min(p.length for p in fitting)
+        assert ch.chosen.path[0] == req.start and ch.chosen.path[-1] == goal
+
+
+@FAST
+@given(worlds())
+def test_each_swept_path_is_the_least_cost_path_at_its_w(world) -> None:
+    danger, goal, starts, _ = world
+    planner = Planner(0.05)
+    reqs = [PlanRequest(s, goal) for s in starts]
+    for w in (1.0, 0.5, 0.0):
+        ncost, step = node_costs(danger, w), (1.0 - w) * 0.05
+        for req, plan in zip(reqs, planner.paths_at(danger, w, reqs), strict=True):
+            assert plan.w == w
+            assert math.isclose(plan.cost, astar(ncost, step, req.start, goal).cost,
+                                rel_tol=1e-9, abs_tol=1e-12)
+            dsum, safety = path_danger(danger, plan.path)
+            assert plan.danger_sum == dsum and plan.safety == safety
+            if w == 0.0:
+                assert math.isclose(plan.length, octile(req.start, goal), rel_tol=1e-12)
+
+
+def test_fixed_w_mode_takes_the_path_at_that_w() -> None:
+    rng = np.random.default_rng(4)
+    danger = rng.random((10, 10)) * 0.5
+    planner = Planner(0.1)
+    reqs = [PlanRequest((0, 0), (9, 9)), PlanRequest((0, 9), (9, 9))]
+    for w in (0.0, 0.5, 1.0):
+        choices = planner.choose(danger, reqs, w=w)
+        ncost, step = node_costs(danger, w), (1.0 - w) * 0.1
+        for req, ch in zip(reqs, choices, strict=True):
+            assert ch.budget is None and ch.candidates == []
+            assert ch.chosen.w == w
+            tree = GoalTree(ncost, step, req.goal, [req.start])
+            assert ch.chosen.path == tree.path_from(req.start).path
+
+
+def test_fixed_and_bound_requests_mix() -> None:
+    danger = np.full((6, 6), 0.1)
+    danger[2:4, 1:5] = 0.9
+    planner = Planner(0.1)
+    reqs = [PlanRequest((0, 3), (5, 3)), PlanRequest((0, 3), (5, 3), budget=5.0)]
+    fixed, bounded = planner.choose(danger, reqs, w=1.0)
+    assert fixed.budget is None and fixed.chosen.length > 5.0  # w = 1 goes around
+    assert bounded.chosen.length <= 5.0 + BUDGET_EPS  # the bound forces the straight line
+
+
+def test_grouped_requests_get_the_same_paths_as_single_ones() -> None:
+    rng = np.random.default_rng(8)
+    danger = rng.random((16, 16)) ** 3
+    planner = Planner(0.05)
+    reqs = [PlanRequest((0, y), (15, 8), 1.3 * l_min((0, y), (15, 8))) for y in (0, 5, 11, 15)]
+    together = planner.choose(danger, reqs)
+    for req, ch in zip(reqs, together, strict=True):
+        (alone,) = planner.choose(danger, [req])
+        assert alone.chosen == ch.chosen
+
+
+def test_start_at_goal_is_a_one_cell_plan() -> None:
+    planner = Planner(0.1)
+    (plan,) = planner.paths_at(np.zeros((4, 4)), 0.5, [PlanRequest((2, 2), (2, 2))])
+    assert plan.path == [(2, 2)] and plan.length == 0.0 and plan.safety == 1.0
+
+
+def _plan(w: float, length: float, dsum: float) -> PathPlan:
+    return PathPlan(w, [(0, 0)], length, dsum, 0.0, 1.0 - dsum)
+
+
+def test_select_criteria_and_fallback() -> None:
+    opts = [_plan(1.0, 9.0, 0.1), _plan(0.5, 7.0, 0.3), _plan(0.0, 5.0, 0.9)]
+    assert select(opts, 8.0, "risk").chosen.w == 0.5
+    assert select(opts, 8.0, "distance").chosen.w == 0.0
+    assert select(opts, None, "risk").chosen.w == 1.0
+    fb = select(opts, 1.0, "risk")  # nothing fits: the shortest path
+    assert fb.chosen.w == 0.0 and fb.candidates == []
+    with pytest.raises(ValueError):
+        select(opts, 8.0, "fastest")
+
+
+def test_planner_rejects_bad_psi() -> None:
+    with pytest.raises(ValueError):
+        Planner(0.0)

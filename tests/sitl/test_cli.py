@@ -1,0 +1,70 @@
+"""`mavplan sitl` / `python -m sitl`: ports printed, status, clean stop on signals, errors."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.sitl.test_mavsdk import free_udp_block
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(60)]
+
+ROOT = Path(__file__).resolve().parents[2]
+ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
+
+
+def _start(*args: str) -> subprocess.Popen[str]:
+    return subprocess.Popen([sys.executable, "-m", "sitl", "small", *args], cwd=ROOT, env=ENV,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_prints_ports_then_stops_cleanly_on_signal(sig: signal.Signals) -> None:
+    base = free_udp_block(3)
+    proc = _start("--speedup", "20", "--base-port", str(base), "--status-every", "0.2")
+    assert proc.stdout is not None
+    lines = [proc.stdout.readline() for _ in range(5)]
+    for i in range(3):
+        assert f"vehicle {i + 1} " in lines[i]
+        assert f"127.0.0.1:{base + i} -> 127.0.0.1:{base - 40 + i}" in lines[i]
+        assert f"sysid {i + 1}" in lines[i]
+    assert "3 vehicles" in lines[3] and lines[4].startswith("t=")
+    os.kill(proc.pid, sig)
+    out, err = proc.communicate(timeout=10)
+    assert proc.returncode == 0, err
+    assert "stopped:" in out
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", base))  # the sockets were closed
+    s.close()
+
+
+def test_mavplan_sitl_runs_for_a_duration() -> None:
+    base = free_udp_block(3)
+    res = subprocess.run([sys.executable, "-m", "mavplan", "sitl", "small", "--speedup", "50",
+                          "--duration", "20", "--base-port", str(base), "--model", "quad"],
+                         cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=30)
+    assert res.returncode == 0, res.stderr
+    assert "stopped: t=    20.0s" in res.stdout
+
+
+def test_bad_flags_and_busy_ports_are_one_line_errors() -> None:
+    res = subprocess.run([sys.executable, "-m", "mavplan", "sitl", "small", "--speedup", "0"],
+                         cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=30)
+    assert res.returncode == 2 and "--speedup" in res.stderr
+    base = free_udp_block(3)
+    blocker = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    blocker.bind(("127.0.0.1", base + 1))
+    try:
+        res = subprocess.run([sys.executable, "-m", "mavplan", "sitl", "small", "--base-port",
+                              str(base)], cwd=ROOT, env=ENV, capture_output=True, text=True,
+                             timeout=30)
+    finally:
+        blocker.close()
+    assert res.returncode == 2 and "--base-port" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1

@@ -1,0 +1,101 @@
+"""Lockstep: simulated time held at every event until the vehicle's agent acknowledges it."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from typing import Any
+
+import pytest
+
+from mavlink_bridge import lockstep as ls
+from mavlink_bridge.dialect import mavlink as M
+from mission_planner.mission_builder import build_mission
+from mission_planner.scenario import Scenario
+from sitl.fleet import Fleet, FleetOptions
+from tests.sitl.helpers import Gcs
+
+pytestmark = pytest.mark.timeout(60)
+
+PATH = [(0, 2), (1, 2), (2, 3), (3, 3), (4, 3)]
+
+
+def _steps(gcs: Gcs, timeout: float = 5.0) -> Any:
+    m = gcs.wait("TUNNEL", timeout, lambda t: t.payload_type == ls.PAYLOAD_TYPE_LOCKSTEP)
+    return None if m is None else ls.decode(bytes(m.payload)[:m.payload_length])
+
+
+def _ack(gcs: Gcs, step: int) -> None:
+    n, data = ls.tunnel_fields(ls.encode_ack(ls.Ack(step)))
+    gcs.send(M.MAVLink_tunnel_message(1, 1, ls.PAYLOAD_TYPE_LOCKSTEP, n, data))
+
+
+def test_lockstep_holds_time_and_reports_each_centre(small: Scenario, gcs: Gcs) -> None:
+    sc = dataclasses.replace(small, fleet=dataclasses.replace(small.fleet,
+                                                              uavs=small.fleet.uavs[:1]))
+    f = Fleet(sc, FleetOptions(lockstep=True, local_ports=(0,), remote_ports=(gcs.port,),
+                               telemetry_cap_hz=1.0, lockstep_resend_s=0.1))
+    gcs.peer = ("127.0.0.1", f.local_ports[0])
+    with f:
+        s0 = _steps(gcs)
+        assert isinstance(s0, ls.Step) and s0.step == 0 and s0.state == ls.STATE_GROUND
+        assert gcs.upload(1, build_mission(sc, 1, PATH).items).type == 0
+        assert gcs.command(1, 400, 1.0).result == 0
+        assert gcs.command(1, 176, 1, 4, 4).result == 0
+        time.sleep(0.3)
+        assert f.t == 0.0  # nothing moves before step 0 is acknowledged
+        again = _steps(gcs)
+        assert again == s0  # re-sent while unacknowledged
+        _ack(gcs, 0)
+        seen: list[ls.Step] = []
+        for _ in range(50):
+            st = _steps(gcs)
+            assert isinstance(st, ls.Step)
+            if seen and st.step == seen[-1].step:
+                continue
+            seen.append(st)
+            held = f.t
+            assert held <= st.time_s + 2 * f.opts.dt + 1e-9
+            _ack(gcs, st.step)
+            if st.state == ls.STATE_DONE:
+                break
+        end = time.monotonic() + 5.0
+        while f.ls_waiting and time.monotonic() < end:
+            time.sleep(0.02)
+        assert f.ls_waiting == set()  # done and acknowledged: no longer waited for
+        t_done = f.t
+        time.sleep(0.2)
+        assert f.t > t_done + 1.0  # time runs free again
+    centres = [s for s in seen if s.state in (ls.STATE_AT_CENTRE, ls.STATE_DONE)]
+    assert [s.cell for s in centres] == PATH
+    assert [s.total_reports for s in centres] == list(range(1, len(PATH) + 1))
+    v = sc.fleet.uavs[0].speed_mps
+    size = sc.grid.cell_size_m
+    for a, b, sa, sb in zip(PATH, PATH[1:], centres, centres[1:], strict=False):
+        d = math.hypot(b[0] - a[0], b[1] - a[1])
+        assert sb.time_s - sa.time_s == pytest.approx(d * size / v, abs=1e-3)
+    flying = [s for s in seen if s.state == ls.STATE_AT_CENTRE]
+    for s, nxt in zip(flying, PATH[1:], strict=False):
+        assert s.next_cell == nxt  # where it flies next
+
+
+def test_lockstep_cli_flag_prints_lockstep(tmp_path: Any) -> None:
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from tests.sitl.test_mavsdk import free_udp_block
+
+    root = Path(__file__).resolve().parents[2]
+    base = free_udp_block(3)
+    proc = subprocess.Popen([sys.executable, "-m", "sitl", "small", "--lockstep",
+                             "--base-port", str(base), "--duration", "5"], cwd=root,
+                            stdout=subprocess.PIPE, text=True,
+                            env={"PYTHONPATH": str(root), "PATH": ""})
+    assert proc.stdout is not None
+    lines = [proc.stdout.readline() for _ in range(4)]
+    assert "lockstep" in lines[3]
+    proc.terminate()
+    proc.wait(timeout=10)
+    assert proc.returncode == 0

@@ -1,0 +1,151 @@
+"""Interoperability with a client nobody here wrote: MAVSDK 4.1 (MAVLINK.md section 8).
+
+`python -m sitl` runs in a subprocess (as a user would run `mavplan sitl`); MAVSDK listens
+with udpin:// on the port the vehicle sends to, discovers it as PX4, uploads a mission with
+mission_raw, downloads it identical, arms, starts it and follows it to completion.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from mission_planner.mission_builder import build_mission
+from mission_planner.mission_items import MissionItem
+from mission_planner.scenario import Scenario
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(120)]
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def free_udp_block(n: int, tries: int = 50) -> int:
+    """A base port P with P..P+n-1 free (bound and released at once)."""
+    for _ in range(tries):
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.bind(("127.0.0.1", 0))
+        base = s.getsockname()[1]
+        s.close()
+        if base + n > 65535:
+            continue
+        socks = []
+        try:
+            for p in range(base, base + n):
+                t = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(t)
+                t.bind(("127.0.0.1", p))
+            return base
+        except OSError:
+            continue
+        finally:
+            for t in socks:
+                t.close()
+    raise RuntimeError("no free block of UDP ports")
+
+
+@pytest.fixture
+def sitl(small: Scenario) -> Iterator[tuple[int, subprocess.Popen[str]]]:
+    n = len(small.fleet.uavs)
+    local = free_udp_block(n)
+    remote = free_udp_block(n)
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sitl", "small", "--speedup", "20", "--base-port", str(local),
+         "--remote-base-port", str(remote), "--telemetry-cap", "10"],
+        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None
+        first = proc.stdout.readline()
+        assert f"127.0.0.1:{local}" in first, first + (proc.stderr.read() if proc.stderr else "")
+        yield remote, proc
+    finally:
+        if proc.poll() is None:
+            os.kill(proc.pid, signal.SIGTERM)
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                os.kill(proc.pid, signal.SIGKILL)
+                proc.wait()
+
+
+def _to_mavsdk(items: list[MissionItem]) -> list[object]:
+    from mavsdk.asyncio.plugins.mission_raw import MissionItem as MsdkItem
+
+    return [MsdkItem(seq=it.seq, frame=it.frame, command=it.command, current=it.current,
+                     autocontinue=it.autocontinue, param1=it.param1, param2=it.param2,
+                     param3=it.param3, param4=it.param4, x=it.x, y=it.y, z=it.z,
+                     mission_type=it.mission_type) for it in items]
+
+
+def _same(a: object, b: MissionItem) -> bool:
+    fields = ("seq", "frame", "command", "current", "autocontinue", "param1", "param2",
+              "param3", "param4", "x", "y", "z", "mission_type")
+    for f in fields:
+        x, y = getattr(a, f), getattr(b, f)
+        if isinstance(y, float) and math.isnan(y):
+            if not math.isnan(x):
+                return False
+        elif x != y:
+            return False
+    return True
+
+
+async def _mavsdk_session(port: int, items: list[MissionItem]) -> dict[str, object]:
+    from mavsdk import ComponentType
+    from mavsdk.asyncio import Configuration, Mavsdk
+    from mavsdk.asyncio.plugins.action import ActionAsync
+    from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
+
+    out: dict[str, object] = {}
+    cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+    async with Mavsdk(cfg) as gcs:
+        await gcs.add_any_connection(f"udpin://0.0.0.0:{port}")
+        system = await gcs.first_autopilot(timeout_s=15.0)
+        assert system is not None, "MAVSDK did not discover the vehicle"
+        out["autopilot"] = int(await system.autopilot_type())
+        out["sysid"] = await system.get_system_id()
+        mission = MissionRawAsync(system)
+        await mission.upload_mission(_to_mavsdk(items))
+        out["download"] = await mission.download_mission()
+        await ActionAsync(system).arm()
+        await mission.start_mission()
+        end = time.monotonic() + 60.0
+        progress = []
+        while time.monotonic() < end:
+            p = await mission.mission_progress()
+            progress.append((p.current, p.total))
+            if await mission.is_mission_finished():
+                out["finished"] = True
+                break
+            await asyncio.sleep(0.05)
+        out["progress"] = progress
+    return out
+
+
+def test_mavsdk_discovers_uploads_downloads_and_flies(sitl: tuple[int, subprocess.Popen[str]],
+                                                     small: Scenario) -> None:
+    port, proc = sitl
+    items = build_mission(small, 1, [(0, 2), (1, 2), (2, 3), (3, 3), (4, 3)]).items
+    res = asyncio.run(_mavsdk_session(port, items))
+    assert res["autopilot"] == 1  # Autopilot.PX4
+    assert res["sysid"] == 1
+    down = res["download"]
+    assert isinstance(down, list) and len(down) == len(items)
+    assert all(_same(a, b) for a, b in zip(down, items, strict=True))
+    assert res.get("finished") is True
+    progress = res["progress"]
+    assert isinstance(progress, list)
+    currents = [c for c, _ in progress]
+    assert currents == sorted(currents) and max(currents) >= len(items) - 1
+    assert {t for _, t in progress} == {len(items)}
+    assert proc.poll() is None  # the vehicle process is still serving

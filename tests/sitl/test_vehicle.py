@@ -1,0 +1,165 @@
+"""One vehicle over real UDP with a pymavlink ground station (MAVLINK.md sections 4, 9)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from typing import Any
+
+import pytest
+
+from mavlink_bridge.dialect import mavlink as M
+from mission_planner.mission_builder import build_mission
+from mission_planner.scenario import Scenario
+from sitl.fleet import Fleet, FleetOptions
+from sitl.wire import plan_crc32
+from tests.sitl.helpers import Gcs
+
+pytestmark = pytest.mark.timeout(60)
+
+
+@pytest.fixture
+def fleet(small: Scenario, gcs: Gcs) -> Iterator[Fleet]:
+    n = len(small.fleet.uavs)
+    f = Fleet(small, FleetOptions(speedup=5.0, local_ports=(0,) * n,
+                                  remote_ports=(gcs.port,) + (9,) * (n - 1),
+                                  telemetry_cap_hz=2.0))
+    gcs.peer = ("127.0.0.1", f.local_ports[0])
+    f.start()
+    yield f
+    f.stop()
+
+
+def test_heartbeat_is_px4(fleet: Fleet, gcs: Gcs) -> None:
+    hb = gcs.wait("HEARTBEAT")
+    assert hb is not None
+    assert (hb.autopilot, hb.type, hb.get_srcSystem(), hb.get_srcComponent()) == (12, 2, 1, 1)
+    assert hb.base_mode & 1 and not hb.base_mode & 128
+    assert hb.custom_mode == (4 << 16) | (3 << 24)  # AUTO.LOITER
+    assert hb.system_status == 3  # STANDBY
+
+
+def test_every_command_is_acked_unknown_ones_unsupported(fleet: Fleet, gcs: Gcs) -> None:
+    ack = gcs.command(1, 31999)
+    assert ack is not None and ack.result == 3  # MAV_RESULT_UNSUPPORTED
+    assert (ack.target_system, ack.target_component) == (245, 190)
+    ack = gcs.command(1, 512, 148)  # REQUEST_MESSAGE AUTOPILOT_VERSION
+    assert ack.result == 0
+    av = gcs.wait("AUTOPILOT_VERSION")
+    for bit in (4, 8, 8192, 16384, 32768):
+        assert av.capabilities & bit
+    assert gcs.command(1, 512, 242).result == 0  # HOME_POSITION
+    home = gcs.wait("HOME_POSITION")
+    lat, lon = fleet.georef.cell_center(fleet.scenario.fleet.uavs[0].start)
+    assert (home.latitude, home.longitude) == (round(lat * 1e7), round(lon * 1e7))
+    assert gcs.command(1, 511, 245, 1e6).result == 0  # SET_MESSAGE_INTERVAL
+    assert gcs.command(1, 512, 300).result == 0
+    assert gcs.wait("PROTOCOL_VERSION").max_version == 200
+
+
+def test_command_for_another_system_is_ignored(fleet: Fleet, gcs: Gcs) -> None:
+    assert gcs.command(7, 400, 1.0, timeout=0.5) is None
+    assert fleet.vehicles[0].stats.rx_not_for_us == 1
+
+
+def test_upload_download_roundtrip_and_mission_current(fleet: Fleet, gcs: Gcs,
+                                                       small: Scenario) -> None:
+    items = build_mission(small, 1, [(0, 2), (1, 2), (2, 3), (3, 3), (4, 3)]).items
+    ack = gcs.upload(1, items)
+    assert ack is not None and ack.type == 0 and ack.opaque_id == plan_crc32(items)
+    got = gcs.download(1)
+    assert got is not None
+    down, count = got
+    assert down == items and count.opaque_id == ack.opaque_id
+    mc = gcs.wait("MISSION_CURRENT", pred=lambda m: m.total == len(items))
+    assert mc.mission_id == ack.opaque_id and mc.mission_state == 2  # NOT_STARTED
+    assert gcs.command(1, 224, 2).result == 0  # DO_SET_MISSION_CURRENT
+    assert gcs.wait("MISSION_CURRENT", pred=lambda m: m.seq == 2) is not None
+    ack2 = gcs.upload(1, items)  # identical: the current item is kept
+    assert ack2.opaque_id == ack.opaque_id
+    assert gcs.wait("MISSION_CURRENT", timeout=3).seq == 2
+    assert gcs.command(1, 224, 99).result == 2  # DENIED: not in the mission
+
+
+def test_arm_start_fly_to_completion(fleet: Fleet, gcs: Gcs, small: Scenario) -> None:
+    items = build_mission(small, 1, [(0, 2), (1, 2), (2, 2)]).items
+    assert gcs.upload(1, items).type == 0
+    assert gcs.command(1, 400, 1.0).result == 0
+    assert gcs.command(1, 176, 1, 4, 4).result == 0  # DO_SET_MODE AUTO.MISSION
+    done = gcs.wait("MISSION_CURRENT", timeout=30, pred=lambda m: m.mission_state == 5)
+    assert done is not None
+    reached = sorted({m.seq for m in gcs.log if m.get_type() == "MISSION_ITEM_REACHED"})
+    assert reached == list(range(len(items)))
+    ext = gcs.wait("EXTENDED_SYS_STATE", timeout=5, pred=lambda m: m.landed_state == 1)
+    assert ext is not None
+    disarmed = gcs.wait("HEARTBEAT", timeout=10, pred=lambda m: not m.base_mode & 128)
+    assert disarmed is not None  # auto-disarm after landing
+
+
+def test_disarm_in_air_is_denied_and_takeoff_needs_arming(fleet: Fleet, gcs: Gcs) -> None:
+    assert gcs.command(1, 22, *([math.nan] * 7)).result == 1  # TEMPORARILY_REJECTED
+    assert gcs.command(1, 400, 1.0).result == 0
+    assert gcs.command(1, 22, *([math.nan] * 7)).result == 0
+    assert gcs.wait("EXTENDED_SYS_STATE", timeout=10,
+                    pred=lambda m: m.landed_state == 2) is not None
+    assert gcs.command(1, 400, 0.0).result == 2  # DENIED in the air
+    assert gcs.command(1, 400, 0.0, 21196.0).result == 0  # forced
+
+
+def test_telemetry_streams_arrive(fleet: Fleet, gcs: Gcs) -> None:
+    seen: set[str] = set()
+    want = {"GLOBAL_POSITION_INT", "ATTITUDE", "SYS_STATUS", "EXTENDED_SYS_STATE",
+            "HOME_POSITION", "HEARTBEAT", "MISSION_CURRENT"}
+    for _ in range(50):
+        seen.update(m.get_type() for m in gcs.collect(0.1))
+        if want <= seen:
+            break
+    assert want <= seen
+    gpi = next(m for m in gcs.log if m.get_type() == "GLOBAL_POSITION_INT")
+    lat, lon = fleet.georef.cell_center(fleet.scenario.fleet.uavs[0].start)
+    assert abs(gpi.lat - lat * 1e7) <= 1 and abs(gpi.lon - lon * 1e7) <= 1
+
+
+def _msg(name: str, *args: Any) -> Any:
+    return getattr(M, f"MAVLink_{name}_message")(*args)
+
+
+def test_mission_ack_unsupported_from_gcs_switches_to_legacy_requests(fleet: Fleet,
+                                                                      gcs: Gcs) -> None:
+    gcs.send(_msg("mission_count", 1, 1, 3, 0, 0))
+    assert gcs.wait("MISSION_REQUEST_INT") is not None
+    gcs.send(_msg("mission_ack", 1, 1, 3, 0, 0))  # UNSUPPORTED: the GCS wants float items
+    req = gcs.wait("MISSION_REQUEST")
+    assert req is not None and req.seq == 0
+
+
+def test_upload_survives_a_lossy_fake_link(small: Scenario, gcs: Gcs) -> None:
+    from mavlink_bridge.link import LinkConfig
+
+    n = len(small.fleet.uavs)
+    link = LinkConfig(loss=0.3, dup=0.1, reorder=0.1, latency_ms=2.0, seed=3)
+    f = Fleet(small, FleetOptions(speedup=5.0, local_ports=(0,) * n,
+                                  remote_ports=(gcs.port,) + (9,) * (n - 1),
+                                  telemetry_cap_hz=1.0, link=link, retry_s=0.05))
+    gcs.peer = ("127.0.0.1", f.local_ports[0])
+    items = build_mission(small, 1, [(0, 2), (1, 2), (2, 3), (3, 3), (4, 3)]).items
+    with f:
+        for _ in range(20):  # the GCS re-sends MISSION_COUNT until the vehicle asks
+            gcs.send(M.MAVLink_mission_count_message(1, 1, len(items), 0, 0))
+            if gcs.wait("MISSION_REQUEST_INT", timeout=0.5) is not None:
+                break
+        served = 0
+        while f.vehicles[0].server.plans[0].count == 0 and served < 400:
+            m = gcs.wait("MISSION_REQUEST_INT", timeout=2.0)
+            if m is None:
+                break
+            served += 1
+            gcs.send(_item(items[m.seq]))
+        assert f.vehicles[0].server.plans[0].items == tuple(items)
+        assert f.stats.link_dropped > 0  # the link really lost packets
+
+
+def _item(it: Any) -> Any:
+    from tests.sitl.helpers import item_msg
+
+    return item_msg(it)
