@@ -194,7 +194,7 @@ def bench_replans() -> None:
         agree = max(abs(x.danger_sum - y.danger_sum) for x, y in zip(a, b, strict=True))
         print(f"replan {case.name:>24}: ours {ours * 1e3:8.1f} ms   scipy {theirs * 1e3:8.1f} ms"
               f"   ratio {theirs / ours:5.1f}x   (10 UAVs, {len(sweep_weights(W_STEP))} w;"
-              f" chosen danger sums differ by <= {agree:.2g})", flush=True)
+              f" chosen danger sums: max difference {agree:.2g})", flush=True)
 
 
 def bench_astar() -> None:
@@ -221,8 +221,9 @@ def _child(args: list[str], env: dict[str, str] | None = None) -> dict[str, floa
 
 def bench_memory() -> None:
     r = _child(["rss", "1024"])
-    print(f"peak RSS of a 1024x1024 replan (fresh process): {r['peak_mb']:.0f} MB"
-          f" (after imports and warm-up: {r['base_mb']:.0f} MB; target < 300 MB)", flush=True)
+    print(f"peak RSS of a 1024x1024 replan (fresh process, VmHWM): {r['peak_mb']:.0f} MB"
+          f" (before the replan, with imports, warm-up and belief: {r['base_mb']:.0f} MB;"
+          f" target < 300 MB)", flush=True)
 
 
 _JIT_PROBE = """
@@ -257,15 +258,25 @@ def run() -> None:
     bench_memory()
 
 
+def peak_rss_mb() -> float:
+    """This process's peak RSS: VmHWM (ru_maxrss would include the parent's, from the fork)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
 def _main(argv: list[str]) -> None:
     if argv[0] == "rss":
         n = int(argv[1])
         warm_up()
         case = make_case(n)
-        base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        base = peak_rss_mb()
         replan_ours(case)
-        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-        print(json.dumps({"peak_mb": peak, "base_mb": base}))
+        print(json.dumps({"peak_mb": peak_rss_mb(), "base_mb": base}))
 
 
 if __name__ == "__main__":

@@ -125,6 +125,24 @@ def _fresh_state(nx: int,
     return dl, tag, succ
 
 
+@numba.njit(cache=True)
+def _cost_range(flat: FloatMap, step: float) -> tuple[float, float, float]:  # pragma: no cover
+    """(min, max, least c with c + step > 0) of the node costs, in one pass."""
+    lo = np.inf
+    hi = -np.inf
+    pos = np.inf
+    for c in flat:
+        if c != c:
+            return lo, np.nan, pos  # refused by the caller
+        if c < lo:
+            lo = c
+        if c > hi:
+            hi = c
+        if c + step > 0.0 and c < pos:
+            pos = c
+    return lo, hi, pos
+
+
 @numba.njit(cache=True, inline="always")
 def _key_less(a1: float, a2: float, ai: int, b1: float, b2: float,
               bi: int) -> bool:  # pragma: no cover - jit
@@ -561,6 +579,12 @@ def _check(shape: tuple[int, ...], cell: Cell) -> int:
     return y * nx + x
 
 
+def _check_costs(step: float, lo: float, hi: float) -> None:
+    """Dijkstra and A* need finite, non-negative edge costs (w in [0, 1], P_s in [0, 1])."""
+    if not (step >= 0.0 and lo >= step and math.isfinite(hi)):
+        raise ValueError("edge costs must be finite and non-negative (step >= 0, ncost >= 0)")
+
+
 def _flat(ncost: FloatMap) -> FloatMap:
     if ncost.ndim != 2:
         raise ValueError("ncost must be an (ny, nx) array")
@@ -571,13 +595,16 @@ def astar(ncost: FloatMap, step: float, start: Cell, goal: Cell) -> SearchResult
     """Exact least-cost path from start to goal (eq. 5 costs precomputed in `ncost`)."""
     ny, nx = ncost.shape
     s, g = _check(ncost.shape, start), _check(ncost.shape, goal)
+    flat = _flat(ncost)
+    _check_costs(float(step), float(step) + float(flat.min()), float(step) + float(flat.max()))
     cap = 1 << 16
     while True:
-        flat, cost, length, expanded = _astar_kernel(nx, ny, _flat(ncost), float(step), s, g, cap)
+        path, cost, length, expanded = _astar_kernel(nx, ny, flat, float(step), s, g, cap)
         if expanded >= 0:
             break
         cap *= 4
-    return SearchResult([(int(i % nx), int(i // nx)) for i in flat], float(cost), float(length),
+    cells = path.tolist()
+    return SearchResult([(i % nx, i // nx) for i in cells], float(cost), float(length),
                         int(expanded))
 
 
@@ -615,11 +642,13 @@ def bucket_plan(ncost: FloatMap, step: float, method: str | None = None) -> Buck
     """
     if method is not None and method not in METHODS:
         raise ValueError(f"unknown goal-tree method {method!r}")
-    lo = step + float(ncost.min())
-    hi = step * SQRT2 + float(ncost.max())
+    cmin, cmax, cpos = _cost_range(np.ascontiguousarray(ncost, np.float64).ravel(), step)
+    lo = step + cmin
+    hi = step * SQRT2 + cmax
+    _check_costs(step, lo, hi)
     if method == "heap" or not hi > 0.0:
         return BucketPlan(math.inf, 1, _HEAPED, 0.0)
-    lo_pos = lo if lo > 0.0 else step + float(ncost[ncost + step > 0.0].min())
+    lo_pos = lo if lo > 0.0 else step + cpos
     width = max(lo_pos * (1.0 - _FIFO_MARGIN), hi / MAX_BUCKET_SLOTS)
     cheap = width / (1.0 - _FIFO_MARGIN)
     mode = _FIFO_HOT if lo < cheap else _FIFO

@@ -381,6 +381,12 @@ class Agent:
             return nxt, self.flown + step_length(self.plan[0], nxt), [self.plan[0]]
         return self.plan[0], self.flown, []
 
+    def _grid_cell(self) -> Cell | None:
+        pos = self._grid_position()
+        if pos is None:
+            return None
+        return (int(math.floor(pos[0])), int(math.floor(pos[1])))
+
     def _grid_position(self) -> tuple[float, float] | None:
         if self.position_e7 is None:
             return None
@@ -504,6 +510,19 @@ class Agent:
                 self.report.lost = True
         elif self.plan[0] == self.spec.goal and (
                 self.mission_state == MISSION_STATE_COMPLETE or len(self.plan) == 1):
+            self.report.done = True
+        elif (self.mission_state == MISSION_STATE_COMPLETE and self.mission_items
+              and self._grid_cell() == self.spec.goal):
+            # the vehicle says it is done at the goal, but reports went missing on the way:
+            # what it flew is the rest of the plan
+            visits = self.report.flight.visits
+            if visits:
+                for cell in self._between(visits[-1].cell, self.spec.goal):
+                    self._add_visit(Visit(visits[-1].time_s, cell, ()))
+                if visits[-1].cell != self.spec.goal:
+                    self._add_visit(Visit(visits[-1].time_s, self.spec.goal, ()))
+            self.log.warning("mission complete at the goal; %s missing reports filled from the "
+                             "plan", "some")
             self.report.done = True
         if self.vehicle_lost and not self.report.done:
             self.report.lost = True

@@ -302,6 +302,17 @@ def test_unsettled_and_outside_cells_are_refused() -> None:
         astar(ncost, 1.0, (0, 0), (0, 1))
 
 
+def test_negative_or_infinite_costs_are_refused() -> None:
+    nan = np.zeros((3, 3))
+    nan[1, 1] = np.nan
+    for ncost, step in ((np.full((3, 3), -0.1), 1.0), (np.full((3, 3), np.inf), 1.0),
+                        (np.zeros((3, 3)), -0.5), (nan, 1.0)):
+        with pytest.raises(ValueError, match="non-negative"):
+            astar(ncost, step, (0, 0), (2, 2))
+        with pytest.raises(ValueError, match="non-negative"):
+            GoalTree(ncost, step, (2, 2), [(0, 0)])
+
+
 def test_kernel_reports_overflow_and_the_tree_retries() -> None:
     rng = np.random.default_rng(9)
     ncost = node_costs(rng.random((40, 40)), 0.5)
