@@ -10,8 +10,10 @@ selection is applied. The belief is the bundled `large` scenario's (1024 x 1024)
 UAV has flown the first `FLOWN` of its straight line and sensed the 3 x 3 blocks along it,
 and scattered blocks (`SCATTERED`) are known too.
 
-Peak RSS and JIT start-up are measured in fresh subprocesses (`python -m
-benchmarks.bench_search rss|jit`). Run: `python -m benchmarks search`.
+Times are the best of several runs (the machine is shared). Peak RSS (VmHWM; `python -m
+benchmarks.bench_search rss 1024`) and JIT start-up (with the on-disk numba cache, and with
+an empty NUMBA_CACHE_DIR) are measured in fresh subprocesses. Run: `python -m benchmarks
+search` (about 45 s).
 """
 
 from __future__ import annotations
@@ -19,7 +21,6 @@ from __future__ import annotations
 import json
 import os
 import resource
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -35,8 +36,8 @@ from mission_planner.search import SQRT2, astar, node_costs, octile, warm_up
 from mission_planner.sweep import PathPlan, Planner, PlanRequest, select, sweep_weights
 
 SIZES = (64, 256, 1024)
-REPEATS = {64: 15, 256: 7, 1024: 3}
-BASELINE_REPEATS = {64: 7, 256: 3, 1024: 2}
+REPEATS = {64: 30, 256: 15, 1024: 4}
+BASELINE_REPEATS = {64: 10, 256: 5, 1024: 2}
 FLOWN = 0.3  # fraction of each UAV's straight line already flown (and sensed)
 SCATTERED = 0.01  # 3 x 3 blocks sensed elsewhere, as a fraction of the cell count
 BOUND = 1.2
@@ -176,12 +177,13 @@ def replan_scipy(case: Case, base: ScipySweep) -> list[PathPlan]:
 
 
 def _timed(fn, repeats: int) -> float:
+    """Best wall time of `repeats` runs: the machine is shared, the minimum is the code's."""
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
         fn()
         times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+    return min(times)
 
 
 def bench_replans() -> None:

@@ -8,7 +8,8 @@ all sent over UDP to one listening socket per vehicle, drained by a separate pro
 runs for a fixed wall time. The missions zig-zag across the grid (a waypoint per cell, ~1200 s
 of flight) so that every vehicle is flying for the whole run. It prints the achieved
 speed-up overall and for the first and second half (a drift would show as a lower second
-half), then the headroom: the factor reached when asked for as fast as possible.
+half), then the headroom: the factor reached when asked for as fast as possible, and the
+same per CPU second of this process (what a free core would give; the machine is shared).
 """
 
 from __future__ import annotations
@@ -94,9 +95,9 @@ def run_case(n: int, speedup: float, wall_s: float = WALL_S) -> dict[str, float]
     drain.start()  # the receiving end runs in its own process, as a real GCS would
     for s in sinks:
         s.close()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     fleet.run(max_wall_s=wall_s)
-    t1 = time.perf_counter()
+    t1, c1 = time.perf_counter(), time.process_time()
     stop.set()
     drain.join()
     mid = t0 + (t1 - t0) / 2
@@ -111,7 +112,8 @@ def run_case(n: int, speedup: float, wall_s: float = WALL_S) -> dict[str, float]
     fleet.close()
     return {"vehicles": n, "target": speedup, "achieved": factor(samples),
             "first_half": factor(first), "second_half": factor(second),
-            "sim_s": fleet.t, "wall_s": t1 - t0, "msgs_per_wall_s": msgs / (t1 - t0),
+            "sim_s": fleet.t, "wall_s": t1 - t0, "cpu_s": c1 - c0,
+            "msgs_per_wall_s": msgs / (t1 - t0),
             "datagrams_received": float(count.value)}
 
 
@@ -126,9 +128,11 @@ def run() -> None:
               f"{r['datagrams_received']:.0f} datagrams drained  [{ok}]", flush=True)
     for n, speedup in CASES:
         r = run_case(n, 1e6, wall_s=max(WALL_S / 4, 2.0))
+        per_cpu = r["sim_s"] / r["cpu_s"] if r["cpu_s"] > 0 else 0.0
         print(f"   {n:3d} vehicles, as fast as possible: {r['achieved']:.1f}x "
               f"(headroom {r['achieved'] / speedup:.2f} over the {speedup:g}x target; "
-              f"first half {r['first_half']:.1f}x, second half {r['second_half']:.1f}x)",
+              f"first half {r['first_half']:.1f}x, second half {r['second_half']:.1f}x; "
+              f"{per_cpu:.1f} simulated s per CPU s of this process, i.e. on a free core)",
               flush=True)
 
 

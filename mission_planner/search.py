@@ -35,6 +35,7 @@ width = inf makes the whole search one heap Dijkstra (`method="heap"`).
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from dataclasses import dataclass
@@ -44,6 +45,8 @@ import numpy as np
 import numpy.typing as npt
 
 from mission_planner.scenario import Cell
+
+log = logging.getLogger(__name__)
 
 SQRT2 = math.sqrt(2.0)
 SURVIVAL_CLAMP = 1.0 - 1e-12
@@ -127,19 +130,22 @@ def _fresh_state(nx: int,
 
 @numba.njit(cache=True)
 def _cost_range(flat: FloatMap, step: float) -> tuple[float, float, float]:  # pragma: no cover
-    """(min, max, least c with c + step > 0) of the node costs, in one pass."""
+    """(min, max, least c with c + step > 0) of the node costs; max is NaN if any c is."""
     lo = np.inf
     hi = -np.inf
-    pos = np.inf
+    tot = 0.0
     for c in flat:
-        if c != c:
-            return lo, np.nan, pos  # refused by the caller
-        if c < lo:
-            lo = c
-        if c > hi:
-            hi = c
-        if c + step > 0.0 and c < pos:
-            pos = c
+        lo = min(lo, c)
+        hi = max(hi, c)
+        tot += c  # NaN propagates (min/max may skip it)
+    if tot != tot:
+        hi = np.nan
+    pos = lo
+    if not lo + step > 0.0:
+        pos = np.inf
+        for c in flat:
+            if c + step > 0.0 and c < pos:
+                pos = c
     return lo, hi, pos
 
 
@@ -683,8 +689,10 @@ class GoalTree:
         flat = _flat(ncost)
         plan = bucket_plan(flat, float(step), method)
         self.method = plan.method
-        pool = (nx + 2) * (ny + 2) // (_CHUNK * 8) + min(plan.nslots, 1 << 12) + 64
-        heap_cap = 1 << 14
+        # room: untouched pages of np.empty cost nothing, so be generous (overflow = rerun)
+        cells = (nx + 2) * (ny + 2)
+        pool = cells // (_CHUNK * 4) + min(plan.nslots, cells // _CHUNK) + 64
+        heap_cap = max(1 << 14, cells // 16)
         while True:
             self._dl, self._succ, settled, status = _tree_kernel(
                 nx, ny, flat, float(step), self._g, targets, plan.width, plan.nslots,
@@ -692,25 +700,36 @@ class GoalTree:
             if status == _OK:
                 break
             pool, heap_cap = 4 * pool, 4 * heap_cap  # rare: rerun with more room
+            log.debug("goal tree queue overflow on %d x %d: rerun", nx, ny)
         self.settled = int(settled)
         self.dist: FloatMap = self._dl.reshape(ny + 2, nx + 2, 2)[1:-1, 1:-1, 0]
 
     def is_settled(self, cell: Cell) -> bool:
         x, y = cell
+        if not (0 <= x < self.nx and 0 <= y < self.dist.shape[0]):
+            return False
         return bool(self._dl[2 * ((y + 1) * (self.nx + 2) + x + 1) + 1] < 0.0
                     or cell == self.goal)
 
-    def path_from(self, start: Cell) -> SearchResult:
+    def _walk_from(self, start: Cell) -> IntArray:
         x, y = start
         if not (0 <= x < self.nx and 0 <= y < self.dist.shape[0]):
             raise ValueError(f"cell {start} outside the grid")
         flat = _walk(self._dl, self._succ, self.nx, y * self.nx + x, self._g)
         if len(flat) == 0:
             raise ValueError(f"cell {start} was not settled by this goal tree")
-        it = iter(flat.tolist())
+        return flat
+
+    def path_from(self, start: Cell) -> SearchResult:
+        it = iter(self._walk_from(start).tolist())
+        x, y = start
         i = 2 * ((y + 1) * (self.nx + 2) + x + 1)
         return SearchResult(list(zip(it, it, strict=True)), float(self._dl[i]),
                             -float(self._dl[i + 1]) + 0.0, self.settled)
+
+    def path_array(self, start: Cell) -> IntArray:
+        """The path of `path_from` as an (n, 2) array of (x, y): for vectorised sums."""
+        return self._walk_from(start).reshape(-1, 2)
 
 
 def goal_tree_paths(ncost: FloatMap, step: float, goal: Cell,

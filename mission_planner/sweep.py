@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mission_planner.habitat import FloatMap, path_danger
+from mission_planner.habitat import FloatMap
 from mission_planner.scenario import Cell
 from mission_planner.search import GoalTree, node_costs, octile
 
@@ -93,7 +93,9 @@ class Planner:
                     out[i] = PathPlan(w, [goal], 0.0, 0.0, 0.0, 1.0)
                     continue
                 res = tree.path_from(r.start)
-                dsum, safety = path_danger(danger, res.path)
+                xy = tree.path_array(r.start)[1:]   # the cells entered (start excluded)
+                p = danger[xy[:, 1], xy[:, 0]]
+                dsum, safety = float(p.sum()), float(np.prod(1.0 - p))
                 out[i] = PathPlan(w, res.path, res.length, dsum, res.cost, safety)
         return [p for p in out if p is not None]
 

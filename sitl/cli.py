@@ -18,7 +18,15 @@ from typing import Any
 from mavlink_bridge.link import add_link_arguments, link_config_from_args
 from mission_planner.errors import InputError
 from mission_planner.scenario import load_scenario
-from sitl.fleet import LOCAL_BASE_PORT, REMOTE_OFFSET, Fleet, FleetOptions
+from sitl.fleet import (
+    GCS_BASE_PORT,
+    GCS_PORT,
+    HOST,
+    LOCAL_BASE_PORT,
+    REMOTE_OFFSET,
+    Fleet,
+    FleetOptions,
+)
 from sitl.flight_models import MODELS
 
 
@@ -38,6 +46,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         f"(default {LOCAL_BASE_PORT}: PX4's 14580+i -> 14540+i)")
     p.add_argument("--remote-base-port", type=int, default=None, metavar="Q",
                    help="send to Q+i instead of P-40+i")
+    p.add_argument("--gcs-link", action="store_true",
+                   help="also open PX4's GCS link per vehicle: bind 127.0.0.1:G+i, send to "
+                        f"127.0.0.1:{GCS_PORT} (QGroundControl); G = --gcs-base-port")
+    p.add_argument("--gcs-base-port", type=int, default=GCS_BASE_PORT, metavar="G",
+                   help=f"local ports of the GCS link (default {GCS_BASE_PORT})")
+    p.add_argument("--gcs-port", type=int, default=GCS_PORT, metavar="PORT",
+                   help=f"where the GCS link sends (default {GCS_PORT})")
     p.add_argument("--lethal", action="store_true",
                    help="shoot vehicles down with the true P_s of each cell entered")
     p.add_argument("--no-telemetry", action="store_true",
@@ -70,10 +85,16 @@ def options_from_args(args: argparse.Namespace) -> FleetOptions:
                         lethal=args.lethal, telemetry=not args.no_telemetry,
                         telemetry_cap_hz=args.telemetry_cap, dt=args.dt,
                         protocol_clock=args.protocol_clock, lockstep=args.lockstep,
+                        gcs_base_port=args.gcs_base_port if args.gcs_link else None,
+                        gcs_remote=(HOST, args.gcs_port),
                         link=None if link.perfect else link)
 
 
 def _check_ports(args: argparse.Namespace, n: int) -> None:
+    if args.gcs_link and not (1 <= args.gcs_base_port <= 65535 - n + 1):
+        raise InputError(f"--gcs-base-port {args.gcs_base_port}: not a valid UDP port base")
+    if not 1 <= args.gcs_port <= 65535:
+        raise InputError(f"--gcs-port {args.gcs_port}: not a valid UDP port")
     for flag, base in (("--base-port", args.base_port),
                        ("--remote-base-port", args.remote_base_port
                         if args.remote_base_port is not None
@@ -90,7 +111,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         fleet = Fleet(scenario, opts)
     except OSError as exc:
-        raise InputError(f"--base-port {args.base_port}: cannot bind the vehicles' UDP "
+        flags = "--base-port" + (" / --gcs-base-port" if args.gcs_link else "")
+        raise InputError(f"{flags} {args.base_port}: cannot bind the vehicles' UDP "
                          f"ports: {exc.strerror or exc}") from None
     def _stop(signum: int, frame: FrameType | None) -> None:
         fleet.request_stop()
@@ -101,9 +123,11 @@ def run(args: argparse.Namespace) -> int:
     tty = out.isatty()
     try:
         for v, (sysid, port, remote) in zip(fleet.vehicles, fleet.ports(), strict=True):
+            gcs = (f", gcs udp {opts.host}:{fleet.gcs_ports[sysid - 1]} -> "
+                   f"{opts.gcs_remote[0]}:{opts.gcs_remote[1]}" if fleet.gcs_ports else "")
             print(f"vehicle {sysid} (uav {v.uav.id}, start {list(v.uav.start)}): "
                   f"udp {opts.host}:{port} -> {remote[0]}:{remote[1]} sysid {sysid} compid 1 "
-                  f"model {opts.model}", file=out)
+                  f"model {opts.model}{gcs}", file=out)
         pace = "lockstep" if opts.lockstep else f"speedup {opts.speedup:g}"
         print(f"{len(fleet.vehicles)} vehicles, {pace}, seed {opts.seed}; "
               "Ctrl-C to stop", file=out, flush=True)

@@ -17,6 +17,10 @@ non-lockstep PX4 does and what a real-time GCS on the other end expects), or on 
 time (`"sim"`).
 
 An optional fake link (mavlink_bridge.link.LinkModel) impairs every datagram each way.
+With `gcs_base_port`, every vehicle also has PX4's GCS link: a second socket bound to
+gcs_base_port + i (PX4: 18570 + i) that sends to QGroundControl's 14550; it carries the same
+stream as the API link (GCS software ignores messages addressed to others) and accepts
+commands and plan transfers too (one transfer at a time across both, as PX4).
 """
 
 from __future__ import annotations
@@ -44,6 +48,8 @@ log = logging.getLogger(__name__)
 
 LOCAL_BASE_PORT = 14580
 REMOTE_OFFSET = -40  # 14580 + i -> 14540 + i
+GCS_BASE_PORT = 18570  # PX4's GCS link: 18570 + i -> 14550
+GCS_PORT = 14550
 HOST = "127.0.0.1"
 
 
@@ -68,6 +74,9 @@ class FleetOptions:
     link: LinkConfig | None = None
     model_params: ModelParams | None = None
     max_steps_per_batch: int = 200
+    max_batch_wall_s: float = 0.01  # physics between two socket polls, at most
+    gcs_base_port: int | None = None  # also a GCS link: bind gcs_base_port + i ...
+    gcs_remote: tuple[str, int] = (HOST, GCS_PORT)  # ... sending to QGroundControl's port
     lockstep: bool = False  # hold simulated time at each event until every agent acks
     lockstep_resend_s: float = 0.25  # wall time between re-sends of an unacknowledged STEP
     flush_interval_s: float = 0.005  # wall time between periodic sends (replies go at once)
@@ -125,9 +134,12 @@ class Fleet:
             remote = [rb + i for i in range(n)]
         if len(local) != n or len(remote) != n:
             raise ValueError(f"need {n} local and remote ports, got {len(local)}/{len(remote)}")
-        self.socks: list[socket.socket] = []
+        self.n = n
+        gcs = ([] if opts.gcs_base_port is None else
+               [opts.gcs_base_port + i if opts.gcs_base_port else 0 for i in range(n)])
+        self.socks: list[socket.socket] = []  # API link sockets, then GCS link sockets
         try:
-            for p in local:
+            for p in local + gcs:
                 s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
                 s.setblocking(False)
                 with contextlib.suppress(OSError):
@@ -138,9 +150,11 @@ class Fleet:
             for s in self.socks:
                 s.close()
             raise
-        self.local_ports = [s.getsockname()[1] for s in self.socks]
+        self.local_ports = [s.getsockname()[1] for s in self.socks[:n]]
+        self.gcs_ports = [s.getsockname()[1] for s in self.socks[n:]]
         self.remote: list[tuple[str, int]] = [(opts.remote_host, p) for p in remote]
-        self._latched = [False] * n
+        self.remote += [opts.gcs_remote] * len(gcs)
+        self._latched = [False] * len(self.socks)
         self.t = 0.0
         self.stats = FleetStats()
         self._stop = threading.Event()
@@ -167,6 +181,7 @@ class Fleet:
         self._ls_hb = 0.0
         for i, v in enumerate(self.vehicles):
             v.on_lockstep_ack = self._ack_handler(i)
+            v.nav.pause_on_event = opts.lockstep
 
     # ------------------------------------------------------------------ lifecycle
     def __enter__(self) -> Fleet:
@@ -236,11 +251,17 @@ class Fleet:
                 if max_sim_s is not None:
                     target = min(target, self._sim0 + max_sim_s)
                 n = 0
-                while self.t + dt <= target + 1e-9 and n < opts.max_steps_per_batch:
+                behind = False
+                while self.t + dt <= target + 1e-9:
                     self._tick(now)
                     n += 1
                     if opts.lockstep and self._ls_event:
                         self._issue_step(now)
+                        break
+                    # serve the sockets at least every few ms, however far behind we are
+                    if (n >= opts.max_steps_per_batch
+                            or time.perf_counter() - now > opts.max_batch_wall_s):
+                        behind = True
                         break
                 if opts.lockstep and self.ls_waiting:
                     self._lockstep_keepalive(now)
@@ -257,7 +278,6 @@ class Fleet:
                     break
                 if max_wall_s is not None and now - self._wall0 >= max_wall_s:
                     break
-                behind = n >= opts.max_steps_per_batch
                 if opts.lockstep:
                     wait = 0.05 if self.ls_waiting else 0.0
                 else:
@@ -361,6 +381,8 @@ class Fleet:
             dgrams = v.take_datagrams()
             if not dgrams:
                 continue
+            if self.gcs_ports:  # the GCS link carries the same stream (no impairment)
+                self._send(self.n + i, dgrams)
             if self._links is not None:
                 model = self._links[i][0]
                 for d in dgrams:
@@ -399,8 +421,10 @@ class Fleet:
     def _proto_now(self, now_wall: float) -> float:
         return now_wall if self.opts.protocol_clock == "wall" else self.t
 
-    def _recv_all(self, i: int, now: float) -> None:
-        sock = self.socks[i]
+    def _recv_all(self, k: int, now: float) -> None:
+        """Read socket k: the API link of vehicle k, or the GCS link of vehicle k - n."""
+        sock = self.socks[k]
+        i = k % self.n
         for _ in range(256):
             try:
                 data, addr = sock.recvfrom(65535)
@@ -409,12 +433,12 @@ class Fleet:
             except OSError:
                 return  # e.g. ICMP port unreachable reported on a later call
             self.stats.rx_datagrams += 1
-            if not self._latched[i]:
-                self._latched[i] = True
-                if addr != self.remote[i]:
+            if not self._latched[k]:
+                self._latched[k] = True
+                if addr != self.remote[k]:
                     log.info("vehicle %d: answering %s:%d", i + 1, addr[0], addr[1])
-                self.remote[i] = (addr[0], addr[1])
-            if self._links is not None:
+                self.remote[k] = (addr[0], addr[1])
+            if self._links is not None and k < self.n:
                 times = self._links[i][1].transmit(len(data), now)
                 if not times:
                     self.stats.link_dropped += 1
@@ -440,7 +464,7 @@ class Fleet:
     def ports(self) -> list[tuple[int, int, tuple[str, int]]]:
         """(system id, local port, remote address) per vehicle."""
         return [(v.sysid, p, r) for v, p, r in zip(self.vehicles, self.local_ports,
-                                                   self.remote, strict=True)]
+                                                   self.remote[:self.n], strict=True)]
 
     def status_line(self) -> str:
         alive = sum(v.alive for v in self.vehicles)

@@ -102,9 +102,59 @@ class IdealModel(FlightModel):
     """Constant speed, instant everything else (MODEL.md section 7 timing)."""
 
     name = "ideal"
+    lattice_m: float | None = None  # cell size: stop on every cell centre a leg crosses
 
     def default_accept_radius(self) -> float:
         return 0.0
+
+    _cache: tuple[float, float, float, float] | None = None  # target x, y -> stop x, y
+    _cache_none: tuple[float, float] | None = None  # target whose leg crosses no centres
+
+    def _stop_ahead(self, x: float, y: float, tx: float, ty: float, dx: float, dy: float,
+                    d: float) -> tuple[float, float, float] | None:
+        """_next_centre, cached per leg: recomputed only once the cached stop is behind."""
+        c = self._cache
+        if c is not None and c[0] == tx and c[1] == ty:
+            sx, sy = c[2], c[3]
+            if (sx - x) * dx + (sy - y) * dy > 1e-9 * d:
+                return math.hypot(sx - x, sy - y), sx, sy
+        elif self._cache_none == (tx, ty):
+            return None
+        stop = self._next_centre(x, y, dx / d, dy / d)
+        if stop is None:
+            self._cache_none = (tx, ty)
+            return None
+        self._cache = (tx, ty, stop[1], stop[2])
+        return stop
+
+    def _next_centre(self, x: float, y: float, ux: float,
+                     uy: float) -> tuple[float, float, float] | None:
+        """(distance, x, y) of the next cell centre ahead on a line through cell centres
+        in one of the 8 grid directions, or None when the motion is not on such a line."""
+        s = self.lattice_m
+        assert s is not None
+        ang = math.atan2(uy, ux)
+        k = round(ang / (math.pi / 4))
+        if abs(ang - k * math.pi / 4) > 1e-4:
+            return None
+        ddx, ddy = round(math.cos(k * math.pi / 4)), round(math.sin(k * math.pi / 4))
+        px, py = x / s - 0.5, y / s - 0.5  # centre-lattice coordinates
+        tol = 1e-3
+        if ddy == 0 and abs(py - round(py)) > tol:
+            return None
+        if ddx == 0 and abs(px - round(px)) > tol:
+            return None
+        if ddx and ddy and abs((px - ddx * ddy * py) - round(px - ddx * ddy * py)) > tol:
+            return None
+        if ddx:
+            nxt = math.floor(px + tol) + 1 if ddx > 0 else math.ceil(px - tol) - 1
+            t = (nxt - px) / ddx
+        else:
+            nxt = math.floor(py + tol) + 1 if ddy > 0 else math.ceil(py - tol) - 1
+            t = (nxt - py) / ddy
+        cx, cy = round(px + t * ddx), round(py + t * ddy)
+        dist = math.hypot(cx - px, cy - py) * s
+        return dist, (cx + 0.5) * s, (cy + 0.5) * s
 
     def advance(self, st: KinState, sp: Setpoint, dt: float) -> tuple[float, bool]:
         if sp.kind == "takeoff":
@@ -122,6 +172,15 @@ class IdealModel(FlightModel):
         dx, dy = sp.x - st.x, sp.y - st.y
         d = math.hypot(dx, dy)
         v = max(sp.speed, 1e-3)
+        if self.lattice_m and d > 1e-9:
+            stop = self._stop_ahead(st.x, st.y, sp.x, sp.y, dx, dy, d)
+            if stop is not None and stop[0] < d - 0.05 and stop[0] <= v * dt:  # not the target
+                # a cell centre on the way (legs of merged collinear cells): stop on it,
+                # so that it is sensed exactly there, then go on within the same step
+                st.yaw = _heading(dx, dy)
+                st.vx, st.vy = v * dx / d, v * dy / d
+                st.x, st.y = stop[1], stop[2]
+                return stop[0] / v, False
         if d <= v * dt:
             if d > 0.0:
                 st.yaw = _heading(dx, dy)

@@ -122,6 +122,10 @@ class Navigator:
         self._in_breach = False
         self._fence_tick = 0
         self.breaches = 0
+        self.pause_on_event = False
+        self.takeoff_alt_default = TAKEOFF_ALT_DEFAULT  # MIS_TAKEOFF_ALT
+        self.disarm_after_land_s = DISARM_AFTER_LAND_S  # COM_DISARM_LAND
+        self.carry = 0.0  # simulated seconds of the last step not flown yet (lockstep)
         self._on_reached = on_reached
         self._on_current = on_current
         self._on_text = on_text
@@ -271,7 +275,7 @@ class Navigator:
     def takeoff(self, alt: float) -> bool:
         if not self.armed:
             return False
-        self._takeoff_alt = alt if math.isfinite(alt) and alt > 0 else TAKEOFF_ALT_DEFAULT
+        self._takeoff_alt = alt if math.isfinite(alt) and alt > 0 else self.takeoff_alt_default
         self.main, self.sub = MAIN_AUTO, SUB_TAKEOFF
         return True
 
@@ -280,11 +284,19 @@ class Navigator:
             self._on_text(text, severity)
 
     # ------------------------------------------------------------------ stepping
-    def step(self, t: float, dt: float, on_sub: Callable[[float], None] | None = None) -> None:
-        """Advance one physics step; `on_sub(t)` after every sub-step (for sensing)."""
+    def step(self, t: float, dt: float,
+             on_sub: Callable[[float], bool] | None = None) -> None:
+        """Advance one physics step; `on_sub(t)` after every sub-step (for sensing; True if
+        it reported a cell). With `pause_on_event` (lockstep) the vehicle stops where it
+        reported and keeps the rest of the step as credit for the next one, so that it is
+        exactly at the centre while time is held and loses no time overall."""
         if not self.armed:
             self.st.vx = self.st.vy = self.st.vz = 0.0
+            self.carry = 0.0
             return
+        t -= self.carry
+        dt += self.carry
+        self.carry = 0.0
         remaining = dt
         for _ in range(64):  # bounded: each pass consumes time or completes an item
             sp = self._setpoint(t + dt - remaining)
@@ -293,8 +305,7 @@ class Navigator:
             used, reached = self.model.advance(self.st, sp, remaining)
             remaining -= used
             now = t + dt - remaining
-            if on_sub is not None:
-                on_sub(now)
+            fired = on_sub(now) if on_sub is not None else False
             if reached and sp.final:
                 before = (self.current, self.main, self.sub, self.complete, self._hold_until)
                 self._reached(now)
@@ -305,6 +316,9 @@ class Navigator:
                 break
             if remaining <= 1e-9:
                 break
+            if fired and self.pause_on_event:
+                self.carry = remaining
+                break
         self._check_landed(t + dt)
         self._fence_tick += 1
         if self.fence and self._fence_tick % 5 == 0:
@@ -314,7 +328,7 @@ class Navigator:
         st = self.st
         if self.main == MAIN_AUTO and self.sub == SUB_TAKEOFF:
             return Setpoint("takeoff", st.x, st.y, getattr(self, "_takeoff_alt",
-                                                           TAKEOFF_ALT_DEFAULT), self.speed)
+                                                           self.takeoff_alt_default), self.speed)
         if self.main == MAIN_AUTO and self.sub == SUB_LAND:
             if st.on_ground:
                 return None
@@ -352,8 +366,8 @@ class Navigator:
         it = n.item
         cmd = it.command
         if cmd == 22:  # NAV_TAKEOFF: climb where we are
-            return Setpoint("takeoff", st.x, st.y, n.alt if n.alt > 0 else TAKEOFF_ALT_DEFAULT,
-                            self.speed)
+            return Setpoint("takeoff", st.x, st.y, n.alt if n.alt > 0
+                            else self.takeoff_alt_default, self.speed)
         if cmd == 16 and self._wp_key == (self.current, self.speed):
             return self._wp_sp  # the common case, built once per waypoint
         if cmd == 16 or cmd == 17 or cmd == 19:
@@ -441,7 +455,8 @@ class Navigator:
         landing = self.main == MAIN_AUTO and self.sub in (SUB_LAND, SUB_RTL)
         if self._landed_at is None and (landing or self.complete):
             self._landed_at = now
-        if self._landed_at is not None and now - self._landed_at >= DISARM_AFTER_LAND_S:
+        if (self._landed_at is not None and self.disarm_after_land_s >= 0
+                and now - self._landed_at >= self.disarm_after_land_s):
             self.armed = False
             self._landed_at = None
             self._text("Disarmed by auto disarm on land", 6)

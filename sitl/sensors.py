@@ -36,9 +36,11 @@ class SenseEvent:
 class CellTracker:
     """Detects passes within a quarter cell of cell centres, at their closest approach."""
 
-    def __init__(self, nx: int, ny: int, radius: float = QUARTER) -> None:
+    def __init__(self, nx: int, ny: int, radius: float = QUARTER,
+                 at_centre: float = 1e-6) -> None:
         self.nx, self.ny = nx, ny
         self.radius = radius
+        self.at_centre = at_centre  # closer than this (cells) counts as over the centre
         self.last: Cell | None = None
         self._cand: tuple[Cell, float, float] | None = None  # cell, distance, time
 
@@ -75,7 +77,7 @@ class CellTracker:
                 self._cand = (cell, d, t)
         if near and cell != self.last and self._cand is None:
             self._cand = (cell, d, t)
-        if self._cand is not None and (self._cand[1] < 1e-6 or v2 <= 1e-12):
+        if self._cand is not None and (self._cand[1] < self.at_centre or v2 <= 1e-12):
             self._fire(out)  # at the centre, or hovering: no closer approach is coming
         return out
 

@@ -40,7 +40,7 @@ from mavlink_bridge.observations import (
 from mission_planner.geodesy import georef_for
 from mission_planner.mission_items import MissionItem
 from mission_planner.scenario import Scenario, UavSpec
-from sitl.flight_models import ModelParams, make_model
+from sitl.flight_models import IdealModel, ModelParams, make_model
 from sitl.mission_server import FENCE, MISSION, RALLY, MissionServer, Plan
 from sitl.navigator import (
     MAIN_AUTO,
@@ -50,6 +50,7 @@ from sitl.navigator import (
     SUB_RTL,
     Navigator,
 )
+from sitl.params import GF_ACTIONS, INT32, REAL32, Param, ParamServer
 from sitl.sensors import CellTracker, SensorModel
 from sitl.wire import FrameEncoder, plan_crc32
 
@@ -64,8 +65,9 @@ _mcrf4xx = fastcrc.crc16.mcrf4xx
 # MAV_RESULT
 R_ACCEPTED, R_TEMP_REJECTED, R_DENIED, R_UNSUPPORTED, R_FAILED = 0, 1, 2, 3, 4
 
-CAPABILITIES = 1 | 4 | 8 | 8192 | 16384 | 32768  # MISSION_FLOAT|MISSION_INT|COMMAND_INT|
-# MAVLINK2|MISSION_FENCE|MISSION_RALLY (MAVLINK.md section 3)
+# MISSION_FLOAT | PARAM_FLOAT | MISSION_INT | COMMAND_INT | PARAM_ENCODE_BYTEWISE | MAVLINK2 |
+# MISSION_FENCE | MISSION_RALLY (MAVLINK.md sections 3, 9)
+CAPABILITIES = 1 | 2 | 4 | 8 | 16 | 8192 | 16384 | 32768
 FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255  # 1.15.0 official
 FORCE_MAGIC = 21196
 
@@ -135,7 +137,10 @@ class Vehicle:
         self.stats = VehicleStats()
         self.alive = True
         self.shot_at: tuple[int, int] | None = None
-        self.nav = Navigator(make_model(opts.model, opts.model_params), self.georef,
+        model = make_model(opts.model, opts.model_params)
+        if isinstance(model, IdealModel):
+            model.lattice_m = scenario.grid.cell_size_m
+        self.nav = Navigator(model, self.georef,
                              self.home_xy, uav.speed_mps, home_amsl=opts.home_amsl,
                              fence_action=scenario.geofence.action,
                              on_reached=self._on_reached, on_current=self._on_current,
@@ -145,8 +150,12 @@ class Vehicle:
                                     get_current=lambda: self.nav.current,
                                     on_set_current=self._set_current_from_gcs,
                                     statustext=self.statustext)
+        self.params = ParamServer(sysid, self.compid, self._param_list(), self.send_msg,
+                                  self._param_changed)
         self.sensor = SensorModel(scenario, sysid, opts.seed, opts.lethal)
-        self.tracker = CellTracker(scenario.grid.nx, scenario.grid.ny)
+        # within 5 cm of a centre is "over it": waypoints are degE7-rounded (~1 cm)
+        self.tracker = CellTracker(scenario.grid.nx, scenario.grid.ny,
+                                   at_centre=0.05 / scenario.grid.cell_size_m)
         self.obs_rx = ObservationReceiver(grid_size=(scenario.grid.nx, scenario.grid.ny))
         self.obs_seq = 0
         self.observations: list[Observation] = []
@@ -187,6 +196,11 @@ class Vehicle:
         self._cur.append(frame)
         self._cur_len += len(frame)
         self.stats.tx_messages += 1
+
+    def _emit_all(self, frames: list[bytes]) -> None:
+        for f in frames:
+            self._emit(f)
+        self.urgent = True
 
     def send_msg(self, msg: Any) -> None:
         if self.alive:
@@ -242,7 +256,7 @@ class Vehicle:
             return
         self.stats.rx_messages += 1
         mid = msg.get_msgId()
-        if self.server.handle(msg, proto_now):
+        if self.server.handle(msg, proto_now) or self.params.handle(msg):
             return
         if mid in (M.MAVLINK_MSG_ID_COMMAND_LONG, M.MAVLINK_MSG_ID_COMMAND_INT):
             self._command(msg)
@@ -269,6 +283,34 @@ class Vehicle:
             return
         if isinstance(m, ls.Ack) and self.on_lockstep_ack is not None:
             self.on_lockstep_ack(m.step)
+
+    # ------------------------------------------------------------------ parameters
+    def _param_list(self) -> list[Param]:
+        nav = self.nav
+        gf = GF_ACTIONS.get(nav.fence_action, 2)
+        return [
+            Param("MAV_SYS_ID", INT32, self.sysid, self.sysid, self.sysid),
+            Param("MAV_TYPE", INT32, self.mav_type, self.mav_type, self.mav_type),
+            Param("MIS_TAKEOFF_ALT", REAL32, nav.takeoff_alt_default, 0.0, 10000.0),
+            Param("NAV_ACC_RAD", REAL32, nav.model.p.acc_radius, 0.05, 200.0),
+            Param("GF_ACTION", INT32, gf, 0, 5),
+            Param("COM_DISARM_LAND", REAL32, nav.disarm_after_land_s, -1.0, 20.0),
+            Param("MPC_XY_CRUISE", REAL32, nav.cruise, 0.1, 300.0),
+        ]
+
+    def _param_changed(self, name: str, value: float) -> None:
+        nav = self.nav
+        if name == "MIS_TAKEOFF_ALT":
+            nav.takeoff_alt_default = value
+        elif name == "NAV_ACC_RAD":
+            nav.model.p = replace(nav.model.p, acc_radius=value)
+        elif name == "GF_ACTION":  # 1 warning / 4 terminate: no flight action here
+            nav.fence_action = {0: "none", 1: "none", 2: "hold", 3: "rtl", 4: "land",
+                                5: "land"}[int(value)]
+        elif name == "COM_DISARM_LAND":
+            nav.disarm_after_land_s = value
+        elif name == "MPC_XY_CRUISE":
+            nav.cruise = value
 
     # ------------------------------------------------------------------ lockstep
     def lockstep_state(self, at_centre: bool) -> tuple[int, tuple[int, int], tuple[int, int]]:
@@ -522,7 +564,7 @@ class Vehicle:
             lat, lon = self.latlon()
             return lambda: self._emit_hot(mid == _GPI, mid == _ATT, lat, lon, self.t)
         if mid == M.MAVLINK_MSG_ID_SYS_STATUS:
-            return _RawFrames(self._telemetry_frames(mid, 0.0, 0.0))
+            return lambda: self._emit_all(self._telemetry_frames(mid, 0.0, 0.0))
         return None
 
     def _hb_fields(self) -> tuple[int, int, int, int, int, int]:
@@ -581,18 +623,21 @@ class Vehicle:
         self.nav.step(t, dt, self._sense)
         self.t = t + dt
 
-    def _sense(self, now: float) -> None:
+    def _sense(self, now: float) -> bool:
+        """Feed the position to the cell tracker; True if a cell was reported."""
         nav = self.nav
         if not self.alive:
-            return
+            return False
+        before = self.obs_seq
         if not (nav.armed and nav.started and not nav.goal_reached):
             for ev in self.tracker.flush():  # e.g. the goal, sensed just before it was reached
                 self._report(ev.cell, ev.time_s)
-            return
+            return self.obs_seq != before
         s = self.scenario.grid.cell_size_m
         st = nav.st
         for ev in self.tracker.update(st.x / s, st.y / s, now, st.vx / s, st.vy / s):
             self._report(ev.cell, ev.time_s)
+        return self.obs_seq != before
 
     def _sense_goal(self, seq: int, now: float) -> None:
         """The goal waypoint was reached (within its acceptance radius, which a quad or a
@@ -797,16 +842,6 @@ _GPI_X = bytes((M.MAVLink_global_position_int_message.crc_extra,))
 _GPI_PACK = M.MAVLink_global_position_int_message.unpacker.pack
 _ATT_X = bytes((M.MAVLink_attitude_message.crc_extra,))
 _ATT_PACK = M.MAVLink_attitude_message.unpacker.pack
-
-
-class _RawFrames:
-    """Pre-encoded frames that send_msg passes through (for REQUEST_MESSAGE of a stream)."""
-
-    def __init__(self, frames: list[bytes]) -> None:
-        self.frames = frames
-
-    def pack(self, mav: Any) -> bytes:
-        return b"".join(self.frames)
 
 
 def _as_int(v: float, lo: int, hi: int) -> int | None:

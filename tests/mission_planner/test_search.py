@@ -15,6 +15,7 @@ from mission_planner.search import (
     METHODS,
     SQRT2,
     GoalTree,
+    SearchResult,
     _tree_kernel,
     astar,
     bucket_plan,
@@ -253,6 +254,22 @@ def test_path_is_the_same_alone_or_with_other_starts(fleet, method) -> None:
     assert alone.length == together.length
 
 
+@pytest.mark.parametrize("w", [0.0, 0.5, 1.0])
+def test_fleet_paths_match_solo_paths_on_a_tie_rich_grid(w: float) -> None:
+    # few danger levels and a safe zone: exact ties everywhere, zero-cost edges at w = 1
+    rng = np.random.default_rng(12)
+    danger = rng.choice([0.0, 0.1, 0.5], (48, 48), p=[0.5, 0.4, 0.1])
+    danger[10:30, 5:25] = 0.0
+    ncost, step, goal = node_costs(danger, w), (1.0 - w) * 0.1, (47, 20)
+    starts = [(int(x), int(y)) for x, y in rng.integers(0, 48, (12, 2))]
+    fleet = GoalTree(ncost, step, goal, starts)
+    for s in starts:
+        solo = GoalTree(ncost, step, goal, [s])
+        assert solo.settled <= fleet.settled
+        assert solo.path_from(s) == SearchResult(fleet.path_from(s).path, fleet.path_from(s).cost,
+                                                 fleet.path_from(s).length, solo.settled)
+
+
 @FAST
 @given(fleets())
 def test_every_queue_method_gives_the_same_paths(fleet) -> None:
@@ -289,10 +306,19 @@ def test_goal_tree_paths_serves_every_start() -> None:
         assert_valid(res.path, s, (6, 6), ncost.shape)
 
 
+def test_path_array_is_the_path_as_an_array() -> None:
+    rng = np.random.default_rng(2)
+    ncost = node_costs(rng.random((9, 7)), 0.5)
+    tree = GoalTree(ncost, 0.1, (6, 8), [(0, 0)])
+    xy = tree.path_array((0, 0))
+    assert xy.shape[1] == 2 and [tuple(c) for c in xy.tolist()] == tree.path_from((0, 0)).path
+
+
 def test_unsettled_and_outside_cells_are_refused() -> None:
     ncost = np.full((1, 50), 0.1)
     tree = GoalTree(ncost, 1.0, (0, 0), [(2, 0)])  # stops once (2, 0) is settled
     assert tree.is_settled((2, 0)) and not tree.is_settled((40, 0))
+    assert not tree.is_settled((-1, 0)) and not tree.is_settled((0, 1))
     assert tree.settled < 50
     with pytest.raises(ValueError, match="not settled"):
         tree.path_from((40, 0))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import pytest
 
@@ -194,3 +195,64 @@ def test_sensor_noise_is_seeded(small: Scenario) -> None:
     c = _fly(sc, PATH, seed=2).vehicles[0]
     assert [o.cells for o in a.observations] == [o.cells for o in b.observations]
     assert [o.cells for o in a.observations] != [o.cells for o in c.observations]
+
+
+def _cmd(v: Any, command: int, *params: float) -> int:
+    from mavlink_bridge.dialect import mavlink as M
+    from tests.sitl.helpers import parse
+
+    p = list(params) + [0.0] * (7 - len(params))
+    v.receive(M.MAVLink_command_long_message(1, 1, command, 0, *p).pack(M.MAVLink(None, 245,
+                                                                               190)), 0.0)
+    acks = [m for d in v.take_datagrams() for m in parse(d) if m.get_type() == "COMMAND_ACK"]
+    assert len(acks) == 1 and acks[0].command == command
+    return int(acks[0].result)
+
+
+def _run(v: Any, seconds: float) -> None:
+    for _ in range(int(seconds / 0.02)):
+        v.step(v.t, 0.02, 0.0)
+
+
+def test_commanded_takeoff_hold_reposition_rtl_and_land(small: Scenario) -> None:
+    from sitl.vehicle import Vehicle
+
+    v = Vehicle(small, small.fleet.uavs[0], 1, None)
+    assert _cmd(v, 400, 1.0) == 0
+    assert _cmd(v, 22, *([math.nan] * 6), 15.0) == 0  # take off to 15 m
+    _run(v, 1.0)
+    assert v.nav.st.alt == pytest.approx(15.0) and v.nav.sub == SUB_LOITER
+    lat, lon = v.georef.cell_center((3, 2))
+    assert _cmd(v, 192, -1.0, 0.0, 0.0, math.nan, lat, lon, 20.0) == 0  # DO_REPOSITION
+    _run(v, 20.0)
+    s = small.grid.cell_size_m
+    # COMMAND_LONG carries lat/lon as float32 (~0.5 m here); COMMAND_INT would be exact
+    assert math.hypot(v.nav.st.x - 3.5 * s, v.nav.st.y - 2.5 * s) < 1.0
+    assert v.nav.st.alt == pytest.approx(20.0)
+    assert _cmd(v, 20) == 0  # RTL: home and land
+    _run(v, 20.0)
+    assert v.nav.st.on_ground and math.hypot(v.nav.st.x - v.home_xy[0],
+                                             v.nav.st.y - v.home_xy[1]) < 1e-6
+    _run(v, 3.0)
+    assert not v.nav.armed  # auto-disarm after landing
+    assert _cmd(v, 400, 1.0) == 0 and _cmd(v, 22) == 0
+    _run(v, 1.0)
+    assert _cmd(v, 21) == 0  # LAND where it is
+    _run(v, 1.0)
+    assert v.nav.st.on_ground
+
+
+def test_pause_and_continue_a_mission(small: Scenario) -> None:
+    from sitl.vehicle import Vehicle
+
+    v = Vehicle(small, small.fleet.uavs[0], 1, None)
+    v.load_plan(build_mission(small, 1, PATH).items)
+    assert v.arm_and_start()
+    _run(v, 5.0)
+    assert _cmd(v, 193, 0.0) == 0  # pause: hold where it is
+    x, y = v.nav.st.x, v.nav.st.y
+    _run(v, 5.0)
+    assert (v.nav.st.x, v.nav.st.y) == (x, y) and v.nav.mission_state() == 4  # PAUSED
+    assert _cmd(v, 193, 1.0) == 0
+    _run(v, 60.0)
+    assert v.nav.complete

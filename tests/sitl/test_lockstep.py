@@ -57,6 +57,11 @@ def test_lockstep_holds_time_and_reports_each_centre(small: Scenario, gcs: Gcs) 
             seen.append(st)
             held = f.t
             assert held <= st.time_s + 2 * f.opts.dt + 1e-9
+            if st.state == ls.STATE_AT_CENTRE:  # held exactly over the centre it reported
+                pos = f.vehicles[0].nav.st
+                size = sc.grid.cell_size_m
+                assert math.hypot(pos.x - (st.cell[0] + 0.5) * size,
+                                  pos.y - (st.cell[1] + 0.5) * size) < 0.05
             _ack(gcs, st.step)
             if st.state == ls.STATE_DONE:
                 break

@@ -53,15 +53,16 @@ def free_udp_block(n: int, tries: int = 50) -> int:
     raise RuntimeError("no free block of UDP ports")
 
 
-@pytest.fixture
-def sitl(small: Scenario) -> Iterator[tuple[int, subprocess.Popen[str]]]:
+@pytest.fixture(params=["ideal", "quad"])
+def sitl(small: Scenario, request: pytest.FixtureRequest) -> Iterator[
+        tuple[int, subprocess.Popen[str]]]:
     n = len(small.fleet.uavs)
     local = free_udp_block(n)
     remote = free_udp_block(n)
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen(
         [sys.executable, "-m", "sitl", "small", "--speedup", "20", "--base-port", str(local),
-         "--remote-base-port", str(remote), "--telemetry-cap", "10"],
+         "--remote-base-port", str(remote), "--telemetry-cap", "10", "--model", request.param],
         cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert proc.stdout is not None
@@ -117,7 +118,10 @@ async def _mavsdk_session(port: int, items: list[MissionItem]) -> dict[str, obje
         mission = MissionRawAsync(system)
         await mission.upload_mission(_to_mavsdk(items))
         out["download"] = await mission.download_mission()
-        await ActionAsync(system).arm()
+        action = ActionAsync(system)
+        await action.set_takeoff_altitude(12.5)  # the parameter protocol (MIS_TAKEOFF_ALT)
+        out["takeoff_alt"] = await action.get_takeoff_altitude()
+        await action.arm()
         await mission.start_mission()
         end = time.monotonic() + 60.0
         progress = []
@@ -139,6 +143,7 @@ def test_mavsdk_discovers_uploads_downloads_and_flies(sitl: tuple[int, subproces
     res = asyncio.run(_mavsdk_session(port, items))
     assert res["autopilot"] == 1  # Autopilot.PX4
     assert res["sysid"] == 1
+    assert res["takeoff_alt"] == pytest.approx(12.5)
     down = res["download"]
     assert isinstance(down, list) and len(down) == len(items)
     assert all(_same(a, b) for a, b in zip(down, items, strict=True))

@@ -118,6 +118,11 @@ def test_mission_messages_with_hostile_fields_never_raise(small: Scenario) -> No
         M.MAVLink_mission_request_int_message(1, 1, 60000, 0),
         M.MAVLink_mission_set_current_message(1, 1, 65535),
         M.MAVLink_mission_ack_message(1, 1, 200, 0, 0),
+        M.MAVLink_param_set_message(1, 1, b"MIS_TAKEOFF_ALT", math.nan, 9),
+        M.MAVLink_param_set_message(1, 1, b"GF_ACTION", math.inf, 6),
+        M.MAVLink_param_set_message(1, 1, b"\xff\xfe\x00garbage", 1.0, 77),
+        M.MAVLink_param_request_read_message(1, 1, b"", 32767),
+        M.MAVLink_param_request_read_message(1, 1, b"\xc3\x28", -1),
     ]
     for m in msgs:
         v.receive(m.pack(mav), 0.0)

@@ -163,3 +163,80 @@ def _item(it: Any) -> Any:
     from tests.sitl.helpers import item_msg
 
     return item_msg(it)
+
+
+def test_parameters_list_read_and_set(small: Scenario) -> None:
+    import struct
+
+    from sitl.vehicle import Vehicle
+    from tests.sitl.helpers import parse
+
+    v = Vehicle(small, small.fleet.uavs[0], 1)
+    mav = M.MAVLink(None, 245, 190)
+
+    def rx(msg: Any) -> list[Any]:
+        v.receive(msg.pack(mav), 0.0)
+        return [m for d in v.take_datagrams() for m in parse(d) if m.get_type() == "PARAM_VALUE"]
+
+    values = rx(M.MAVLink_param_request_list_message(1, 1))
+    names = [m.param_id for m in values]
+    assert "MIS_TAKEOFF_ALT" in names and "GF_ACTION" in names
+    assert [m.param_index for m in values] == list(range(len(values)))
+    assert {m.param_count for m in values} == {len(values)}
+    out = rx(M.MAVLink_param_set_message(1, 1, b"MIS_TAKEOFF_ALT", 12.0, 9))
+    assert out[0].param_value == 12.0 and v.nav.takeoff_alt_default == 12.0
+    three = struct.unpack("<f", struct.pack("<i", 3))[0]  # INT32 carried bytewise, as PX4
+    out = rx(M.MAVLink_param_set_message(1, 1, b"GF_ACTION", three, 6))
+    assert struct.unpack("<i", struct.pack("<f", out[0].param_value))[0] == 3
+    assert v.nav.fence_action == "rtl"
+    out = rx(M.MAVLink_param_set_message(1, 1, b"MIS_TAKEOFF_ALT", -5.0, 9))  # out of range
+    assert out[0].param_value == 12.0
+    assert rx(M.MAVLink_param_set_message(1, 1, b"NO_SUCH_PARAM", 1.0, 9)) == []
+    out = rx(M.MAVLink_param_request_read_message(1, 1, b"NAV_ACC_RAD", -1))
+    assert out[0].param_id == "NAV_ACC_RAD" and out[0].param_value == 2.0
+    assert v.params.rejected == 2
+
+
+def test_gcs_link_carries_the_stream_and_shares_one_transfer(small: Scenario) -> None:
+    api, qgc = Gcs(), Gcs(sysid=255, compid=190)
+    n = len(small.fleet.uavs)
+    f = Fleet(small, FleetOptions(speedup=5.0, local_ports=(0,) * n,
+                                  remote_ports=(api.port,) + (9,) * (n - 1),
+                                  telemetry_cap_hz=1.0, gcs_base_port=0,
+                                  gcs_remote=("127.0.0.1", qgc.port)))
+    try:
+        with f:
+            api.peer = ("127.0.0.1", f.local_ports[0])
+            qgc.peer = ("127.0.0.1", f.gcs_ports[0])
+            hb = qgc.wait("HEARTBEAT", pred=lambda m: m.get_srcSystem() == 1)
+            assert hb is not None and hb.autopilot == 12
+            assert qgc.wait("HEARTBEAT", pred=lambda m: m.get_srcSystem() == 3) is not None
+            ack = qgc.command(1, 31999)
+            assert ack is not None and ack.target_system == 255
+            api.send(M.MAVLink_mission_count_message(1, 1, 4, 0, 0))
+            assert api.wait("MISSION_REQUEST_INT") is not None
+            qgc.send(M.MAVLink_mission_count_message(1, 1, 2, 0, 0))  # busy: the API's upload
+            err = qgc.wait("MISSION_ACK", pred=lambda m: m.target_system == 255)
+            assert err is not None and err.type == 1
+    finally:
+        api.close()
+        qgc.close()
+
+
+def test_request_message_answers_streams_with_contiguous_sequence(small: Scenario) -> None:
+    from sitl.vehicle import Vehicle
+    from tests.sitl.helpers import parse
+
+    v = Vehicle(small, small.fleet.uavs[0], 1)
+    mav = M.MAVLink(None, 245, 190)
+    for mid in (33, 30, 1, 245, 42, 0, 148, 242):
+        v.receive(M.MAVLink_command_long_message(1, 1, 512, 0, mid, 0, 0, 0, 0, 0, 0)
+                  .pack(mav), 0.0)
+    msgs = [m for d in v.take_datagrams() for m in parse(d)]
+    kinds = [m.get_type() for m in msgs]
+    for name in ("GLOBAL_POSITION_INT", "ATTITUDE", "SYS_STATUS", "EXTENDED_SYS_STATE",
+                 "MISSION_CURRENT", "HEARTBEAT", "AUTOPILOT_VERSION", "HOME_POSITION"):
+        assert name in kinds
+    assert kinds.count("COMMAND_ACK") == 8
+    seqs = [m.get_seq() for m in msgs]
+    assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))  # no gap, nothing reused
