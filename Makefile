@@ -22,7 +22,7 @@ $(TEST_STAMP): pyproject.toml | $(BIN)/python
 venv: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/mavplan simulate paper --w 1 --w 0.5 --w 0 --bound 1.2 --figures mavplan-demo
+	$(BIN)/mavplan demo
 
 lint: $(TEST_STAMP)
 	$(BIN)/ruff check mission_planner mavlink_bridge sitl mavplan tests benchmarks

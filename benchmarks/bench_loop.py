@@ -1,33 +1,39 @@
 """Mission loop (issue 5, "Measure"): replan latency and swarm traffic, SITL and daemon live.
 
 Each case starts `mavplan sitl` and `mavplan replan` as two processes on free 127.0.0.1
-ports (real UDP MAVLink, the SITL in real time at a speed-up, no lockstep) and reads the
-daemon's `--report` JSON:
+ports (real UDP MAVLink, the SITL in real time at a speed-up, no lockstep; docs/loop.md),
+lets the fleet fly, stops both by PID and reads the daemon's `--report` JSON. The daemon
+runs through this module (`python -m benchmarks.bench_loop daemon OUT ARGS...` is
+`mavplan ARGS...` with two counters added, written to OUT), so that:
 
-- replan latency: per replan that uploaded, from the first observation that made the
-  agent's belief dirty (read by the agent) to the new mission accepted by the vehicle
-  (MISSION_ACK, then DO_SET_MISSION_CURRENT acknowledged): ReplanRecord.latency_ms.
-  Split into waiting (coalescing behind a replan in progress), planning (plan_ms) and
-  upload (upload_ms). plan_ms is also given over every replan (uploads or not).
-- swarm traffic per distinct observation: every agent's swarm writes (each one goes to
-  the 9 peers as 9 datagrams), split by what they carry. The daemon runs through this
-  module (`python -m benchmarks.bench_loop daemon COUNTS ARGS...` = `mavplan ARGS...` with
-  a counter on SwarmTransport.write by TUNNEL payload_type), so observations (relays of
-  own reports + resends answering digests) and digests are counted exactly.
+- replan latency, per replan that uploaded: from the first observation that made the
+  agent's belief dirty (as the agent read it) to the new mission accepted by the vehicle
+  (upload done, DO_SET_MISSION_CURRENT acknowledged). It is taken from `dirty_since` as
+  it was when the replan started; ReplanRecord.latency_ms (report.json) reads it at the
+  end, after an observation arriving during the replan may have reset it, and is shown
+  too. Split into waiting (behind a replan in progress: coalescing), planning (plan_ms)
+  and upload (upload_ms); plan_ms is also given over every replan, uploaded or not.
+- swarm traffic per distinct observation: every agent's swarm writes (each goes to the
+  9 peers as 9 datagrams), counted by TUNNEL payload_type on SwarmTransport.write:
+  observations (relays of own sensor reports, one per report the agent read, and resends
+  answering peers' digests) and digests.
 - flight health: arrived, marked lost by the daemon versus alive in the SITL, cells
-  flown twice (a vehicle turning back to a stale first waypoint), sensor reports the
-  agent never read (visits it had to fill in from its plan).
+  flown twice (a vehicle turning back to a stale first waypoint), visits the agent filled
+  in from its plan without a sensor report (cells whose centre the vehicle did not pass).
 
 `paper` (10 UAVs) flies whole missions; `large` (1024 x 1024, 10 UAVs) runs for a
 bounded wall time and reports the replans that happened in it. Numbers: docs/benchmarks.md.
-Run: `python -m benchmarks loop` (about 3.5 minutes). BENCH_LOOP_LARGE_S sets the wall time
+Run: `python -m benchmarks loop` (about 2.5 minutes). BENCH_LOOP_LARGE_S sets the wall time
 of the `large` case (default 75), BENCH_LOOP_KEEP=DIR keeps the logs and reports,
-BENCH_LOOP_CASES=0,3 runs only those cases (indices into CASES).
+BENCH_LOOP_CASES=0,3 runs only those cases (indices into CASES), BENCH_LOOP_TLOGS=1 adds
+the daemon's --tlog-dir and --missions-dir (for diagnosis; it costs time). A whole-flight
+case that times out gets SIGUSR1 first: the daemon dumps every thread's stack to its log.
 """
 
 from __future__ import annotations
 
 import contextlib
+import faulthandler
 import json
 import math
 import os
@@ -66,7 +72,8 @@ class Case:
 CASES = (
     Case("paper --bound 1.2, x20, telemetry 5 Hz", "paper", ["--bound", "1.2"], 20.0, 5.0),
     Case("paper --w 0.5, x20, telemetry 5 Hz", "paper", ["--w", "0.5"], 20.0, 5.0),
-    Case("paper --bound 1.2, x20, full telemetry", "paper", ["--bound", "1.2"], 20.0, None),
+    Case("paper --bound 1.2, x20, full telemetry", "paper", ["--bound", "1.2"], 20.0, None,
+         timeout=60.0),
     Case(f"large (bound 1.2), x1, telemetry 5 Hz, first {LARGE_S:g} s", "large", [], 1.0,
          5.0, wall_s=LARGE_S),
 )
@@ -81,6 +88,7 @@ class Run:
     wall_s: float = 0.0
     finished: bool = True
     warnings: list[str] = field(default_factory=list)
+    stacks: list[str] = field(default_factory=list)   # innermost frames at a timeout
 
 
 # ------------------------------------------------------------------ processes
@@ -151,6 +159,8 @@ def fly(case: Case, work: Path) -> Run:
                   "--status-every", "5", *case.planner]
     if case.wall_s is None:
         daemon_cmd.append("--exit-when-done")
+    if os.environ.get("BENCH_LOOP_TLOGS"):
+        daemon_cmd += ["--tlog-dir", str(work / "tlogs"), "--missions-dir", str(work / "missions")]
     finished = True
     with open(work / "sitl.log", "w") as sitl_log, open(work / "replan.log", "w") as d_log:
         sitl = subprocess.Popen(sitl_cmd, stdout=sitl_log, stderr=subprocess.STDOUT,
@@ -164,6 +174,10 @@ def fly(case: Case, work: Path) -> Run:
                 daemon.wait(timeout=case.wall_s if case.wall_s is not None else case.timeout)
             except subprocess.TimeoutExpired:
                 finished = case.wall_s is not None   # a bounded run is meant to time out
+                if not finished:   # where is it stuck: every thread's stack into its log
+                    with contextlib.suppress(ProcessLookupError):
+                        os.kill(daemon.pid, signal.SIGUSR1)
+                    time.sleep(0.5)
             wall = time.monotonic() - t0
             # agents finish the replan they are in before they stop: give them time
             _stop(daemon, grace=60.0)
@@ -172,14 +186,26 @@ def fly(case: Case, work: Path) -> Run:
                 _stop(daemon, grace=60.0)
             _stop(sitl, grace=10.0)
     if not report_path.exists():
-        raise RuntimeError(f"{case.label}: no daemon report; see {work / 'replan.log'}")
+        raise RuntimeError(f"{case.label}: no daemon report (BENCH_LOOP_KEEP=DIR keeps "
+                           f"{work / 'replan.log'})")
     log_text = (work / "replan.log").read_text(errors="replace")
     warnings = [ln for ln in log_text.splitlines()
                 if " WARNING " in ln or " ERROR " in ln or "Traceback" in ln]
     instr = json.loads(counts_path.read_text()) if counts_path.exists() else {}
     return Run(case, json.loads(report_path.read_text()), instr,
                _sitl_status((work / "sitl.log").read_text(errors="replace")), wall,
-               finished, warnings)
+               finished, warnings, _innermost_frames(log_text))
+
+
+def _innermost_frames(log_text: str) -> list[str]:
+    """From a faulthandler dump: the most recent frame of each thread, counted."""
+    lines = log_text.splitlines()
+    frames: dict[str, int] = {}
+    for k, ln in enumerate(lines):
+        if ln.startswith(("Thread 0x", "Current thread 0x")) and k + 1 < len(lines):
+            f = lines[k + 1].strip()
+            frames[f] = frames.get(f, 0) + 1
+    return [f"{n} x {f}" for f, n in sorted(frames.items(), key=lambda x: -x[1])]
 
 
 # ------------------------------------------------------------------ statistics
@@ -316,7 +342,7 @@ def print_run(run: Run) -> None:
     print(f"   wall {run.wall_s:5.1f} s ({status}); SITL end: {run.sitl or '?'}")
     print(f"   replans {lat['replans']}, uploaded {lat['uploads']} "
           f"({lat['uploads'] / max(lat['replans'], 1):.0%}), upload failures "
-          f"{lat['failures']}, agents whose replans never uploaded {lat['never_uploaded']}")
+          f"{lat['failures']}, agents that never re-uploaded {lat['never_uploaded']}")
     print(f"   latency obs->mission accepted  {_ms(lat['latency'])}")
     if lat["instrumented"]:
         print(f"     as in report.json            {_ms(lat['recorded'])} "
@@ -331,7 +357,7 @@ def print_run(run: Run) -> None:
     alive = run.sitl.get("alive")
     print(f"   arrived {fl['arrived']:.0f}/{fl['n']:.0f}, marked lost {fl['lost']:.0f} "
           f"(SITL alive at the end: {alive if alive is not None else '?'}), "
-          f"cells flown twice {fl['revisits']:.0f}, sensor reports never read "
+          f"cells flown twice {fl['revisits']:.0f}, visits without a sensor report "
           f"{fl['missed']:.0f}" + ("" if partial else
                                    f", flown / l_min mean {fl['ratio_mean']:.2f} "
                                    f"max {fl['ratio_max']:.2f}"))
@@ -352,6 +378,10 @@ def print_run(run: Run) -> None:
         best, med = solo_plan_ms(c.scenario)
         print(f"   one agent's replan alone in one process (same scenario, from the start): "
               f"min {best:.0f} ms, median {med:.0f} ms")
+    if run.stacks:
+        print("   daemon threads at the timeout (innermost frame):")
+        for f in run.stacks[:4]:
+            print(f"     {f[:150]}")
     if run.warnings:
         print(f"   daemon log: {len(run.warnings)} WARNING/ERROR lines, e.g.")
         for ln in run.warnings[:3]:
@@ -369,7 +399,11 @@ def run() -> None:
                 continue
             work = Path(keep) / f"case{i}" if keep else Path(tmp) / f"case{i}"
             work.mkdir(parents=True, exist_ok=True)
-            print_run(fly(case, work))
+            try:
+                print_run(fly(case, work))
+            except RuntimeError as exc:   # one broken case does not hide the others
+                print(f"-- {case.label}\n   FAILED: {exc}\n", flush=True)
+    print(f"load average {os.getloadavg()[0]:.2f} at the end")
 
 
 # ------------------------------------------------------------------ instrumented daemon
@@ -427,6 +461,7 @@ def _daemon_main(out_path: Path, argv: list[str]) -> int:
                        r.t_wall * 1e3 + r.plan_ms + r.upload_ms - since * 1e3)
         return ok
 
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     swarm.SwarmTransport.write = write  # type: ignore[method-assign]
     agent.Agent.replan = replan  # type: ignore[method-assign]
     try:

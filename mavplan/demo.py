@@ -185,7 +185,8 @@ def fly_once(opts: DemoOptions, cfg: RunConfig, work: Path,
 
 def run_doc(opts: DemoOptions, cfg: RunConfig, report: dict[str, Any]) -> dict[str, Any]:
     sc = opts.scenario
-    results = evaluate(sc, flights_from_report(report))
+    results = evaluate(sc, flights_from_report(report),
+                       use_model_times=opts.lockstep and opts.model == "ideal")
     mp = MissionPlanner(sc, cfg)
     doc: dict[str, Any] = {
         "w": cfg.w, "bound": cfg.bound, "psi": mp.psi, "criterion": cfg.criterion,

@@ -58,13 +58,35 @@ def block_centre(cells: Sequence[Cell], grid: Grid) -> Cell | None:
     return None if x is None or y is None else (x, y)
 
 
-def evaluate(scenario: Scenario, flights: Sequence[Flight]) -> list[UavResult]:
-    """Per-UAV metrics, exactly as the in-process simulation computes them."""
+def model_times(scenario: Scenario, flight: Flight) -> list[float]:
+    """Visit times as MODEL.md section 7 fixes them (constant speed, centre to centre),
+    with the simulation's own float arithmetic, so that equal instants compare equal."""
+    speed = scenario.uav(flight.uav_id).speed_mps
+    cell_m = scenario.grid.cell_size_m
+    times: list[float] = []
+    now = 0.0
+    prev: Cell | None = None
+    for v in flight.visits:
+        if prev is not None:
+            now = now + step_length(prev, v.cell) * cell_m / speed
+        times.append(now)
+        prev = v.cell
+    return times
+
+
+def evaluate(scenario: Scenario, flights: Sequence[Flight],
+             use_model_times: bool = False) -> list[UavResult]:
+    """Per-UAV metrics, exactly as the in-process simulation computes them.
+
+    With `use_model_times` the visit times are recomputed from the path (the `ideal`
+    flight model in lockstep flies at MODEL.md's timing; its clock agrees to about a
+    millisecond, which is not enough to order simultaneous events)."""
     belief = Belief.from_scenario(scenario)
     events: list[tuple[float, int, int, Visit]] = []
     for f in flights:
+        times = model_times(scenario, f) if use_model_times else [v.time_s for v in f.visits]
         for k, v in enumerate(f.visits):
-            events.append((v.time_s, f.uav_id, k, v))
+            events.append((times[k], f.uav_id, k, v))
     events.sort(key=lambda e: (e[0], e[1], e[2]))
     prior: dict[int, float] = {f.uav_id: 0.0 for f in flights}
     for _, uid, k, v in events:

@@ -13,7 +13,6 @@ event, since a plan is only acted on at the UAV's next cell centre, which comes 
 from __future__ import annotations
 
 import logging
-import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -121,7 +120,7 @@ class _Uav:
     plan: list[Cell]           # plan[0] is the last cell centre reached
     l_min: float
     flown: float = 0.0
-    t_next: float = math.inf   # arrival time at plan[1]
+    t_next: float = 0.0        # arrival time at plan[1] (0: at the start, not yet left)
     entered: list[Cell] = field(default_factory=list)
     times: list[float] = field(default_factory=list)
     sensed: list[tuple[tuple[Cell, bool], ...]] = field(default_factory=list)

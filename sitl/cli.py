@@ -80,6 +80,10 @@ def options_from_args(args: argparse.Namespace) -> FleetOptions:
     if args.duration is not None and args.duration <= 0:
         raise InputError(f"--duration {args.duration}: must be > 0 s")
     link = link_config_from_args(args)
+    if link.range_m is not None:
+        raise InputError("--link-range: a range limit applies between vehicles (the swarm "
+                         "link of mavplan replan / mavplan link), not to a vehicle's link "
+                         "to its client")
     return FleetOptions(model=args.model, speedup=args.speedup, seed=args.seed,
                         base_port=args.base_port, remote_base_port=args.remote_base_port,
                         lethal=args.lethal, telemetry=not args.no_telemetry,

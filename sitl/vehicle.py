@@ -8,7 +8,8 @@ commands UNSUPPORTED); the mission protocol (sitl/mission_server.py); MISSION_CU
 rally_points_id; MISSION_ITEM_REACHED on each item (repeated 10 times at 1 Hz, as PX4);
 telemetry GLOBAL_POSITION_INT, ATTITUDE, SYS_STATUS, EXTENDED_SYS_STATE, HOME_POSITION at
 PX4's onboard-link default rates in simulated time (SET_MESSAGE_INTERVAL changes them);
-sensor reports as TUNNEL observation messages (sitl/sensors.py).
+sensor reports as TUNNEL observation messages (sitl/sensors.py); a few PX4 parameters
+(sitl/params.py); lockstep STEP messages when the fleet runs in lockstep (sitl/fleet.py).
 
 Sockets are not here: the fleet feeds received datagrams to `receive()` and sends what
 `take_datagrams()` returns (several MAVLink frames per datagram, as PX4 packs its UDP
@@ -177,8 +178,6 @@ class Vehicle:
         self._dgrams: list[bytes] = []
         self._next_due = 0.0
         self._ll_ref: tuple[float, ...] | None = None
-        self._tail_gpi = bytes((sysid, self.compid)) + _GPI.to_bytes(3, "little")
-        self._tail_att = bytes((sysid, self.compid)) + _ATT.to_bytes(3, "little")
         self.urgent = False  # output that should not wait for the next periodic flush
         self.on_lockstep_ack: Callable[[int], None] | None = None
         self.last_report_time = 0.0

@@ -1,4 +1,4 @@
-"""Shared fixtures: paths to the repository and to ../shared/ (present in CI, maybe not elsewhere)."""
+"""Shared fixtures: the repository and ../shared/ (present in CI, maybe not elsewhere)."""
 
 from __future__ import annotations
 

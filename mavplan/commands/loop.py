@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import signal
 import sys
 import threading
@@ -106,6 +107,7 @@ def cmd_replan(args: argparse.Namespace) -> int:
         print(f"uav {a.uav_id}: vehicle {a.opts.vehicle_url} (sysid {a.sysid}), swarm "
               f"{a.opts.swarm_bind[0]}:{a.opts.swarm_bind[1]}", flush=True)
     stop = threading.Event()
+    faulthandler.register(signal.SIGUSR1, all_threads=True)  # `kill -USR1 PID`: thread dump
 
     def on_signal(signum: int, frame: Any) -> None:
         stop.set()

@@ -51,7 +51,10 @@ log = logging.getLogger(__name__)
 
 COMPANION_COMPONENT = 191          # MAV_COMP_ID_ONBOARD_COMPUTER
 HEARTBEAT_LOST_S = 3.0
+PUMP_BATCH = 200            # messages handled per link per pass of the main loop
 DIGEST_PERIOD_S = 0.5
+LOCKSTEP_DIGEST_S = 0.05   # while a lockstep step waits for shared reports
+FINISHED_WAIT_S = 2.0      # a finished agent does not wait longer than this for the last step
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_CMD_DO_SET_MODE = 176
 PX4_MAIN_AUTO = 4
@@ -150,6 +153,7 @@ class Agent:
         self.position_e7: tuple[int, int] | None = None
         self._passed: set[Cell] = set()
         self._last_digest = 0.0
+        self._step_wait_since: float | None = None
 
         self.statelog: StateLog | None = None
         self.resumed = False
@@ -473,17 +477,23 @@ class Agent:
 
     def _pump(self, timeout: float) -> None:
         self.vehicle.recv(timeout)
-        while self.vehicle.recv(0.0) is not None:
-            pass
-        while self.swarm.recv(0.0) is not None:
-            pass
+        # drain what is queued, but never for long: a vehicle streams telemetry forever
+        for _ in range(PUMP_BATCH):
+            if self.vehicle.recv(0.0) is None:
+                break
+        for _ in range(PUMP_BATCH):
+            if self.swarm.recv(0.0) is None:
+                break
         now = time.monotonic()
         if now - self._last_digest > DIGEST_PERIOD_S:
-            self._last_digest = now
-            for payload in ls.encode_digests(ls.Digest(self.sysid, self.store.digest())):
-                n, data = ls.tunnel_fields(payload)
-                self.swarm.mav.tunnel_send(0, 0, ls.PAYLOAD_TYPE_DIGEST, n, data)
+            self._send_digest()
             self.vehicle.mav.heartbeat_send(18, 8, 0, 0, 4)  # onboard controller, invalid AP
+
+    def _send_digest(self) -> None:
+        self._last_digest = time.monotonic()
+        for payload in ls.encode_digests(ls.Digest(self.sysid, self.store.digest())):
+            n, data = ls.tunnel_fields(payload)
+            self.swarm.mav.tunnel_send(0, 0, ls.PAYLOAD_TYPE_DIGEST, n, data)
 
     def _wait_vehicle(self) -> bool:
         while not self.stop_event.is_set():
@@ -567,10 +577,18 @@ class Agent:
                 st = self.step
                 if st is None or st.step <= self.step_acked:
                     if self.finished:
-                        break
+                        break  # the last step (done or lost) is acknowledged
                     continue
                 if self.store.total < st.total_reports:
-                    continue   # wait for the swarm (digests recover what was lost)
+                    if self._step_wait_since is None:
+                        self._step_wait_since = time.monotonic()
+                    if not (self.finished and time.monotonic() - self._step_wait_since
+                            > FINISHED_WAIT_S):
+                        # wait for the swarm; ask for what is missing more often than usual
+                        if time.monotonic() - self._last_digest > LOCKSTEP_DIGEST_S:
+                            self._send_digest()
+                        continue
+                self._step_wait_since = None
                 if self.dirty and not self.finished:
                     self.dirty = False
                     if not self.replan(self.dirty_trigger):

@@ -132,3 +132,34 @@ def test_vehicle_shot_down_others_complete(tmp_path: Path) -> None:
         assert by[1]["done"] and by[3]["done"]
     finally:
         lp.close()
+
+
+def _lockstep_run(loop: Loop, *daemon_args: str) -> dict:
+    loop.start_sitl("--lockstep")
+    d = loop.start_daemon("--exit-when-done", "--lockstep", "--w", "0.5", *daemon_args)
+    _wait(d, 120, loop)
+    return loop.report()
+
+
+def _assert_equals_simulate(rep: dict) -> None:
+    from mission_planner.simulate import RunConfig, simulate
+
+    sc = load_scenario("small")
+    flown = evaluate(sc, flights_from_report(rep), use_model_times=True)
+    sim = simulate(sc, RunConfig(w=0.5))
+    assert [u.to_json() for u in flown] == [u.to_json() for u in sim.uavs]
+
+
+def test_lockstep_equals_simulate(loop: Loop) -> None:
+    rep = _lockstep_run(loop)
+    assert all(u["done"] and not u["lost"] for u in rep["uavs"]), loop.logs()
+    assert sum(u["uploads"] for u in rep["uavs"]) > len(rep["uavs"])   # replaced in flight
+    assert len({json.dumps(sorted(u["belief"])) for u in rep["uavs"]}) == 1
+    _assert_equals_simulate(rep)
+
+
+def test_lockstep_swarm_loss_30_converges(loop: Loop) -> None:
+    rep = _lockstep_run(loop, "--link-loss", "0.3", "--seed", "3")
+    assert all(u["done"] for u in rep["uavs"]), loop.logs()
+    assert len({json.dumps(sorted(u["belief"])) for u in rep["uavs"]}) == 1
+    _assert_equals_simulate(rep)   # lockstep waited for every lost report to be recovered
