@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from mission_planner.geodesy import georef_for, path_length_m
 from mission_planner.habitat import Belief, path_danger, truth_danger
 from mission_planner.scenario import Cell, Grid, Scenario
-from mission_planner.simulate import UavResult, step_length
+from mission_planner.simulate import SAME_INSTANT_S, UavResult, step_length
 from mission_planner.sweep import l_min
 
 ObservedCell = tuple[Cell, bool]
@@ -88,6 +88,19 @@ def evaluate(scenario: Scenario, flights: Sequence[Flight],
         for k, v in enumerate(f.visits):
             events.append((times[k], f.uav_id, k, v))
     events.sort(key=lambda e: (e[0], e[1], e[2]))
+    # group events into instants as the simulation does (SAME_INSTANT_S), then order each
+    # instant by UAV id
+    grouped: list[tuple[float, int, int, Visit]] = []
+    start = 0
+    while start < len(events):
+        t0 = events[start][0]
+        end = start
+        while end < len(events) and events[end][0] - t0 <= SAME_INSTANT_S:
+            end += 1
+        grouped += sorted(((t0, uid, k, v) for _, uid, k, v in events[start:end]),
+                          key=lambda e: (e[1], e[2]))
+        start = end
+    events = grouped
     prior: dict[int, float] = {f.uav_id: 0.0 for f in flights}
     for _, uid, k, v in events:
         if k > 0:

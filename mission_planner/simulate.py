@@ -34,6 +34,10 @@ from mission_planner.sweep import PlanChoice, Planner, PlanRequest, budget_for, 
 
 log = logging.getLogger(__name__)
 
+# Events this close (seconds) are one instant: the time of a UAV is its own sum of step
+# durations, and sums of the same steps in another order can differ in the last bits.
+SAME_INSTANT_S = 1e-9
+
 
 @dataclass(frozen=True)
 class RunConfig:
@@ -128,6 +132,7 @@ class _Uav:
     arrived: bool = False
     lost: bool = False
     replans: int = 0
+    arrived_now: bool = False
 
     @property
     def active(self) -> bool:
@@ -183,7 +188,7 @@ def simulate(scenario: Scenario, config: RunConfig,
         reqs: list[PlanRequest] = []
         heads: list[list[Cell]] = []
         for u in group:
-            if len(u.plan) > 1 and u.t_next > now:   # between two centres: finish the edge
+            if len(u.plan) > 1 and u.t_next - now > SAME_INSTANT_S:  # between two centres
                 origin, flown = u.plan[1], u.flown + step_length(u.plan[0], u.plan[1])
                 heads.append([u.plan[0]])
             else:
@@ -219,14 +224,15 @@ def simulate(scenario: Scenario, config: RunConfig,
         now = min(u.t_next for u in active)
         learned = False
         for u in active:
-            if u.t_next != now:
+            if u.t_next - now > SAME_INSTANT_S:
                 continue
+            u.arrived_now = True
             events += 1
             u.flown += step_length(u.plan[0], u.plan[1])
             u.plan = u.plan[1:]
             cell = u.pos
             u.entered.append(cell)
-            u.times.append(now)
+            u.times.append(u.t_next)
             u.prior.append(float(belief.danger()[cell[1], cell[0]]))
             if config.lethal and rng.random() < p_truth[cell[1], cell[0]]:
                 u.lost = True
@@ -245,8 +251,9 @@ def simulate(scenario: Scenario, config: RunConfig,
             if group:
                 replan(group, now)
         for u in uavs:
-            if u.active and u.t_next == now:
-                u.t_next = now + step_length(u.plan[0], u.plan[1]) * cell_m / u.spec.speed_mps
+            if u.active and u.arrived_now:
+                u.t_next = u.t_next + step_length(u.plan[0], u.plan[1]) * cell_m / u.spec.speed_mps
+            u.arrived_now = False
         if progress is not None:
             progress(now, sum(not u.active for u in uavs), len(uavs))
 

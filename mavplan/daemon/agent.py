@@ -53,7 +53,8 @@ COMPANION_COMPONENT = 191          # MAV_COMP_ID_ONBOARD_COMPUTER
 HEARTBEAT_LOST_S = 3.0
 PUMP_BATCH = 200            # messages handled per link per pass of the main loop
 DIGEST_PERIOD_S = 0.5
-LOCKSTEP_DIGEST_S = 0.05   # while a lockstep step waits for shared reports
+LOCKSTEP_LOSS_S = 0.1      # a lockstep step still short of reports after this: some were lost
+LOCKSTEP_DIGEST_S = 0.1    # then digests this often until they are recovered
 FINISHED_WAIT_S = 2.0      # a finished agent does not wait longer than this for the last step
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_CMD_DO_SET_MODE = 176
@@ -582,10 +583,12 @@ class Agent:
                 if self.store.total < st.total_reports:
                     if self._step_wait_since is None:
                         self._step_wait_since = time.monotonic()
-                    if not (self.finished and time.monotonic() - self._step_wait_since
-                            > FINISHED_WAIT_S):
-                        # wait for the swarm; ask for what is missing more often than usual
-                        if time.monotonic() - self._last_digest > LOCKSTEP_DIGEST_S:
+                    waited = time.monotonic() - self._step_wait_since
+                    if not (self.finished and waited > FINISHED_WAIT_S):
+                        # wait for the swarm; once a report seems lost, ask for what is
+                        # missing more often than the periodic digest does
+                        if (waited > LOCKSTEP_LOSS_S
+                                and time.monotonic() - self._last_digest > LOCKSTEP_DIGEST_S):
                             self._send_digest()
                         continue
                 self._step_wait_since = None
