@@ -262,7 +262,7 @@ def message_stats(report: dict[str, Any], counts: dict[str, dict[str, int]],
     per = 1.0 / n_obs if n_obs else math.nan
     relay_b = obs_b * relays / obs_w if obs_w else math.nan   # observations: same size class
     return {
-        "observations": float(n_obs), "held_max": float(held),
+        "observations": float(n_obs), "held_max": float(held), "peers": float(peers),
         "held_min": float(min((u["observations_held"] for u in uavs), default=0)),
         "writes": writes * per, "datagrams": writes * peers * per,
         "bytes": wbytes * peers * per,
@@ -366,7 +366,7 @@ def print_run(run: Run) -> None:
         print(f"   swarm per observation ({m['observations']:.0f} observations issued, "
               f"held by agents {m['held_min']:.0f}..{m['held_max']:.0f}):")
         print(f"     {m['writes']:.2f} messages sent = {m['datagrams']:.1f} UDP datagrams "
-              f"(to 9 peers), {m['bytes']:.0f} bytes on the wire")
+              f"(to {m['peers']:.0f} peers), {m['bytes']:.0f} bytes on the wire")
         if m["counted"]:
             print(f"     relays {m['relay_writes']:.2f} msg / ~{m['relay_bytes']:.0f} B, "
                   f"resends {m['resend_writes']:.2f} msg / ~{m['resend_bytes']:.0f} B, "

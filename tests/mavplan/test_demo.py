@@ -1,0 +1,74 @@
+"""`mavplan demo` in lockstep on `small`: its outputs, and Table 2 equal to simulate."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from mission_planner.plan_file import read_plan
+from mission_planner.scenario import load_scenario
+from mission_planner.simulate import RunConfig, simulate
+from tests.mavplan.loop_helpers import free_port_blocks
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, subprocess.CompletedProcess[str]]:
+    out = tmp_path_factory.mktemp("demo") / "out"
+    base, swarm = free_port_blocks(3)
+    res = subprocess.run(
+        [sys.executable, "-m", "mavplan", "demo", "small", "--w", "1", "--bound", "1.3",
+         "--out", str(out), "--base-port", str(base), "--swarm-port", str(swarm)],
+        capture_output=True, text=True, timeout=240)
+    return out, res
+
+
+def test_demo_runs_and_prints_table2(demo: tuple[Path, subprocess.CompletedProcess[str]]) -> None:
+    out, res = demo
+    assert res.returncode == 0, res.stderr + res.stdout
+    assert "posterior sum" in res.stdout and "w=1" in res.stdout and "bound 1.3" in res.stdout
+
+
+def test_demo_metrics_equal_simulate(demo: tuple[Path, subprocess.CompletedProcess[str]]) -> None:
+    out, _ = demo
+    doc = json.loads((out / "report.json").read_text())
+    sc = load_scenario("small")
+    for run, cfg in zip(doc["runs"], (RunConfig(w=1.0), RunConfig(bound=1.3)), strict=True):
+        sim = simulate(sc, cfg).to_json()
+        assert run["uavs"] == sim["uavs"]
+        assert run["mean"] == sim["mean"]
+        assert run["beliefs_identical"]
+        assert {"p50", "p95", "max"} <= set(run["replan_latency_ms"])
+        assert run["messages"]["datagrams_per_observation"] > 0
+
+
+def test_demo_writes_missions_figures_tlogs(
+        demo: tuple[Path, subprocess.CompletedProcess[str]]) -> None:
+    out, _ = demo
+    pngs = sorted(p.name for p in out.glob("*.png"))
+    assert len(pngs) == 4
+    plans = sorted((out / "missions" / "w1").glob("uav1_*.plan"))
+    assert len(plans) >= 1
+    first = read_plan(plans[0])
+    assert first.mission[0].command == 22          # the first mission takes off
+    tlogs = sorted((out / "tlogs" / "w1").glob("*.tlog"))
+    assert len(tlogs) == 3
+    from pymavlink import mavutil
+
+    log = mavutil.mavlink_connection(str(tlogs[0]))
+    kinds = set()
+    for _ in range(2000):
+        m = log.recv_match()
+        if m is None:
+            break
+        kinds.add(m.get_type())
+    assert {"HEARTBEAT", "GLOBAL_POSITION_INT", "TUNNEL"} <= kinds
+    dump = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", "--types",
+                           "HEARTBEAT", str(tlogs[0])], capture_output=True, text=True,
+                          timeout=60)
+    assert dump.returncode == 0 and "HEARTBEAT" in dump.stdout
