@@ -89,7 +89,7 @@ def node_costs(danger: FloatMap, w: float, mode: str = "linear") -> FloatMap:
 # pragma: no cover below: numba-compiled bodies are invisible to coverage.
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _deltas(pw: int) -> IntArray:  # pragma: no cover - jit
     out = np.empty(8, dtype=np.int64)
     for k in range(8):
@@ -97,7 +97,7 @@ def _deltas(pw: int) -> IntArray:  # pragma: no cover - jit
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _pad(ncost: FloatMap, nx: int, ny: int) -> FloatMap:  # pragma: no cover - jit
     """Flat (ny + 2) x (nx + 2) copy with a zero border (border cells are never entered)."""
     pw = nx + 2
@@ -110,7 +110,7 @@ def _pad(ncost: FloatMap, nx: int, ny: int) -> FloatMap:  # pragma: no cover - j
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _fresh_state(nx: int,
                  ny: int) -> tuple[FloatMap, npt.NDArray[np.int32], ByteArray]:  # pragma: no cover
     """dist/length interleaved (inf), state (unseen; border settled), successor (-1)."""
@@ -128,7 +128,7 @@ def _fresh_state(nx: int,
     return dl, tag, succ
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _cost_range(flat: FloatMap, step: float) -> tuple[float, float, float]:  # pragma: no cover
     """(min, max, least c with c + step > 0) of the node costs; max is NaN if any c is."""
     lo = np.inf
@@ -149,7 +149,7 @@ def _cost_range(flat: FloatMap, step: float) -> tuple[float, float, float]:  # p
     return lo, hi, pos
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, nogil=True, inline="always")
 def _key_less(a1: float, a2: float, ai: int, b1: float, b2: float,
               bi: int) -> bool:  # pragma: no cover - jit
     if a1 != b1:
@@ -159,7 +159,7 @@ def _key_less(a1: float, a2: float, ai: int, b1: float, b2: float,
     return ai < bi
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _hpush(k1: FloatMap, k2: FloatMap, ids: IntArray, size: int, a: float, b: float,
            i: int) -> int:  # pragma: no cover - jit
     """Push (a, b, i) on a binary min-heap with room for it; returns the new size."""
@@ -179,7 +179,7 @@ def _hpush(k1: FloatMap, k2: FloatMap, ids: IntArray, size: int, a: float, b: fl
     return size + 1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _hpop(k1: FloatMap, k2: FloatMap, ids: IntArray, size: int) -> int:  # pragma: no cover
     """Remove the top (read it before calling); returns the new size."""
     size -= 1
@@ -210,7 +210,7 @@ def _hpop(k1: FloatMap, k2: FloatMap, ids: IntArray, size: int) -> int:  # pragm
 # ----------------------------------------------------------------------------- A*
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _astar_kernel(nx: int, ny: int, flat: FloatMap, step: float, start: int, goal: int,
                   cap: int) -> tuple[IntArray, float, float, int]:  # pragma: no cover - jit
     pw = nx + 2
@@ -301,7 +301,7 @@ _OK = 0
 _OVERFLOW = 1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _tree_state(nx: int, ny: int) -> FloatMap:  # pragma: no cover - jit
     """Interleaved (dist, length), inf; border cells: settled (length < 0) at dist -1."""
     pw, ph = nx + 2, ny + 2
@@ -317,7 +317,7 @@ def _tree_state(nx: int, ny: int) -> FloatMap:  # pragma: no cover - jit
     return dl
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _tree_kernel(nx: int, ny: int, flat: FloatMap, step: float, goal: int, targets: IntArray,
                  width: float, nslots: int, mode: int, cheap: float, pool_chunks: int,
                  heap_cap: int) -> tuple[FloatMap, ByteArray, int, int]:  # pragma: no cover
@@ -537,7 +537,7 @@ def _tree_kernel(nx: int, ny: int, flat: FloatMap, step: float, goal: int, targe
     return dl, succ, settled, status
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _walk(dl: FloatMap, succ: npt.NDArray[np.int8], nx: int, start: int,
           goal: int) -> IntArray:  # pragma: no cover - jit
     """x0, y0, x1, y1, ... from start to goal along the successors; empty if not settled."""

@@ -12,10 +12,12 @@ import math
 import signal
 import sys
 import time
+from pathlib import Path
 from types import FrameType
 from typing import Any
 
 from mavlink_bridge.link import add_link_arguments, link_config_from_args
+from mavlink_bridge.signing import load_key
 from mission_planner.errors import InputError
 from mission_planner.scenario import load_scenario
 from sitl.fleet import (
@@ -67,6 +69,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="stop after S simulated seconds (default: run until interrupted)")
     p.add_argument("--status-every", type=float, default=5.0, metavar="S",
                    help="seconds between status lines when stdout is not a terminal")
+    p.add_argument("--key", type=Path, default=None, metavar="FILE",
+                   help="MAVLink 2 signing with the 32-byte secret in FILE (32 raw bytes or "
+                        "64 hex characters): every vehicle signs all it sends and rejects "
+                        "unsigned, badly signed and replayed packets")
     add_link_arguments(p)
 
 
@@ -91,7 +97,8 @@ def options_from_args(args: argparse.Namespace) -> FleetOptions:
                         protocol_clock=args.protocol_clock, lockstep=args.lockstep,
                         gcs_base_port=args.gcs_base_port if args.gcs_link else None,
                         gcs_remote=(HOST, args.gcs_port),
-                        link=None if link.perfect else link)
+                        link=None if link.perfect else link,
+                        signing_key=None if args.key is None else load_key(args.key))
 
 
 def _check_ports(args: argparse.Namespace, n: int) -> None:
@@ -133,7 +140,8 @@ def run(args: argparse.Namespace) -> int:
                   f"udp {opts.host}:{port} -> {remote[0]}:{remote[1]} sysid {sysid} compid 1 "
                   f"model {opts.model}{gcs}", file=out)
         pace = "lockstep" if opts.lockstep else f"speedup {opts.speedup:g}"
-        print(f"{len(fleet.vehicles)} vehicles, {pace}, seed {opts.seed}; "
+        signed = ", signed" if opts.signing_key is not None else ""
+        print(f"{len(fleet.vehicles)} vehicles, {pace}, seed {opts.seed}{signed}; "
               "Ctrl-C to stop", file=out, flush=True)
         last = [time.perf_counter()]
         every = 0.5 if tty else max(args.status_every, 0.1)

@@ -21,6 +21,10 @@ With `gcs_base_port`, every vehicle also has PX4's GCS link: a second socket bou
 gcs_base_port + i (PX4: 18570 + i) that sends to QGroundControl's 14550; it carries the same
 stream as the API link (GCS software ignores messages addressed to others) and accepts
 commands and plan transfers too (one transfer at a time across both, as PX4).
+
+With `signing_key` (MAVLINK.md section 6) every vehicle signs everything it sends, on both
+links, and drops unsigned, badly signed and replayed packets (counted in
+`vehicle.stats.signing`); see sitl/wire.py.
 """
 
 from __future__ import annotations
@@ -80,8 +84,14 @@ class FleetOptions:
     lockstep: bool = False  # hold simulated time at each event until every agent acks
     lockstep_resend_s: float = 0.25  # wall time between re-sends of an unacknowledged STEP
     flush_interval_s: float = 0.005  # wall time between periodic sends (replies go at once)
+    signing_key: bytes | None = field(default=None, repr=False)  # MAVLink 2 signing, 32 B
+    signing_link_id: int = 0  # the link id every vehicle signs with
 
     def __post_init__(self) -> None:
+        if self.signing_key is not None and len(self.signing_key) != 32:
+            raise ValueError("signing_key must be 32 bytes (MAVLINK.md 6.1)")
+        if not 0 <= self.signing_link_id <= 255:
+            raise ValueError(f"signing_link_id {self.signing_link_id}: must be 0..255")
         if self.model not in MODELS:
             raise ValueError(f"model {self.model!r}: choose from {', '.join(MODELS)}")
         if not (math.isfinite(self.speedup) and self.speedup > 0):
@@ -119,7 +129,9 @@ class Fleet:
         vopts = VehicleOptions(model=opts.model, seed=opts.seed, lethal=opts.lethal,
                                telemetry=opts.telemetry, telemetry_cap_hz=opts.telemetry_cap_hz,
                                heartbeat_interval_s=hb, retry_s=opts.retry_s,
-                               timeout_s=opts.timeout_s, model_params=opts.model_params)
+                               timeout_s=opts.timeout_s, model_params=opts.model_params,
+                               signing_key=opts.signing_key,
+                               signing_link_id=opts.signing_link_id)
         self.vehicles = [Vehicle(scenario, u, i + 1, vopts)
                          for i, u in enumerate(scenario.fleet.uavs)]
         self.georef = georef_for(scenario.grid)
@@ -473,6 +485,8 @@ class Fleet:
         obs = sum(v.stats.observations_sent for v in self.vehicles)
         line = (f"t={self.t:8.1f}s x{self.achieved_speedup(time.perf_counter() - 2.0):6.1f} "
                 f"alive {alive}/{len(self.vehicles)} armed {armed} done {done} obs {obs}")
+        if self.opts.signing_key is not None:
+            line += f" sig-rejected {sum(v.stats.signing.rejected for v in self.vehicles)}"
         if len(self.vehicles) <= 6:  # few enough to show each: sysid:mode[*armed] item/total
             line += " | " + " ".join(v.status() for v in self.vehicles)
         return line

@@ -53,7 +53,14 @@ from sitl.navigator import (
 )
 from sitl.params import GF_ACTIONS, INT32, REAL32, Param, ParamServer
 from sitl.sensors import CellTracker, SensorModel
-from sitl.wire import FrameEncoder, plan_crc32
+from sitl.wire import (
+    FrameEncoder,
+    FrameSigner,
+    SignatureChecker,
+    SigningCounts,
+    SigningParser,
+    plan_crc32,
+)
 
 log = logging.getLogger(__name__)
 
@@ -99,6 +106,7 @@ class VehicleStats:
     tx_messages: int = 0
     tx_datagrams: int = 0
     observations_sent: int = 0
+    signing: SigningCounts = field(default_factory=SigningCounts)  # all zero without a key
     sensed_cells: list[tuple[int, int]] = field(default_factory=list)
 
 
@@ -114,6 +122,12 @@ class VehicleOptions:
     timeout_s: float = 5.0
     home_amsl: float = 0.0
     model_params: ModelParams | None = None
+    signing_key: bytes | None = field(default=None, repr=False)  # 32 bytes: sign and check
+    signing_link_id: int = 0
+
+    def __post_init__(self) -> None:
+        if self.signing_key is not None and len(self.signing_key) != 32:
+            raise ValueError("signing_key must be 32 bytes")
 
 
 class Vehicle:
@@ -133,9 +147,12 @@ class Vehicle:
         self.mav_type = 1 if opts.model == "plane" else 2
         h = math.radians(scenario.grid.heading_deg)
         self._cos_h, self._sin_h, self._heading = math.cos(h), math.sin(h), h
-        self.enc = FrameEncoder(sysid, self.compid)
-        self._parser = self._new_parser()
         self.stats = VehicleStats()
+        key = opts.signing_key
+        self.enc = FrameEncoder(sysid, self.compid, None if key is None else
+                                FrameSigner(key, opts.signing_link_id))
+        self._checker = None if key is None else SignatureChecker(key, self.stats.signing)
+        self._parser = self._new_parser()
         self.alive = True
         self.shot_at: tuple[int, int] | None = None
         model = make_model(opts.model, opts.model_params)
@@ -224,6 +241,8 @@ class Vehicle:
 
     # ------------------------------------------------------------------ input
     def _new_parser(self) -> Any:
+        if self._checker is not None:  # the checker (stream timestamps) outlives parsers
+            return SigningParser(self._checker)
         p = M.MAVLink(None, 0, 0)
         p.robust_parsing = True
         return p
@@ -251,6 +270,8 @@ class Vehicle:
     def _handle(self, msg: Any, proto_now: float) -> None:
         mtype = msg.get_type()
         if mtype == "BAD_DATA" or mtype.startswith("UNKNOWN"):
+            if self._checker is not None and self._checker.signing_rejection(msg):
+                return  # counted in stats.signing
             self.stats.rx_bad += 1
             return
         self.stats.rx_messages += 1
@@ -721,7 +742,8 @@ class Vehicle:
     def _emit_hot(self, g: bool, a: bool, lat: float, lon: float, t: float) -> None:
         """GLOBAL_POSITION_INT and/or ATTITUDE framed inline (same bytes as pymavlink):
         header and payload in one struct call when the payload's last byte is non-zero
-        (no MAVLink 2 truncation), else the payload is packed, stripped and framed."""
+        (no MAVLink 2 truncation), else the payload is packed, stripped and framed. With a
+        signing key the incompat flag is 0x01 and the encoder's signer seals each frame."""
         st = self.nav.st
         enc = self.enc
         tb = int(t * 1000 + 0.5) & 0xFFFFFFFF
@@ -729,6 +751,8 @@ class Vehicle:
         seq = enc.seq
         n = 0
         sysid, comp = self.sysid, self.compid
+        signer = enc.signer
+        fl = 0 if signer is None else 1  # MAVLINK_IFLAG_SIGNED
         if g:
             c, s = self._cos_h, self._sin_h
             vx, vy = st.vx, st.vy
@@ -742,11 +766,14 @@ class Vehicle:
             vals = (tb, round(lat * 1e7), round(lon * 1e7),
                     int((self.opts.home_amsl + alt) * 1000), int(alt * 1000), vn, ve, vd, hdg)
             if hdg >= 256:
-                fr = _GPI_FULL(0xFD, 28, 0, 0, seq, sysid, comp, _GPI, 0, *vals)
+                fr = _GPI_FULL(0xFD, 28, fl, 0, seq, sysid, comp, _GPI, 0, *vals)
             else:
                 pl = _GPI_PACK(*vals).rstrip(b"\x00") or b"\x00"
-                fr = _HDR(0xFD, len(pl), 0, 0, seq, sysid, comp, _GPI, 0) + pl
-            out = fr + _mcrf4xx(_GPI_X, _mcrf4xx(fr[1:], 0xFFFF)).to_bytes(2, "little")
+                fr = _HDR(0xFD, len(pl), fl, 0, seq, sysid, comp, _GPI, 0) + pl
+            if signer is None:
+                out = fr + _mcrf4xx(_GPI_X, _mcrf4xx(fr[1:], 0xFFFF)).to_bytes(2, "little")
+            else:
+                out = signer.seal(fr, _GPI_X)
             seq = (seq + 1) & 0xFF
             n = 1
         if a:
@@ -754,14 +781,17 @@ class Vehicle:
             yr = st.yaw_rate
             # a float32's top byte is zero only below ~1e-37: then MAVLink 2 truncates
             if abs(yr) > 1e-30:
-                fr = _ATT_FULL(0xFD, 28, 0, 0, seq, sysid, comp, _ATT, 0, tb, st.roll, 0.0, yaw,
+                fr = _ATT_FULL(0xFD, 28, fl, 0, seq, sysid, comp, _ATT, 0, tb, st.roll, 0.0, yaw,
                                0.0, 0.0, yr)
             elif abs(yaw) > 1e-30:  # straight flight: payload ends with yaw (16 bytes)
-                fr = _ATT_16(0xFD, 16, 0, 0, seq, sysid, comp, _ATT, 0, tb, st.roll, 0.0, yaw)
+                fr = _ATT_16(0xFD, 16, fl, 0, seq, sysid, comp, _ATT, 0, tb, st.roll, 0.0, yaw)
             else:
                 pl = _ATT_PACK(tb, st.roll, 0.0, yaw, 0.0, 0.0, 0.0).rstrip(b"\x00") or b"\x00"
-                fr = _HDR(0xFD, len(pl), 0, 0, seq, sysid, comp, _ATT, 0) + pl
-            out += fr + _mcrf4xx(_ATT_X, _mcrf4xx(fr[1:], 0xFFFF)).to_bytes(2, "little")
+                fr = _HDR(0xFD, len(pl), fl, 0, seq, sysid, comp, _ATT, 0) + pl
+            if signer is None:
+                out += fr + _mcrf4xx(_ATT_X, _mcrf4xx(fr[1:], 0xFFFF)).to_bytes(2, "little")
+            else:
+                out += signer.seal(fr, _ATT_X)
             seq = (seq + 1) & 0xFF
             n += 1
         enc.seq = seq

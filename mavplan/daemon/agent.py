@@ -14,8 +14,10 @@ cell the vehicle is flying to (or at, when exactly there), as the simulation doe
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
+import socket
 import threading
 import time
 from collections import deque
@@ -52,12 +54,16 @@ log = logging.getLogger(__name__)
 COMPANION_COMPONENT = 191          # MAV_COMP_ID_ONBOARD_COMPUTER
 HEARTBEAT_LOST_S = 3.0
 PUMP_BATCH = 200            # messages handled per link per pass of the main loop
+PEER_SILENT_S = 3.0         # a peer without digests for this long is taken as gone
+RESEND_LIMIT = 32           # observations resent in answer to one digest
 DIGEST_PERIOD_S = 0.5
 LOCKSTEP_LOSS_S = 0.1      # a lockstep step still short of reports after this: some were lost
 LOCKSTEP_DIGEST_S = 0.1    # then digests this often until they are recovered
 FINISHED_WAIT_S = 2.0      # a finished agent does not wait longer than this for the last step
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_CMD_DO_SET_MODE = 176
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
+TELEMETRY_INTERVALS = ((33, 200_000), (30, 1_000_000))  # GLOBAL_POSITION_INT 5 Hz, ATTITUDE 1 Hz
 PX4_MAIN_AUTO = 4
 PX4_SUB_MISSION = 4
 MAV_MODE_FLAG_SAFETY_ARMED = 128
@@ -146,6 +152,7 @@ class Agent:
         self.mission_count = 0
         self.last_heartbeat = 0.0
         self.vehicle_armed = False
+        self.was_armed = False
         self.vehicle_mode = 0
         self.mission_state = 0
         self.step: ls.Step | None = None
@@ -155,6 +162,9 @@ class Agent:
         self._passed: set[Cell] = set()
         self._last_digest = 0.0
         self._step_wait_since: float | None = None
+        self._peer_seen: dict[int, float] = {}
+        self._swarm_base = opts.swarm_bind[1] - opts.index
+        self._drained = True
 
         self.statelog: StateLog | None = None
         self.resumed = False
@@ -169,6 +179,9 @@ class Agent:
         self.tlog: _TlogWriter | None = None
         if opts.tlog_dir is not None:
             self.tlog = _TlogWriter(opts.tlog_dir / f"uav{self.uav_id}.tlog")
+        with contextlib.suppress(AttributeError, OSError):  # room for telemetry bursts
+            self.vehicle.transport.conn.port.setsockopt(  # type: ignore[attr-defined]
+                socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
         self.vehicle.add_listener(self._on_vehicle)
         self.client = MissionClient(self.vehicle, target_system=self.sysid, target_component=1)
         self.swarm = MavConnection(
@@ -225,6 +238,7 @@ class Agent:
         if kind == "HEARTBEAT" and msg.get_srcComponent() == 1:
             self.last_heartbeat = time.monotonic()
             self.vehicle_armed = bool(msg.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
+            self.was_armed |= self.vehicle_armed
             self.vehicle_mode = int(msg.custom_mode)
         elif kind == "MISSION_CURRENT":
             self.mission_state = int(getattr(msg, "mission_state", 0))
@@ -265,10 +279,35 @@ class Agent:
             except ValueError:
                 return
             if isinstance(d, ls.Digest):
-                held = dict(d.held)
-                for obs in self.store.missing_for(held, limit=64):
-                    self.sender.send_observation(
-                        Observation(obs.observer, obs.seq, obs.time_ms, obs.cells, KIND_SHARED))
+                self._peer_seen[d.sender] = time.monotonic()
+                self._answer_digest(d)
+
+    def _answer_digest(self, d: ls.Digest) -> None:
+        """Resend what a peer lacks, to that peer only. Each observer's own agent answers
+        for its reports; for an observer whose agent has gone silent, the live agent with
+        the lowest system id does. So a digest brings each missing report once."""
+        now = time.monotonic()
+        live = {s for s, t in self._peer_seen.items() if now - t < PEER_SILENT_S}
+        live.add(self.sysid)
+        held = dict(d.held)
+        mine = []
+        for obs in self.store.missing_for(held, limit=RESEND_LIMIT * 4):
+            if obs.observer == self.sysid or (obs.observer not in live
+                                               and self.sysid == min(live - {d.sender})):
+                mine.append(obs)
+            if len(mine) >= RESEND_LIMIT:
+                break
+        if not mine:
+            return
+        transport = self.swarm.transport
+        peer = (self.opts.swarm_bind[0], self._swarm_base + d.sender - 1)
+        transport.only = peer  # type: ignore[attr-defined]
+        try:
+            for obs in mine:
+                self.sender.send_observation(
+                    Observation(obs.observer, obs.seq, obs.time_ms, obs.cells, KIND_SHARED))
+        finally:
+            transport.only = None  # type: ignore[attr-defined]
 
     def _own_report(self, obs: Observation) -> None:
         centre = block_centre([c for c, _ in obs.cells], self.opts.scenario.grid)
@@ -419,6 +458,7 @@ class Agent:
         """Plan from the current belief; upload if the path changed. True if the vehicle
         holds a valid mission for the current belief afterwards."""
         t0 = time.monotonic()
+        since = self.dirty_since if self.dirty_since else t0   # the triggering observation
         origin, flown_at, head = self._origin()
         req = self.planner.request(origin, self.spec.goal, self.trip_l_min, flown_at)
         choice = self.planner.plan(self.belief.danger(), [req])[0]
@@ -426,6 +466,8 @@ class Agent:
         t1 = time.monotonic()
         new_plan = head + path
         changed = first or new_plan != self.plan
+        if not first and origin == self.spec.goal:
+            changed = False   # arriving: the ending (land, loiter, RTL) is already flying
         self.plan = new_plan
         self._persist({"r": "plan", "p": [list(c) for c in self.plan], "f": self.flown})
         uploaded = False
@@ -435,8 +477,7 @@ class Agent:
             uploaded = ok
         t2 = time.monotonic()
         rec = ReplanRecord(trigger, t0, (t1 - t0) * 1e3, (t2 - t1) * 1e3,
-                           (t2 - getattr(self, "dirty_since", t0)) * 1e3, choice.chosen.w,
-                           choice.budget, uploaded)
+                           (t2 - since) * 1e3, choice.chosen.w, choice.budget, uploaded)
         if not first:
             self.report.replans.append(rec)
             self.report.flight.replans += 1
@@ -453,7 +494,8 @@ class Agent:
             try:
                 self.client.upload(build.items)
                 if not include_takeoff:
-                    self.client.set_current(build.first_waypoint_seq)
+                    self.client.set_current(build.first_waypoint_seq
+                                            + self._waypoint_ahead(path, build.waypoint_cells))
                 self.mission_items = build.items
                 self.mission_count += 1
                 self.report.uploads += 1
@@ -463,6 +505,31 @@ class Agent:
                 self.report.upload_failures += 1
                 self.log.warning("upload attempt %d failed: %s", attempt + 1, exc)
         return False
+
+    def _waypoint_ahead(self, path: list[Cell], waypoints: list[Cell]) -> int:
+        """Index of the first waypoint the vehicle has not passed yet (real time only: the
+        vehicle flew on while the mission went up, so the first one may be behind it)."""
+        if self.opts.lockstep or len(waypoints) < 2:
+            return 0
+        pos = self._grid_position()
+        if pos is None:
+            return 0
+        best_j, best_d = 0, math.inf
+        for j in range(len(path) - 1):
+            ax, ay = path[j][0] + 0.5, path[j][1] + 0.5
+            bx, by = path[j + 1][0] + 0.5, path[j + 1][1] + 0.5
+            dx, dy = bx - ax, by - ay
+            t = max(0.0, min(1.0, ((pos[0] - ax) * dx + (pos[1] - ay) * dy) / (dx * dx + dy * dy)))
+            d = math.hypot(pos[0] - ax - t * dx, pos[1] - ay - t * dy)
+            if d < best_d - 1e-12:
+                best_j, best_d = j, d
+        if best_d > 0.75:
+            return 0
+        index = {c: i for i, c in enumerate(path)}
+        for k, cell in enumerate(waypoints):
+            if index.get(cell, -1) > best_j:
+                return k
+        return len(waypoints) - 1
 
     def _save_mission(self, items: list[MissionItem]) -> None:
         if self.opts.missions_dir is None:
@@ -479,8 +546,10 @@ class Agent:
     def _pump(self, timeout: float) -> None:
         self.vehicle.recv(timeout)
         # drain what is queued, but never for long: a vehicle streams telemetry forever
+        self._drained = False
         for _ in range(PUMP_BATCH):
             if self.vehicle.recv(0.0) is None:
+                self._drained = True
                 break
         for _ in range(PUMP_BATCH):
             if self.swarm.recv(0.0) is None:
@@ -505,8 +574,9 @@ class Agent:
 
     @property
     def vehicle_lost(self) -> bool:
-        return bool(self.last_heartbeat) and time.monotonic() - self.last_heartbeat > \
-            HEARTBEAT_LOST_S
+        """No HEARTBEAT for 3 s although everything the link held has been read."""
+        return (bool(self.last_heartbeat) and self._drained
+                and time.monotonic() - self.last_heartbeat > HEARTBEAT_LOST_S)
 
     @property
     def finished(self) -> bool:
@@ -522,7 +592,8 @@ class Agent:
         elif self.plan[0] == self.spec.goal and (
                 self.mission_state == MISSION_STATE_COMPLETE or len(self.plan) == 1):
             self.report.done = True
-        elif (self.mission_state == MISSION_STATE_COMPLETE and self.mission_items
+        elif ((self.mission_state == MISSION_STATE_COMPLETE
+               or (self.was_armed and not self.vehicle_armed)) and self.mission_items
               and self._grid_cell() == self.spec.goal):
             # the vehicle says it is done at the goal, but reports went missing on the way:
             # what it flew is the rest of the plan
@@ -552,6 +623,10 @@ class Agent:
     def _run(self) -> None:
         if not self._wait_vehicle():
             return
+        # the agent needs positions and progress, not a 50 Hz attitude stream
+        for msg_id, interval_us in TELEMETRY_INTERVALS:
+            self._command(MAV_CMD_SET_MESSAGE_INTERVAL, float(msg_id), float(interval_us),
+                          timeout=1.0)
         if self.resumed and self.vehicle_armed:
             # a restart in flight: read back what the vehicle flies, then plan on from here
             try:

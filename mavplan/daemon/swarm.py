@@ -33,7 +33,7 @@ class SwarmTransport:
     def __init__(self, bind: tuple[str, int], peers: list[tuple[str, int]],
                  link: LinkConfig | None = None, index: int = 0) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
         self.sock.bind(bind)
         self.sock.setblocking(False)
         self.peers = list(peers)
@@ -44,6 +44,7 @@ class SwarmTransport:
                 p: LinkModel(LinkConfig(**{**link.__dict__, "seed": link.seed * 7919 + index
                                            * 131 + k}), direction=k)
                 for k, p in enumerate(self.peers)}
+        self.only: tuple[str, int] | None = None  # unicast to this peer while set
         self._pending: list[tuple[float, int, tuple[str, int], bytes]] = []
         self._counter = 0
 
@@ -65,11 +66,15 @@ class SwarmTransport:
         self.stats.sent_packets += 1
         self.stats.sent_bytes += len(data)
         now = self.now()
-        for p in self.peers:
+        for p in ([self.only] if self.only is not None else self.peers):
             if self._models is None:
                 self._send(p, data)
                 continue
-            for t in self._models[p].transmit(len(data), now):
+            model = self._models.get(p)
+            if model is None:
+                self._send(p, data)
+                continue
+            for t in model.transmit(len(data), now):
                 self._counter += 1
                 heapq.heappush(self._pending, (t, self._counter, p, data))
         self.flush()
