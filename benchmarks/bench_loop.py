@@ -37,10 +37,8 @@ import faulthandler
 import json
 import math
 import os
-import random
 import re
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -50,6 +48,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from mavplan.procs import free_port_blocks, stop_process
 
 REPO = Path(__file__).resolve().parents[1]
 LARGE_S = float(os.environ.get("BENCH_LOOP_LARGE_S", "75"))
@@ -94,42 +94,8 @@ class Run:
 # ------------------------------------------------------------------ processes
 
 
-def _free(port: int) -> bool:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        s.bind(("127.0.0.1", port))
-        return True
-    except OSError:
-        return False
-    finally:
-        s.close()
-
-
-def free_port_blocks(n: int) -> tuple[int, int]:
-    """(SITL base port, swarm port) with base+i, base-40+i and swarm+i all free."""
-    rng = random.Random(os.getpid() ^ time.monotonic_ns())
-    for _ in range(200):
-        base = rng.randrange(21000, 60000, 100)
-        swarm = base + 50
-        ports = [base + i for i in range(n)] + [base - 40 + i for i in range(n)] + [
-            swarm + i for i in range(n)]
-        if all(_free(p) for p in ports):
-            return base, swarm
-    raise RuntimeError("no free port block on 127.0.0.1")
-
-
 def _stop(proc: subprocess.Popen[Any], grace: float) -> None:
-    """SIGTERM by PID, SIGKILL after `grace` seconds."""
-    if proc.poll() is not None:
-        return
-    with contextlib.suppress(ProcessLookupError):
-        os.kill(proc.pid, signal.SIGTERM)
-    try:
-        proc.wait(timeout=grace)
-    except subprocess.TimeoutExpired:
-        with contextlib.suppress(ProcessLookupError):
-            os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=grace)
+    stop_process(proc, grace=grace)
 
 
 _SITL_STATUS = re.compile(r"alive (\d+)/(\d+) armed (\d+) done (\d+) obs (\d+)")

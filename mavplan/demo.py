@@ -7,11 +7,9 @@ missions are then evaluated with the same bookkeeping as `mavplan simulate`
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
@@ -23,6 +21,7 @@ from typing import IO, Any
 
 import numpy as np
 
+from mavplan.procs import stop_process
 from mavplan.report import table2
 from mission_planner.errors import InputError
 from mission_planner.habitat import Belief
@@ -51,20 +50,6 @@ class DemoOptions:
 
 def _tag(cfg: RunConfig) -> str:
     return cfg.label.replace(" ", "").replace("=", "")
-
-
-def _stop(proc: subprocess.Popen[Any], grace: float = 5.0) -> None:
-    """Stop a child by PID: SIGTERM, then SIGKILL after `grace` seconds."""
-    if proc.poll() is not None:
-        return
-    with contextlib.suppress(ProcessLookupError):
-        os.kill(proc.pid, signal.SIGTERM)
-    try:
-        proc.wait(timeout=grace)
-    except subprocess.TimeoutExpired:
-        with contextlib.suppress(ProcessLookupError):
-            os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=grace)
 
 
 def flights_from_report(report: dict[str, Any]) -> list[Flight]:
@@ -173,8 +158,8 @@ def fly_once(opts: DemoOptions, cfg: RunConfig, work: Path,
                 raise InputError(f"{cfg.label}: the SITL exited early (code {sitl.returncode}); "
                                  f"see {logs / f'sitl_{tag}.log'}")
         finally:
-            _stop(daemon)
-            _stop(sitl)
+            stop_process(daemon)
+            stop_process(sitl)
     if daemon.returncode not in (0, None) or not report_path.exists():
         raise InputError(f"{cfg.label}: the replan daemon failed (code {daemon.returncode}); "
                          f"see {logs / f'replan_{tag}.log'}")

@@ -15,6 +15,12 @@ Sockets are not here: the fleet feeds received datagrams to `receive()` and send
 `take_datagrams()` returns (several MAVLink frames per datagram, as PX4 packs its UDP
 output). Nothing a peer sends can raise out of `receive()`: every malformed input is counted
 in `stats`.
+
+With `VehicleOptions.signing_key` (MAVLINK.md section 6) every frame the vehicle sends is
+signed (sitl/wire.py FrameSigner, one timestamp stream per vehicle) and only correctly
+signed, fresh packets are handled; unsigned, badly signed and replayed ones are dropped
+and counted in `stats.signing`. Without a key nothing changes, and the hot telemetry path
+costs one extra branch per frame.
 """
 
 from __future__ import annotations

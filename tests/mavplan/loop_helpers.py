@@ -2,57 +2,21 @@
 
 from __future__ import annotations
 
-import contextlib
 import json
-import os
-import random
 import signal
-import socket
 import subprocess
 import sys
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from mavplan.procs import free_port_blocks, stop_process
+
 PY = [sys.executable, "-m", "mavplan"]
 
 
-def _free(port: int) -> bool:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        s.bind(("127.0.0.1", port))
-        return True
-    except OSError:
-        return False
-    finally:
-        s.close()
-
-
-def free_port_blocks(n: int) -> tuple[int, int]:
-    """(sitl base port, swarm port) with base+i, base-40+i and swarm+i all free."""
-    rng = random.Random(os.getpid() ^ int(time.time() * 1000))
-    for _ in range(200):
-        base = rng.randrange(21000, 60000, 100)
-        swarm = base + 50
-        ports = [base + i for i in range(n)] + [base - 40 + i for i in range(n)] + [
-            swarm + i for i in range(n)]
-        if all(_free(p) for p in ports):
-            return base, swarm
-    raise RuntimeError("no free port block on 127.0.0.1")
-
-
 def stop(proc: subprocess.Popen[Any], sig: int = signal.SIGTERM, grace: float = 10.0) -> None:
-    if proc.poll() is not None:
-        return
-    with contextlib.suppress(ProcessLookupError):
-        os.kill(proc.pid, sig)
-    try:
-        proc.wait(timeout=grace)
-    except subprocess.TimeoutExpired:
-        with contextlib.suppress(ProcessLookupError):
-            os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=grace)
+    stop_process(proc, sig, grace)
 
 
 @dataclass

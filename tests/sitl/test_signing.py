@@ -12,6 +12,7 @@ import socket
 import struct
 import time
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -19,9 +20,11 @@ import pytest
 from mavlink_bridge.connection import open_connection
 from mavlink_bridge.dialect import mavlink as M
 from mavlink_bridge.mission_client import MissionClient, compare_plans
-from mavlink_bridge.signing import SigningConfig, apply_signing, timestamp_now
+from mavlink_bridge.signing import SigningConfig, apply_signing, timestamp_now, write_key
+from mission_planner.errors import InputError
 from mission_planner.mission_builder import build_mission
 from mission_planner.scenario import Scenario
+from sitl.cli import build_parser, options_from_args
 from sitl.fleet import Fleet, FleetOptions
 from sitl.vehicle import Vehicle, VehicleOptions
 from sitl.wire import FrameEncoder, FrameSigner, SignatureChecker, SigningParser
@@ -278,6 +281,10 @@ def test_everything_the_vehicle_sends_is_signed_with_increasing_timestamps(
     assert all(f[2] == 1 and f[-13] == 3 and _verify(f, KEY) for f in frames)
     ts = [struct.unpack("<Q", f[-12:-6] + b"\0\0")[0] for f in frames]
     assert all(b > a for a, b in zip(ts, ts[1:], strict=False))
+    rx = M.MAVLink(None, 0, 0)  # pymavlink with the key: CRCs and signatures all good
+    apply_signing(rx, SigningConfig(KEY))
+    assert all(m.get_type() != "BAD_DATA" and m._signed
+               for f in frames for m in rx.parse_buffer(f) or [])
     ids = {f[7] | f[8] << 8 | f[9] << 16 for f in frames}
     assert {M.MAVLINK_MSG_ID_HEARTBEAT, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
             M.MAVLINK_MSG_ID_ATTITUDE} <= ids
@@ -301,3 +308,22 @@ def test_unsigned_fleet_unchanged(small: Scenario) -> None:
     finally:
         f.stop()
         conn.close()
+
+
+# --------------------------------------------------------------------------- command line
+
+def test_cli_key_file_becomes_the_fleet_key(tmp_path: Path) -> None:
+    key = tmp_path / "k"
+    write_key(key, KEY)
+    args = build_parser().parse_args(["small", "--key", str(key)])
+    assert options_from_args(args).signing_key == KEY
+    assert options_from_args(build_parser().parse_args(["small"])).signing_key is None
+
+
+def test_cli_bad_key_file_is_an_input_error_naming_it(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.key"
+    bad.write_bytes(b"too short")
+    for path in (bad, tmp_path / "missing.key"):
+        args = build_parser().parse_args(["small", "--key", str(path)])
+        with pytest.raises(InputError, match=path.name):
+            options_from_args(args)
