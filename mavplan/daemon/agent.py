@@ -60,6 +60,7 @@ DIGEST_PERIOD_S = 0.5
 LOCKSTEP_LOSS_S = 0.1      # a lockstep step still short of reports after this: some were lost
 LOCKSTEP_DIGEST_S = 0.1    # then digests this often until they are recovered
 FINISHED_WAIT_S = 2.0      # a finished agent does not wait longer than this for the last step
+FINAL_SYNC_S = 5.0         # at the end, how long to wait for the peers' digests to match
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_CMD_DO_SET_MODE = 176
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
@@ -142,6 +143,7 @@ class Agent:
         self.trip_l_min = l_min(self.spec.start, self.spec.goal)
         self.report = AgentReport(self.uav_id, self.sysid, Flight(self.uav_id))
         self.stop_event = threading.Event()
+        self.fleet_done = threading.Event()   # set by the runner once every agent finished
         self.log = logging.getLogger(f"{__name__}.uav{self.uav_id}")
 
         self.plan: list[Cell] = [self.spec.start]   # plan[0]: last cell centre reached
@@ -163,6 +165,7 @@ class Agent:
         self._last_digest = 0.0
         self._step_wait_since: float | None = None
         self._peer_seen: dict[int, float] = {}
+        self._peer_digest: dict[int, dict[int, int]] = {}
         self._swarm_base = opts.swarm_bind[1] - opts.index
         self._drained = True
 
@@ -280,6 +283,7 @@ class Agent:
                 return
             if isinstance(d, ls.Digest):
                 self._peer_seen[d.sender] = time.monotonic()
+                self._peer_digest[d.sender] = dict(d.held)
                 self._answer_digest(d)
 
     def _answer_digest(self, d: ls.Digest) -> None:
@@ -681,10 +685,28 @@ class Agent:
                 self.dirty = False
                 if not self.replan(self.dirty_trigger):
                     self.dirty = True   # retried on the next pass; the old mission stays
-        # keep sharing a little longer so that peers converge
-        end = time.monotonic() + 0.5
+        # the vehicle is done (or lost), but this agent stays in the swarm: it keeps
+        # receiving and answering digests until the whole fleet is done, then makes sure
+        # its peers hold what it holds before leaving
+        while not self.stop_event.is_set() and not self.fleet_done.is_set():
+            self._pump(0.05)
+        start = time.monotonic()
+        end = start + FINAL_SYNC_S
         while time.monotonic() < end and not self.stop_event.is_set():
             self._pump(0.02)
+            if time.monotonic() - self._last_digest > LOCKSTEP_DIGEST_S:
+                self._send_digest()
+            if self._converged(since=start):
+                break
+
+    def _converged(self, since: float) -> bool:
+        """Every peer heard from lately has sent, since `since`, a digest of exactly what
+        this agent holds."""
+        mine = dict(self.store.digest())
+        now = time.monotonic()
+        peers = [s for s, t in self._peer_seen.items() if now - t < PEER_SILENT_S]
+        return all(self._peer_seen[s] > since and self._peer_digest.get(s) == mine
+                   for s in peers)
 
     def close(self) -> None:
         self.report.belief_state = [[int(x), int(y), s] for (x, y), s in

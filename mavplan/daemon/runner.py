@@ -93,6 +93,10 @@ class FleetDaemon:
         end = None if timeout is None else time.monotonic() + timeout
         last = 0.0
         while not self.done:
+            if all(a.finished or not t.is_alive() for a, t in zip(self.agents, self.threads,
+                                                                   strict=True)):
+                for a in self.agents:
+                    a.fleet_done.set()   # final sync, then the agents leave
             if end is not None and time.monotonic() > end:
                 return False
             time.sleep(0.05)
