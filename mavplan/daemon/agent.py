@@ -165,6 +165,8 @@ class Agent:
         self._last_digest = 0.0
         self._step_wait_since: float | None = None
         self._peer_seen: dict[int, float] = {}
+        self._clock: deque[tuple[float, float]] = deque(maxlen=50)  # (wall, vehicle time)
+        self._latency_estimate = 0.1   # s, smoothed replan + upload time
         self._peer_digest: dict[int, dict[int, int]] = {}
         self._swarm_base = opts.swarm_bind[1] - opts.index
         self._drained = True
@@ -247,6 +249,7 @@ class Agent:
             self.mission_state = int(getattr(msg, "mission_state", 0))
         elif kind == "GLOBAL_POSITION_INT":
             self.position_e7 = (int(msg.lat), int(msg.lon))
+            self._clock.append((time.monotonic(), int(msg.time_boot_ms) / 1000.0))
         elif kind == "TUNNEL":
             ptype = int(msg.payload_type)
             if ptype == PAYLOAD_TYPE_OBSERVATION:
@@ -416,8 +419,19 @@ class Agent:
             if k is not None and dist <= 0.75:
                 self._advance_to(self.plan[k])
                 if len(self.plan) > 1:
-                    nxt = self.plan[1]
-                    return nxt, self.flown + step_length(self.plan[0], nxt), [self.plan[0]]
+                    # plan from the cell the vehicle will be flying to once the new mission
+                    # is up (it flies on meanwhile): at least the next one
+                    ahead = self._cells_ahead(pos)
+                    j = 1
+                    run = 0.0
+                    while j + 1 < len(self.plan) and run + step_length(
+                            self.plan[j - 1], self.plan[j]) < ahead:
+                        run += step_length(self.plan[j - 1], self.plan[j])
+                        j += 1
+                    head = self.plan[:j]
+                    flown = self.flown + sum(step_length(a, b) for a, b in
+                                             zip(self.plan[:j], self.plan[1:j + 1], strict=True))
+                    return self.plan[j], flown, head
                 return self.plan[0], self.flown, []
             # off the known plan (a restart, a foreign mission): plan from the cell below
             cell = (min(max(int(math.floor(pos[0])), 0), self.opts.scenario.grid.nx - 1),
@@ -428,6 +442,19 @@ class Agent:
             nxt = self.plan[1]
             return nxt, self.flown + step_length(self.plan[0], nxt), [self.plan[0]]
         return self.plan[0], self.flown, []
+
+    def _cells_ahead(self, pos: tuple[float, float]) -> float:
+        """Cells the vehicle flies, from its last centre, while a replan and its upload
+        run (their recent wall time, times the vehicle's simulated-time rate)."""
+        rate = 1.0
+        if len(self._clock) >= 2:
+            (w0, b0), (w1, b1) = self._clock[0], self._clock[-1]
+            if w1 - w0 > 0.2:
+                rate = max((b1 - b0) / (w1 - w0), 0.0)
+        cells_per_s = self.spec.speed_mps / self.opts.scenario.grid.cell_size_m
+        c = self.plan[0]
+        done = math.hypot(pos[0] - c[0] - 0.5, pos[1] - c[1] - 0.5)
+        return done + self._latency_estimate * rate * cells_per_s
 
     def _grid_cell(self) -> Cell | None:
         pos = self._grid_position()
@@ -482,11 +509,14 @@ class Agent:
         t2 = time.monotonic()
         rec = ReplanRecord(trigger, t0, (t1 - t0) * 1e3, (t2 - t1) * 1e3,
                            (t2 - since) * 1e3, choice.chosen.w, choice.budget, uploaded)
+        if uploaded and not first:
+            self._latency_estimate += 0.3 * ((t2 - t0) - self._latency_estimate)
         if not first:
             self.report.replans.append(rec)
             self.report.flight.replans += 1
-        self.log.info("replan (%s): %.1f ms plan, %.1f ms upload, w=%.2f, budget left %s, %s",
-                      trigger, rec.plan_ms, rec.upload_ms, rec.w,
+        self.log.info("replan (%s): %.1f ms plan, %.1f ms upload, %.1f ms since the "
+                      "observation, w=%.2f, budget left %s, %s",
+                      trigger, rec.plan_ms, rec.upload_ms, rec.latency_ms, rec.w,
                       "-" if choice.budget is None else f"{choice.budget:.2f}",
                       "uploaded" if uploaded else ("unchanged" if ok else "UPLOAD FAILED"))
         return ok
