@@ -5,30 +5,17 @@ from __future__ import annotations
 import math
 import random
 import struct
-from collections.abc import Iterator
 
 import pytest
 
 from mavlink_bridge.dialect import mavlink as M
 from mavlink_bridge.observations import PAYLOAD_TYPE_OBSERVATION, Observation, encode_observation
 from mission_planner.scenario import Scenario
-from sitl.fleet import Fleet, FleetOptions
+from sitl.fleet import Fleet
 from sitl.vehicle import Vehicle
 from tests.sitl.helpers import Gcs
 
 pytestmark = pytest.mark.timeout(60)
-
-
-@pytest.fixture
-def fleet(small: Scenario, gcs: Gcs) -> Iterator[Fleet]:
-    n = len(small.fleet.uavs)
-    f = Fleet(small, FleetOptions(speedup=5.0, local_ports=(0,) * n,
-                                  remote_ports=(gcs.port,) + (9,) * (n - 1),
-                                  telemetry_cap_hz=1.0))
-    gcs.peer = ("127.0.0.1", f.local_ports[0])
-    f.start()
-    yield f
-    f.stop()
 
 
 def _hb(gcs: Gcs) -> bytes:

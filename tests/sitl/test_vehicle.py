@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
 from typing import Any
 
 import pytest
@@ -16,18 +15,6 @@ from sitl.wire import plan_crc32
 from tests.sitl.helpers import Gcs
 
 pytestmark = pytest.mark.timeout(60)
-
-
-@pytest.fixture
-def fleet(small: Scenario, gcs: Gcs) -> Iterator[Fleet]:
-    n = len(small.fleet.uavs)
-    f = Fleet(small, FleetOptions(speedup=5.0, local_ports=(0,) * n,
-                                  remote_ports=(gcs.port,) + (9,) * (n - 1),
-                                  telemetry_cap_hz=2.0))
-    gcs.peer = ("127.0.0.1", f.local_ports[0])
-    f.start()
-    yield f
-    f.stop()
 
 
 def test_heartbeat_is_px4(fleet: Fleet, gcs: Gcs) -> None:
