@@ -8,8 +8,8 @@ those shared by the others) has everything the step produced, replans, uploads, 
 acknowledges.
 
 Digests (agent to agent): for each observer, how many of its reports the sender holds
-contiguously from sequence 0. A receiver that holds more sends the missing ones again,
-so that beliefs converge after a lossy swarm link recovers.
+contiguously from sequence 0, and how many in all. A receiver that holds more sends the
+missing ones again, so that beliefs converge after a lossy swarm link recovers.
 
 Byte layouts are in docs/protocol.md; all integers little-endian.
 """
@@ -35,7 +35,7 @@ STATE_GROUND = 4     # not flying a mission yet
 _STEP = struct.Struct("<BBIdBhhhhIB")
 _ACK = struct.Struct("<BBI")
 _DIGEST_HEAD = struct.Struct("<BBBB")
-_DIGEST_ENTRY = struct.Struct("<BI")
+_DIGEST_ENTRY = struct.Struct("<BII")
 DIGEST_MAX_ENTRIES = (128 - _DIGEST_HEAD.size) // _DIGEST_ENTRY.size
 
 
@@ -63,8 +63,11 @@ class Ack:
 
 @dataclass(frozen=True)
 class Digest:
+    """Per observer: how many reports the sender holds contiguously from seq 0, and how
+    many it holds in all (more than the prefix when one went missing for good)."""
+
     sender: int
-    held: tuple[tuple[int, int], ...]   # (observer, contiguous count)
+    held: tuple[tuple[int, int, int], ...]   # (observer, contiguous prefix, held count)
 
 
 def encode_step(s: Step) -> bytes:
@@ -83,7 +86,7 @@ def encode_digests(d: Digest) -> list[bytes]:
     chunks = [entries[i:i + DIGEST_MAX_ENTRIES]
               for i in range(0, len(entries), DIGEST_MAX_ENTRIES)] or [[]]
     for chunk in chunks:
-        body = b"".join(_DIGEST_ENTRY.pack(o, n) for o, n in chunk)
+        body = b"".join(_DIGEST_ENTRY.pack(o, n, c) for o, n, c in chunk)
         out.append(_DIGEST_HEAD.pack(VERSION, KIND_DIGEST, d.sender, len(chunk)) + body)
     return out
 
@@ -104,7 +107,8 @@ def decode(payload: bytes) -> Step | Ack | Digest:
             _, _, sender, n = _DIGEST_HEAD.unpack_from(data, 0)
             if len(data) != _DIGEST_HEAD.size + n * _DIGEST_ENTRY.size:
                 raise LockstepDecodeError("digest length does not match its entry count")
-            held = tuple(_DIGEST_ENTRY.unpack_from(data, _DIGEST_HEAD.size + i * 5)
+            held = tuple(_DIGEST_ENTRY.unpack_from(data, _DIGEST_HEAD.size
+                                                   + i * _DIGEST_ENTRY.size)
                          for i in range(n))
             return Digest(sender, held)
     except struct.error as exc:

@@ -167,7 +167,7 @@ class Agent:
         self._peer_seen: dict[int, float] = {}
         self._clock: deque[tuple[float, float]] = deque(maxlen=50)  # (wall, vehicle time)
         self._latency_estimate = 0.1   # s, smoothed replan + upload time
-        self._peer_digest: dict[int, dict[int, int]] = {}
+        self._peer_digest: dict[int, dict[int, tuple[int, int]]] = {}
         self._swarm_base = opts.swarm_bind[1] - opts.index
         self._drained = True
 
@@ -286,7 +286,7 @@ class Agent:
                 return
             if isinstance(d, ls.Digest):
                 self._peer_seen[d.sender] = time.monotonic()
-                self._peer_digest[d.sender] = dict(d.held)
+                self._peer_digest[d.sender] = {o: (n, c) for o, n, c in d.held}
                 self._answer_digest(d)
 
     def _answer_digest(self, d: ls.Digest) -> None:
@@ -296,7 +296,7 @@ class Agent:
         now = time.monotonic()
         live = {s for s, t in self._peer_seen.items() if now - t < PEER_SILENT_S}
         live.add(self.sysid)
-        held = dict(d.held)
+        held = {o: (n, c) for o, n, c in d.held}
         mine = []
         for obs in self.store.missing_for(held, limit=RESEND_LIMIT * 4):
             if obs.observer == self.sysid or (obs.observer not in live
@@ -732,7 +732,7 @@ class Agent:
     def _converged(self, since: float) -> bool:
         """Every peer heard from lately has sent, since `since`, a digest of exactly what
         this agent holds."""
-        mine = dict(self.store.digest())
+        mine = {o: (n, c) for o, n, c in self.store.digest()}
         now = time.monotonic()
         peers = [s for s, t in self._peer_seen.items() if now - t < PEER_SILENT_S]
         return all(self._peer_seen[s] > since and self._peer_digest.get(s) == mine

@@ -51,16 +51,25 @@ class ObservationStore:
     def observers(self) -> list[int]:
         return sorted(self._by)
 
-    def digest(self) -> tuple[tuple[int, int], ...]:
-        return tuple((o, self.contiguous(o)) for o in self.observers())
+    def held(self, observer: int) -> int:
+        per = self._by.get(observer)
+        return len(per.seqs) if per else 0
 
-    def missing_for(self, held: dict[int, int], limit: int) -> list[Observation]:
-        """Observations a peer lacks, given its contiguous counts (at most `limit`)."""
+    def digest(self) -> tuple[tuple[int, int, int], ...]:
+        """(observer, contiguous prefix, held count) per observer."""
+        return tuple((o, self.contiguous(o), self.held(o)) for o in self.observers())
+
+    def missing_for(self, held: dict[int, tuple[int, int]], limit: int) -> list[Observation]:
+        """Observations a peer may lack, given its (prefix, count) per observer: all above
+        its prefix, for the observers where it holds fewer than this store (at most
+        `limit`)."""
         out: list[Observation] = []
         for o in self.observers():
-            have = held.get(o, 0)
+            prefix, count = held.get(o, (0, 0))
             per = self._by[o]
-            for seq in sorted(s for s in per.seqs if s >= have):
+            if count >= len(per.seqs) and prefix >= per.prefix:
+                continue
+            for seq in sorted(s for s in per.seqs if s >= prefix):
                 out.append(per.seqs[seq])
                 if len(out) >= limit:
                     return out

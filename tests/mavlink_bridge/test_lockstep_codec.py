@@ -18,10 +18,10 @@ def test_ack_round_trip() -> None:
 
 
 def test_digest_splits_and_round_trips() -> None:
-    held = tuple((o, o * 10) for o in range(1, 60))
+    held = tuple((o, o * 10, o * 10 + o % 3) for o in range(1, 60))
     payloads = ls.encode_digests(ls.Digest(3, held))
-    assert len(payloads) == 3 and all(len(p) <= 128 for p in payloads)
-    got: list[tuple[int, int]] = []
+    assert len(payloads) == 5 and all(len(p) <= 128 for p in payloads)
+    got: list[tuple[int, int, int]] = []
     for p in payloads:
         d = ls.decode(p)
         assert isinstance(d, ls.Digest) and d.sender == 3
@@ -36,7 +36,7 @@ def test_empty_digest_is_one_payload() -> None:
 
 @pytest.mark.parametrize("payload", [b"", b"\x02\x01", b"\x01\x09abc",
                                      ls.encode_ack(ls.Ack(1))[:-1],
-                                     ls.encode_digests(ls.Digest(1, ((1, 2),)))[0] + b"\x00"])
+                                     ls.encode_digests(ls.Digest(1, ((1, 2, 3),)))[0] + b"\x00"])
 def test_malformed_rejected(payload: bytes) -> None:
     with pytest.raises(ls.LockstepDecodeError):
         ls.decode(payload)

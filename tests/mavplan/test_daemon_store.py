@@ -20,7 +20,7 @@ def test_store_dedupes_and_tracks_prefix() -> None:
     assert st.add(obs(1, 0)) and st.add(obs(1, 2)) and not st.add(obs(1, 0))
     assert st.contiguous(1) == 1 and st.total == 2
     assert st.add(obs(1, 1))
-    assert st.contiguous(1) == 3 and st.digest() == ((1, 3),)
+    assert st.contiguous(1) == 3 and st.digest() == ((1, 3, 3),)
 
 
 def test_missing_for_peer() -> None:
@@ -28,9 +28,22 @@ def test_missing_for_peer() -> None:
     for s in range(5):
         st.add(obs(2, s))
     st.add(obs(3, 0))
-    missing = st.missing_for({2: 3}, limit=10)
+    missing = st.missing_for({2: (3, 3)}, limit=10)
     assert [(m.observer, m.seq) for m in missing] == [(2, 3), (2, 4), (3, 0)]
     assert len(st.missing_for({}, limit=2)) == 2
+    assert st.missing_for({2: (5, 5), 3: (1, 1)}, limit=10) == []
+
+
+def test_gap_behind_a_lost_report_is_visible() -> None:
+    full, gappy = ObservationStore(), ObservationStore()
+    for s in (0, 2, 3):                       # seq 1 was lost for good
+        full.add(obs(1, s))
+    gappy.add(obs(1, 0))
+    gappy.add(obs(1, 2))
+    assert full.contiguous(1) == gappy.contiguous(1) == 1
+    assert full.digest() != gappy.digest()   # the counts differ
+    sent = full.missing_for({o: (n, c) for o, n, c in gappy.digest()}, limit=10)
+    assert [(m.observer, m.seq) for m in sent] == [(1, 2), (1, 3)]
 
 
 def test_record_round_trip() -> None:

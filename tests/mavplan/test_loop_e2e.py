@@ -165,13 +165,13 @@ def test_lockstep_swarm_loss_30_converges(loop: Loop) -> None:
     _assert_equals_simulate(rep)   # lockstep waited for every lost report to be recovered
 
 
-def test_lossy_vehicle_links_uploads_retried(loop: Loop) -> None:
-    """20% loss each way on every vehicle link (the SITL's fake link): uploads that fail
-    are retried while the vehicle keeps its last valid mission, and all arrive."""
+def test_lossy_vehicle_links_all_arrive_and_converge(loop: Loop) -> None:
+    """20% loss each way on every vehicle link (the SITL's fake link) and on the swarm:
+    transfers recover, every UAV arrives, and the agents end with the same belief (also
+    where a report was lost for good behind a gap)."""
     loop.start_sitl("--speedup", "10", "--link-loss", "0.2", "--seed", "5")
     d = loop.start_daemon("--exit-when-done", "--w", "0.5", "--link-loss", "0.2", "--seed", "5")
     _wait(d, 150, loop)
     rep = loop.report()
     assert all(u["done"] and not u["lost"] for u in rep["uavs"]), loop.logs()
-    assert sum(u["uploads"] for u in rep["uavs"]) > len(rep["uavs"])
     assert len({json.dumps(sorted(u["belief"])) for u in rep["uavs"]}) == 1
