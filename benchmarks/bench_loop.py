@@ -94,10 +94,6 @@ class Run:
 # ------------------------------------------------------------------ processes
 
 
-def _stop(proc: subprocess.Popen[Any], grace: float) -> None:
-    stop_process(proc, grace=grace)
-
-
 _SITL_STATUS = re.compile(r"alive (\d+)/(\d+) armed (\d+) done (\d+) obs (\d+)")
 
 
@@ -146,11 +142,11 @@ def fly(case: Case, work: Path) -> Run:
                     time.sleep(0.5)
             wall = time.monotonic() - t0
             # agents finish the replan they are in before they stop: give them time
-            _stop(daemon, grace=60.0)
+            stop_process(daemon, grace=60.0)
         finally:
             if daemon is not None:
-                _stop(daemon, grace=60.0)
-            _stop(sitl, grace=10.0)
+                stop_process(daemon, grace=60.0)
+            stop_process(sitl, grace=10.0)
     if not report_path.exists():
         raise RuntimeError(f"{case.label}: no daemon report (BENCH_LOOP_KEEP=DIR keeps "
                            f"{work / 'replan.log'})")

@@ -27,8 +27,7 @@ from mission_planner.errors import InputError
 from mission_planner.habitat import Belief
 from mission_planner.metrics import Flight, Visit, evaluate
 from mission_planner.scenario import Scenario
-from mission_planner.simulate import MissionPlanner, RunConfig
-from mission_planner.sweep import l_min
+from mission_planner.simulate import MissionPlanner, RunConfig, fleet_mean, hindsight_paths
 
 
 @dataclass
@@ -177,12 +176,7 @@ def run_doc(opts: DemoOptions, cfg: RunConfig, report: dict[str, Any]) -> dict[s
         "w": cfg.w, "bound": cfg.bound, "psi": mp.psi, "criterion": cfg.criterion,
         "cost": cfg.cost, "lethal": opts.lethal, "seed": opts.seed,
         "uavs": [u.to_json() for u in results]}
-    n = len(results)
-    keys = ("prior_danger_sum", "posterior_danger_sum", "distance_cells", "distance_m",
-            "time_ratio", "safety_final", "safety_truth", "replans")
-    mean = {k: float(np.mean([getattr(u, k) for u in results])) for k in keys} if n else {}
-    mean["arrived"] = float(sum(u.arrived for u in results))
-    mean["lost"] = float(sum(u.lost for u in results))
+    mean = fleet_mean(results)
     doc["mean"] = mean
     doc["replan_latency_ms"] = latency_summary(report)
     doc["messages"] = message_summary(report)
@@ -197,7 +191,8 @@ def run_doc(opts: DemoOptions, cfg: RunConfig, report: dict[str, Any]) -> dict[s
     return doc
 
 
-def _figures(opts: DemoOptions, cfg: RunConfig, doc: dict[str, Any]) -> None:
+def _figures(opts: DemoOptions, cfg: RunConfig, doc: dict[str, Any],
+             report: dict[str, Any]) -> None:
     from mavplan.figures import draw_paths
 
     sc = opts.scenario
@@ -206,13 +201,8 @@ def _figures(opts: DemoOptions, cfg: RunConfig, doc: dict[str, Any]) -> None:
     draw_paths(sc, paths, f"{sc.name}: flown over MAVLink, {cfg.label}",
                opts.out / f"{sc.name}_{tag}_flown.png")
     final = Belief.from_scenario(sc)
-    report_cells = [((c[0], c[1]), bool(c[2])) for u in doc["_beliefs"] for c in u]
-    final.observe(report_cells)
-    mp = MissionPlanner(sc, cfg)
-    uavs = sorted(sc.fleet.uavs, key=lambda u: u.id)
-    reqs = [mp.request(u.start, u.goal, l_min(u.start, u.goal), 0.0) for u in uavs]
-    hind = {u.id: c.chosen.path for u, c in zip(uavs, mp.plan(final.danger(), reqs),
-                                                strict=True)}
+    final.observe([((c[0], c[1]), bool(c[2])) for u in report["uavs"] for c in u["belief"]])
+    hind = hindsight_paths(sc, cfg, final)
     draw_paths(sc, hind, f"{sc.name}: paths with final knowledge at take-off, {cfg.label}",
                opts.out / f"{sc.name}_{tag}_hindsight.png")
 
@@ -233,9 +223,7 @@ def run_demo(opts: DemoOptions, json_out: bool = False, stream: IO[str] = sys.st
         for cfg in opts.configs:
             report = fly_once(opts, cfg, Path(tmp), info)
             doc = run_doc(opts, cfg, report)
-            doc["_beliefs"] = [u["belief"] for u in report["uavs"]]
-            _figures(opts, cfg, doc)
-            del doc["_beliefs"]
+            _figures(opts, cfg, doc, report)
             runs.append(doc)
     full = {"scenario": opts.scenario.name, "lockstep": opts.lockstep, "model": opts.model,
             "wall_s": time.monotonic() - t0, "runs": runs}

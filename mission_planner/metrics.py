@@ -12,11 +12,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from mission_planner.geodesy import georef_for, path_length_m
-from mission_planner.habitat import Belief, path_danger, truth_danger
+from mission_planner.habitat import Belief, truth_danger
 from mission_planner.scenario import Cell, Grid, Scenario
-from mission_planner.simulate import SAME_INSTANT_S, UavResult, step_length
-from mission_planner.sweep import l_min
+from mission_planner.simulate import SAME_INSTANT_S, UavResult, flight_result, step_length
 
 ObservedCell = tuple[Cell, bool]
 
@@ -108,18 +106,10 @@ def evaluate(scenario: Scenario, flights: Sequence[Flight],
         belief.observe(v.sensed)
     final = belief.danger()
     p_truth = truth_danger(scenario)
-    georef = georef_for(scenario.grid)
     out = []
     for f in sorted(flights, key=lambda f: f.uav_id):
-        spec = scenario.uav(f.uav_id)
         cells = [v.cell for v in f.visits]
-        flown = sum(step_length(a, b) for a, b in zip(cells, cells[1:], strict=False))
-        post, s_final = path_danger(final, cells)
-        _, s_truth = path_danger(p_truth, cells)
-        out.append(UavResult(
-            id=f.uav_id, arrived=bool(cells) and cells[-1] == spec.goal and not f.lost,
-            lost=f.lost, path=cells, distance_cells=flown,
-            distance_m=path_length_m(georef, cells), prior_danger_sum=prior[f.uav_id],
-            posterior_danger_sum=post, time_ratio=flown / l_min(spec.start, spec.goal),
-            safety_final=s_final, safety_truth=s_truth, replans=f.replans))
+        arrived = bool(cells) and cells[-1] == scenario.uav(f.uav_id).goal and not f.lost
+        out.append(flight_result(scenario, f.uav_id, cells, prior[f.uav_id], final, p_truth,
+                                 arrived=arrived, lost=f.lost, replans=f.replans))
     return out

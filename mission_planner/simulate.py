@@ -99,13 +99,7 @@ class RunResult:
         default_factory=dict)
 
     def mean(self) -> dict[str, float]:
-        keys = ("prior_danger_sum", "posterior_danger_sum", "distance_cells", "distance_m",
-                "time_ratio", "safety_final", "safety_truth", "replans")
-        out: dict[str, float] = {k: float(np.mean([getattr(u, k) for u in self.uavs]))
-                                 for k in keys}
-        out["arrived"] = float(sum(u.arrived for u in self.uavs))
-        out["lost"] = float(sum(u.lost for u in self.uavs))
-        return out
+        return fleet_mean(self.uavs)
 
     def to_json(self) -> dict[str, object]:
         return {"w": self.config.w, "bound": self.config.bound, "psi": self.psi,
@@ -258,27 +252,45 @@ def simulate(scenario: Scenario, config: RunConfig,
             progress(now, sum(not u.active for u in uavs), len(uavs))
 
     final = belief.danger()
-    georef = georef_for(grid)
-    results = []
-    for u in uavs:
-        post, s_final = path_danger(final, u.entered)
-        _, s_truth = path_danger(p_truth, u.entered)
-        results.append(UavResult(
-            id=u.spec.id, arrived=u.arrived, lost=u.lost, path=list(u.entered),
-            distance_cells=u.flown, distance_m=path_length_m(georef, u.entered),
-            prior_danger_sum=float(sum(u.prior)), posterior_danger_sum=post,
-            time_ratio=u.flown / u.l_min, safety_final=s_final, safety_truth=s_truth,
-            replans=u.replans))
+    results = [flight_result(scenario, u.spec.id, u.entered, float(sum(u.prior)), final,
+                             p_truth, arrived=u.arrived, lost=u.lost, replans=u.replans)
+               for u in uavs]
     visits = {u.spec.id: list(zip(u.times, u.entered, u.sensed, strict=True)) for u in uavs}
     return RunResult(config=config, psi=mp.psi, uavs=results, final_belief=belief,
                      initial_paths=initial, duration_s=time.perf_counter() - t_wall,
                      events=events, visits=visits)
 
 
-def hindsight_paths(scenario: Scenario, result: RunResult) -> dict[int, list[Cell]]:
+def hindsight_paths(scenario: Scenario, config: RunConfig,
+                    final_belief: Belief) -> dict[int, list[Cell]]:
     """The paths full final knowledge at take-off would have given (the paper's Figure 3)."""
-    mp = MissionPlanner(scenario, result.config)
+    mp = MissionPlanner(scenario, config)
     uavs = sorted(scenario.fleet.uavs, key=lambda u: u.id)
     reqs = [mp.request(u.start, u.goal, l_min(u.start, u.goal), 0.0) for u in uavs]
-    choices = mp.plan(result.final_belief.danger(), reqs)
+    choices = mp.plan(final_belief.danger(), reqs)
     return {u.id: c.chosen.path for u, c in zip(uavs, choices, strict=True)}
+
+
+def flight_result(scenario: Scenario, uav_id: int, cells: list[Cell], prior_sum: float,
+                  final: FloatMap, p_truth: FloatMap, *, arrived: bool, lost: bool,
+                  replans: int) -> UavResult:
+    """One UAV's Table 2 row from the cells it entered (MODEL.md section 8)."""
+    spec = scenario.uav(uav_id)
+    flown = sum(step_length(a, b) for a, b in zip(cells, cells[1:], strict=False))
+    post, s_final = path_danger(final, cells)
+    _, s_truth = path_danger(p_truth, cells)
+    return UavResult(
+        id=uav_id, arrived=arrived, lost=lost, path=list(cells), distance_cells=flown,
+        distance_m=path_length_m(georef_for(scenario.grid), cells), prior_danger_sum=prior_sum,
+        posterior_danger_sum=post, time_ratio=flown / l_min(spec.start, spec.goal),
+        safety_final=s_final, safety_truth=s_truth, replans=replans)
+
+
+def fleet_mean(uavs: list[UavResult]) -> dict[str, float]:
+    """Fleet averages of the Table 2 columns, plus arrival and loss counts."""
+    keys = ("prior_danger_sum", "posterior_danger_sum", "distance_cells", "distance_m",
+            "time_ratio", "safety_final", "safety_truth", "replans")
+    out: dict[str, float] = {k: float(np.mean([getattr(u, k) for u in uavs])) for k in keys}
+    out["arrived"] = float(sum(u.arrived for u in uavs))
+    out["lost"] = float(sum(u.lost for u in uavs))
+    return out

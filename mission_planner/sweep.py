@@ -139,7 +139,3 @@ def select(options: Sequence[PathPlan], budget: float | None, criterion: str) ->
 def l_min(start: Cell, goal: Cell) -> float:
     """Base trip length: the octile distance (no cell is forbidden)."""
     return octile(start, goal)
-
-
-def as_array(path: Sequence[Cell]) -> np.ndarray:
-    return np.asarray(path, dtype=np.int64).reshape(-1, 2)

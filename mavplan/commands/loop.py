@@ -101,8 +101,7 @@ def cmd_replan(args: argparse.Namespace) -> int:
         scenario=scenario, run=config, connect_base=args.connect_base,
         swarm_port=args.swarm_port, lockstep=args.lockstep, signing=signing,
         swarm_link=None if link.perfect else link, state_dir=args.state,
-        missions_dir=args.missions_dir, tlog_dir=args.tlog_dir,
-        exit_when_done=args.exit_when_done))
+        missions_dir=args.missions_dir, tlog_dir=args.tlog_dir))
     for a in daemon.agents:
         print(f"uav {a.uav_id}: vehicle {a.opts.vehicle_url} (sysid {a.sysid}), swarm "
               f"{a.opts.swarm_bind[0]}:{a.opts.swarm_bind[1]}", flush=True)

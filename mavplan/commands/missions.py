@@ -32,7 +32,7 @@ PLAN_EXT = (".plan",)
 WPL_EXT = (".waypoints", ".txt", ".wpl")
 
 
-def _kind(path: Path, flag: str) -> str:
+def file_kind(path: Path, flag: str) -> str:
     ext = path.suffix.lower()
     if ext in PLAN_EXT:
         return "plan"
@@ -47,9 +47,9 @@ def fence_path_for(path: Path) -> Path:
     return path.with_name(f"{path.stem}.fence{path.suffix}")
 
 
-def _load(path: Path, autopilot: str | None) -> PlanData:
+def load_mission_file(path: Path, autopilot: str | None) -> PlanData:
     """Any mission file as PlanData (a WPL file fills one of the three lists)."""
-    if _kind(path, "FILE") == "plan":
+    if file_kind(path, "FILE") == "plan":
         return read_plan(path, autopilot)
     if not path.exists():
         raise InputError(f"{path}: no such file")
@@ -66,7 +66,7 @@ def _load(path: Path, autopilot: str | None) -> PlanData:
 
 def check_file(path: Path, autopilot: str | None = None) -> tuple[PlanData, list[str]]:
     """Problems of every list in a file, as the lines `mavplan check` prints."""
-    data = _load(path, autopilot)
+    data = load_mission_file(path, autopilot)
     ap = autopilot or data.autopilot
     lines: list[str] = []
     for label, items, mtype in (("", data.mission, MISSION_TYPE_MISSION),
@@ -95,8 +95,8 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
 def convert(src: Path, dst: Path, autopilot: str | None = None) -> list[Path]:
     """Convert between .plan and WPL; returns the files written."""
-    out_kind = _kind(dst, "OUT")
-    data = _load(src, autopilot)
+    out_kind = file_kind(dst, "OUT")
+    data = load_mission_file(src, autopilot)
     ap = autopilot or data.autopilot
     if ap != data.autopilot:
         data = make_plan(data.mission, data.home, ap, data.fence, data.rally,
@@ -121,8 +121,8 @@ def convert(src: Path, dst: Path, autopilot: str | None = None) -> list[Path]:
 
 def _cmd_convert(args: argparse.Namespace) -> int:
     src, dst = Path(args.input), Path(args.output)
-    _kind(src, "IN")
-    _kind(dst, "OUT")
+    file_kind(src, "IN")
+    file_kind(dst, "OUT")
     if not src.exists():
         raise InputError(f"IN {src}: no such file")
     for p in convert(src, dst, args.autopilot):

@@ -217,7 +217,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             draw_paths(scenario, {u.id: u.path for u in result.uavs},
                        f"{scenario.name}: flown paths, {cfg.label}",
                        args.figures / f"{scenario.name}_{tag}_flown.png")
-            draw_paths(scenario, hindsight_paths(scenario, result),
+            draw_paths(scenario, hindsight_paths(scenario, cfg, result.final_belief),
                        f"{scenario.name}: paths with final knowledge at take-off, {cfg.label}",
                        args.figures / f"{scenario.name}_{tag}_hindsight.png")
     doc: dict[str, Any] = {"scenario": scenario.name, "runs": [r.to_json() for r in runs]}

@@ -31,6 +31,7 @@ from mavlink_bridge.mission_client import (
     compare_plans,
 )
 from mavlink_bridge.signing import SigningConfig, load_key
+from mavplan.commands.missions import file_kind, load_mission_file
 from mission_planner.errors import InputError
 from mission_planner.mission_items import (
     MISSION_TYPE_FENCE,
@@ -39,13 +40,11 @@ from mission_planner.mission_items import (
     MISSION_TYPE_RALLY,
     MissionItem,
 )
-from mission_planner.plan_file import PlanData, make_plan, read_plan, write_plan
-from mission_planner.wpl_file import read_wpl, write_wpl
+from mission_planner.plan_file import PlanData, make_plan, write_plan
+from mission_planner.wpl_file import write_wpl
 
 log = logging.getLogger(__name__)
 
-PLAN_EXT = (".plan",)
-WPL_EXT = (".waypoints", ".txt", ".wpl")
 MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 MAV_TYPE_GCS = 6
 MAV_AUTOPILOT_INVALID = 8
@@ -93,16 +92,6 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 
 # ------------------------------------------------------------------------------ plumbing
-
-
-def _file_kind(path: Path, flag: str) -> str:
-    ext = path.suffix.lower()
-    if ext in PLAN_EXT:
-        return "plan"
-    if ext in WPL_EXT:
-        return "wpl"
-    raise InputError(f"{flag} {path}: unknown extension {ext or '(none)'!r}; use .plan or "
-                     ".waypoints")
 
 
 def _connect(args: argparse.Namespace) -> tuple[MavConnection, MissionClient]:
@@ -182,19 +171,6 @@ def _run(client: MissionClient, what: str, label: str, fn: Callable[..., Any],
         bar.close()
 
 
-def _load(path: Path, autopilot: str) -> PlanData:
-    if _file_kind(path, "FILE") == "plan":
-        return read_plan(path, autopilot)
-    if not path.exists():
-        raise InputError(f"{path}: no such file")
-    data = read_wpl(path, autopilot)
-    lists: dict[int, list[MissionItem]] = {MISSION_TYPE_MISSION: [], MISSION_TYPE_FENCE: [],
-                                           MISSION_TYPE_RALLY: []}
-    lists[data.mission_type] = data.items
-    return make_plan(lists[MISSION_TYPE_MISSION], data.home, autopilot,
-                     lists[MISSION_TYPE_FENCE], lists[MISSION_TYPE_RALLY])
-
-
 def _lists(data: PlanData) -> dict[int, list[MissionItem]]:
     return {MISSION_TYPE_MISSION: data.mission, MISSION_TYPE_FENCE: data.fence,
             MISSION_TYPE_RALLY: data.rally}
@@ -205,13 +181,13 @@ def _lists(data: PlanData) -> dict[int, list[MissionItem]]:
 
 def cmd_upload(args: argparse.Namespace) -> int:
     path = Path(args.file)
-    _file_kind(path, "FILE")
+    file_kind(path, "FILE")
     if not path.exists():
         raise InputError(f"{path}: no such file")
     conn, client = _connect(args)
     with conn:
         autopilot = "ardupilot" if client.is_ardupilot else "px4"
-        lists = _lists(_load(path, autopilot))
+        lists = _lists(load_mission_file(path, autopilot))
         if args.type is not None:
             types = [MISSION_TYPE_NAMES[args.type]]
         else:
@@ -240,7 +216,7 @@ def cmd_upload(args: argparse.Namespace) -> int:
 
 def cmd_download(args: argparse.Namespace) -> int:
     out = Path(args.output)
-    kind = _file_kind(out, "-o")
+    kind = file_kind(out, "-o")
     conn, client = _connect(args)
     with conn:
         autopilot = "ardupilot" if client.is_ardupilot else "px4"

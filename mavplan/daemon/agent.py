@@ -30,7 +30,6 @@ from mavlink_bridge.connection import MavConnection, open_connection
 from mavlink_bridge.link import LinkConfig
 from mavlink_bridge.mission_client import MissionClient, MissionError
 from mavlink_bridge.observations import (
-    KIND_REPORT,
     KIND_SHARED,
     PAYLOAD_TYPE_OBSERVATION,
     Observation,
@@ -113,6 +112,21 @@ class AgentReport:
     belief_state: list[list[int]] = field(default_factory=list)
 
 
+def nearest_edge(path: list[Cell], pos: tuple[float, float]) -> tuple[int | None, float]:
+    """Index j of the edge path[j] -> path[j+1] (between cell centres) nearest to `pos`
+    (grid coordinates), and the distance in cells; (None, inf) for a single cell."""
+    best: tuple[int | None, float] = (None, math.inf)
+    px, py = pos
+    for j in range(len(path) - 1):
+        ax, ay = path[j][0] + 0.5, path[j][1] + 0.5
+        dx, dy = path[j + 1][0] + 0.5 - ax, path[j + 1][1] + 0.5 - ay
+        t = max(0.0, min(1.0, ((px - ax) * dx + (py - ay) * dy) / (dx * dx + dy * dy)))
+        d = math.hypot(px - ax - t * dx, py - ay - t * dy)
+        if d < best[1] - 1e-12:
+            best = (j, d)
+    return best
+
+
 class _TlogWriter:
     """MAVLink telemetry log as pymavlink writes it: 8-byte big-endian usec, then the frame."""
 
@@ -159,7 +173,6 @@ class Agent:
         self.mission_state = 0
         self.step: ls.Step | None = None
         self.step_acked = -1
-        self.own_reports: deque[Observation] = deque()
         self.position_e7: tuple[int, int] | None = None
         self._passed: set[Cell] = set()
         self._last_digest = 0.0
@@ -330,9 +343,9 @@ class Agent:
                         self._add_visit(Visit(t, cell, ()))
                 self._add_visit(Visit(t, centre, obs.cells))
                 self._advance_to(centre)
-        # relay to the swarm as the same (observer, seq)
-        self.sender.send_observation(
-            Observation(obs.observer, obs.seq, obs.time_ms, obs.cells, KIND_SHARED))
+        if new is not None:  # relay to the swarm once, as the same (observer, seq)
+            self.sender.send_observation(
+                Observation(obs.observer, obs.seq, obs.time_ms, obs.cells, KIND_SHARED))
 
     def _add_visit(self, visit: Visit) -> None:
         self.report.flight.visits.append(visit)
@@ -470,20 +483,10 @@ class Agent:
 
     def _segment_at(self, pos: tuple[float, float]) -> tuple[int | None, float]:
         """Index k of the plan edge plan[k] -> plan[k+1] nearest the vehicle, and how far."""
-        best: tuple[int | None, float] = (None, math.inf)
-        px, py = pos
-        for k in range(max(len(self.plan) - 1, 0)):
-            ax, ay = self.plan[k][0] + 0.5, self.plan[k][1] + 0.5
-            bx, by = self.plan[k + 1][0] + 0.5, self.plan[k + 1][1] + 0.5
-            dx, dy = bx - ax, by - ay
-            t = max(0.0, min(1.0, ((px - ax) * dx + (py - ay) * dy) / (dx * dx + dy * dy)))
-            d = math.hypot(px - (ax + t * dx), py - (ay + t * dy))
-            if d < best[1] - 1e-12:
-                best = (k, d)
         if len(self.plan) == 1:
             c = self.plan[0]
-            return 0, math.hypot(px - c[0] - 0.5, py - c[1] - 0.5)
-        return best
+            return 0, math.hypot(pos[0] - c[0] - 0.5, pos[1] - c[1] - 0.5)
+        return nearest_edge(self.plan, pos)
 
     def replan(self, trigger: str, first: bool = False) -> bool:
         """Plan from the current belief; upload if the path changed. True if the vehicle
@@ -548,16 +551,8 @@ class Agent:
         pos = self._grid_position()
         if pos is None:
             return 0
-        best_j, best_d = 0, math.inf
-        for j in range(len(path) - 1):
-            ax, ay = path[j][0] + 0.5, path[j][1] + 0.5
-            bx, by = path[j + 1][0] + 0.5, path[j + 1][1] + 0.5
-            dx, dy = bx - ax, by - ay
-            t = max(0.0, min(1.0, ((pos[0] - ax) * dx + (pos[1] - ay) * dy) / (dx * dx + dy * dy)))
-            d = math.hypot(pos[0] - ax - t * dx, pos[1] - ay - t * dy)
-            if d < best_d - 1e-12:
-                best_j, best_d = j, d
-        if best_d > 0.75:
+        best_j, best_d = nearest_edge(path, pos)
+        if best_j is None or best_d > 0.75:
             return 0
         index = {c: i for i, c in enumerate(path)}
         for k, cell in enumerate(waypoints):
@@ -632,13 +627,14 @@ class Agent:
             # the vehicle says it is done at the goal, but reports went missing on the way:
             # what it flew is the rest of the plan
             visits = self.report.flight.visits
+            filled = 0
             if visits:
-                for cell in self._between(visits[-1].cell, self.spec.goal):
-                    self._add_visit(Visit(visits[-1].time_s, cell, ()))
-                if visits[-1].cell != self.spec.goal:
-                    self._add_visit(Visit(visits[-1].time_s, self.spec.goal, ()))
-            self.log.warning("mission complete at the goal; %s missing reports filled from the "
-                             "plan", "some")
+                for cell in self._between(visits[-1].cell, self.spec.goal) + [self.spec.goal]:
+                    if cell != visits[-1].cell:
+                        self._add_visit(Visit(visits[-1].time_s, cell, ()))
+                        filled += 1
+            self.log.warning("mission complete at the goal; %d cells without a sensor report "
+                             "filled in from the plan", filled)
             self.report.done = True
         if self.vehicle_lost and not self.report.done:
             self.report.lost = True
@@ -752,4 +748,4 @@ class Agent:
             self.statelog.close()
 
 
-__all__ = ["Agent", "AgentOptions", "AgentReport", "ReplanRecord", "KIND_REPORT"]
+__all__ = ["Agent", "AgentOptions", "AgentReport", "ReplanRecord"]

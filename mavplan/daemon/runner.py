@@ -34,7 +34,6 @@ class DaemonOptions:
     state_dir: Path | None = None
     missions_dir: Path | None = None
     tlog_dir: Path | None = None
-    exit_when_done: bool = False
     autopilot: str = "px4"
 
 

@@ -24,7 +24,6 @@ class Loop:
     scenario: str
     tmp: Path
     n: int
-    sitl_args: list[str] = field(default_factory=list)
     base: int = 0
     swarm: int = 0
     procs: list[subprocess.Popen[Any]] = field(default_factory=list)

@@ -72,7 +72,7 @@ def test_metrics_consistent(paper_runs: dict[float, RunResult]) -> None:
 
 def test_hindsight_paths_reach_goals(paper_runs: dict[float, RunResult]) -> None:
     sc = load_scenario("paper")
-    paths = hindsight_paths(sc, paper_runs[1.0])
+    paths = hindsight_paths(sc, paper_runs[1.0].config, paper_runs[1.0].final_belief)
     assert set(paths) == {u.id for u in sc.fleet.uavs}
     assert all(p[-1] == sc.uav(i).goal for i, p in paths.items())
 
