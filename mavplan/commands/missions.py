@@ -13,6 +13,9 @@ from typing import Any
 
 from mission_planner.errors import InputError
 from mission_planner.geofence import build_fence
+from mission_planner.geojson_file import write_geojson
+from mission_planner.kml_file import write_kml
+from mission_planner.map_features import mission_features
 from mission_planner.mission_builder import build_mission
 from mission_planner.mission_check import Problem, check
 from mission_planner.mission_items import (
@@ -30,6 +33,7 @@ log = logging.getLogger(__name__)
 
 PLAN_EXT = (".plan",)
 WPL_EXT = (".waypoints", ".txt", ".wpl")
+MAP_EXT = {".geojson": "geojson", ".kml": "kml"}  # convert's outputs only
 
 
 def file_kind(path: Path, flag: str) -> str:
@@ -40,6 +44,17 @@ def file_kind(path: Path, flag: str) -> str:
         return "wpl"
     raise InputError(f"{flag} {path}: unknown extension {ext or '(none)'!r}; use .plan "
                      f"(QGroundControl) or .waypoints (QGC WPL 110)")
+
+
+def output_kind(path: Path) -> str:
+    """convert's OUT: a mission file kind, or a map ("geojson", "kml")."""
+    ext = path.suffix.lower()
+    if ext in MAP_EXT:
+        return MAP_EXT[ext]
+    if ext in PLAN_EXT or ext in WPL_EXT:
+        return file_kind(path, "OUT")
+    raise InputError(f"OUT {path}: unknown extension {ext or '(none)'!r}; use .plan "
+                     f"(QGroundControl), .waypoints (QGC WPL 110), .geojson or .kml")
 
 
 def fence_path_for(path: Path) -> Path:
@@ -94,15 +109,22 @@ def _cmd_check(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------- convert
 
 def convert(src: Path, dst: Path, autopilot: str | None = None) -> list[Path]:
-    """Convert between .plan and WPL; returns the files written."""
-    out_kind = file_kind(dst, "OUT")
+    """Convert between .plan and WPL, or to a GeoJSON / KML map; returns the files written."""
+    out_kind = output_kind(dst)
     data = load_mission_file(src, autopilot)
     ap = autopilot or data.autopilot
     if ap != data.autopilot:
         data = make_plan(data.mission, data.home, ap, data.fence, data.rally,
                          data.cruise_speed, data.hover_speed)
     written: list[Path] = []
-    if out_kind == "plan":
+    if out_kind in ("geojson", "kml"):
+        features = mission_features(data, str(src))
+        if out_kind == "geojson":
+            write_geojson(dst, features, src.stem)
+        else:
+            write_kml(dst, features, src.stem)
+        written.append(dst)
+    elif out_kind == "plan":
         write_plan(dst, data)
         written.append(dst)
     else:
@@ -122,7 +144,7 @@ def convert(src: Path, dst: Path, autopilot: str | None = None) -> list[Path]:
 def _cmd_convert(args: argparse.Namespace) -> int:
     src, dst = Path(args.input), Path(args.output)
     file_kind(src, "IN")
-    file_kind(dst, "OUT")
+    output_kind(dst)
     if not src.exists():
         raise InputError(f"IN {src}: no such file")
     for p in convert(src, dst, args.autopilot):
@@ -173,12 +195,16 @@ def write_mission_outputs(scenario: Scenario, paths: dict[int, list[Cell]],
 # --------------------------------------------------------------------------- argparse
 
 def register(sub: Any) -> None:
-    p = sub.add_parser("convert", help="convert a mission between .plan and .waypoints",
+    p = sub.add_parser("convert", help="convert a mission between .plan and .waypoints, "
+                                       "or to a .geojson / .kml map",
                        description="Convert a mission file between QGroundControl .plan and "
                                    "QGC WPL 110 (.waypoints), chosen by extension. A plan's "
-                                   "fence goes to OUT's .fence.waypoints sibling.")
+                                   "fence goes to OUT's .fence.waypoints sibling. OUT .geojson "
+                                   "(RFC 7946) or .kml (KML 2.2) draws the mission items, the "
+                                   "flight line, the fence and home for GIS tools.")
     p.add_argument("input", metavar="IN", help="input file (.plan or .waypoints)")
-    p.add_argument("output", metavar="OUT", help="output file (.plan or .waypoints)")
+    p.add_argument("output", metavar="OUT",
+                   help="output file (.plan, .waypoints, .geojson or .kml)")
     p.add_argument("--autopilot", choices=AUTOPILOTS, default=None,
                    help="mission flavour (default: the .plan's firmwareType, px4 for WPL)")
     p.set_defaults(func=_cmd_convert)

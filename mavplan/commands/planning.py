@@ -13,7 +13,16 @@ from typing import Any
 
 from mavplan.report import table, table2
 from mission_planner.errors import InputError
+from mission_planner.geojson_file import write_geojson
 from mission_planner.habitat import Belief
+from mission_planner.map_features import (
+    DANGER_ALL_CELLS_UP_TO,
+    DANGER_MIN_P,
+    MapFeature,
+    UavRoute,
+    plan_features,
+)
+from mission_planner.plan_file import read_plan
 from mission_planner.scenario import Scenario, bundled_names, load_scenario
 from mission_planner.simulate import MissionPlanner, RunConfig, hindsight_paths, simulate
 from mission_planner.sweep import l_min
@@ -38,8 +47,14 @@ def register(sub: Any) -> None:
     _planner_flags(p)
     p.add_argument("--json", action="store_true", help="print the plan as JSON")
     p.add_argument("--out", type=Path, metavar="DIR",
-                   help="write uav<ID>.plan, uav<ID>.waypoints, uav<ID>.fence.waypoints "
-                        "and plan.json into DIR")
+                   help="write uav<ID>.plan, uav<ID>.waypoints, uav<ID>.fence.waypoints, "
+                        "plan.json and plan.geojson (paths, waypoints, fences, start and "
+                        "goal cells) into DIR")
+    p.add_argument("--danger", action="store_true",
+                   help="with --out: add the danger map before take-off to plan.geojson as "
+                        f"cell polygons with property p_shot (every cell up to "
+                        f"{DANGER_ALL_CELLS_UP_TO} cells, else cells with p_shot >= "
+                        f"{DANGER_MIN_P:g})")
     p.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4",
                    help="mission flavour for --out (default px4)")
     p.set_defaults(func=cmd_plan)
@@ -144,9 +159,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
     check_flags(args)
     scenario = load_scenario(args.scenario)
     config = _config(scenario, args, args.w, args.bound)
+    if args.danger and args.out is None:
+        raise InputError("--danger: needs --out DIR (the danger map goes into plan.geojson)")
     doc = plan_document(scenario, config)
     if args.out is not None:
-        _write_out(scenario, doc, args.out, args.autopilot)
+        _write_out(scenario, doc, args.out, args.autopilot, args.danger)
     if args.json:
         json.dump(doc, sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -163,7 +180,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
-def _write_out(scenario: Scenario, doc: dict[str, Any], out: Path, autopilot: str) -> None:
+def _write_out(scenario: Scenario, doc: dict[str, Any], out: Path, autopilot: str,
+               danger: bool = False) -> None:
     """Everything or nothing: files are written to a temporary folder, then moved in."""
     try:
         from mavplan.commands.missions import write_mission_outputs
@@ -179,9 +197,21 @@ def _write_out(scenario: Scenario, doc: dict[str, Any], out: Path, autopilot: st
         tmp_dir = Path(tmp)
         write_mission_outputs(scenario, paths, occupied, tmp_dir, autopilot)
         (tmp_dir / "plan.json").write_text(json.dumps(doc, indent=2) + "\n", "utf-8")
+        write_geojson(tmp_dir / "plan.geojson", _map_features(scenario, doc, tmp_dir, belief,
+                                                              danger), scenario.name)
         out.mkdir(exist_ok=True)
         for f in sorted(tmp_dir.iterdir()):
             shutil.move(str(f), out / f.name)
+
+
+def _map_features(scenario: Scenario, doc: dict[str, Any], plans_dir: Path, belief: Belief,
+                  danger: bool) -> list[MapFeature]:
+    """plan.geojson's features, from the plan document and the .plan files just written."""
+    stats = ("w", "length", "danger_sum", "cost", "safety")
+    routes = [UavRoute(u["id"], [tuple(c) for c in u["path"]],
+                       read_plan(plans_dir / f"uav{u['id']}.plan"),
+                       {k: u[k] for k in stats}) for u in doc["uavs"]]
+    return plan_features(scenario, routes, belief.danger() if danger else None)
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:

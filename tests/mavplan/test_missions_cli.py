@@ -132,8 +132,8 @@ def test_convert_plan_to_wpl_and_back(tmp_path: Path, autopilot: str,
 def test_convert_rejects_unknown_extension(tmp_path: Path,
                                            capsys: pytest.CaptureFixture[str]) -> None:
     plan = good_plan(tmp_path)
-    assert main(["convert", str(plan), str(tmp_path / "out.kml")]) == 2
-    assert "out.kml" in capsys.readouterr().err
+    assert main(["convert", str(plan), str(tmp_path / "out.gpx")]) == 2
+    assert "out.gpx" in capsys.readouterr().err
 
 
 def test_convert_missing_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
