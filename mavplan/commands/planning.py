@@ -197,8 +197,13 @@ def _write_out(scenario: Scenario, doc: dict[str, Any], out: Path, autopilot: st
         tmp_dir = Path(tmp)
         write_mission_outputs(scenario, paths, occupied, tmp_dir, autopilot)
         (tmp_dir / "plan.json").write_text(json.dumps(doc, indent=2) + "\n", "utf-8")
-        write_geojson(tmp_dir / "plan.geojson", _map_features(scenario, doc, tmp_dir, belief,
-                                                              danger), scenario.name)
+        features = _map_features(scenario, doc, tmp_dir, belief, danger)
+        write_geojson(tmp_dir / "plan.geojson", features, scenario.name)
+        n_danger = sum(f.kind == "danger" for f in features)
+        if danger and n_danger < scenario.grid.n_cells:
+            print(f"plan.geojson: danger map of {n_danger} of {scenario.grid.n_cells} cells "
+                  f"(p_shot >= {DANGER_MIN_P:g} on grids over {DANGER_ALL_CELLS_UP_TO} cells)",
+                  file=sys.stderr)
         out.mkdir(exist_ok=True)
         for f in sorted(tmp_dir.iterdir()):
             shutil.move(str(f), out / f.name)

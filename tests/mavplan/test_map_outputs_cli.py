@@ -159,3 +159,38 @@ def test_convert_qgc_sample_plan_to_geojson(shared_dir: Path, tmp_path: Path) ->
     got = [(f["geometry"]["coordinates"][1], f["geometry"]["coordinates"][0])
            for f in features(out, "mission_item")]
     assert np.max(np.abs(np.array(got) - np.array(want["items"]))) <= 1e-7
+
+
+BIG = """name = "big"
+[grid]
+nx = 101
+ny = 100
+cell_size_m = 20.0
+origin_lat = 47.0
+origin_lon = 8.0
+[threat]
+n_hostile = 30
+[intel]
+occupied = [[50, 50]]
+[fleet]
+altitude_m = 50.0
+speed_mps = 10.0
+[[fleet.uav]]
+id = 1
+start = [0, 0]
+goal = [90, 90]
+"""
+
+
+def test_danger_map_of_a_large_grid_keeps_the_dangerous_cells(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    scen = tmp_path / "big.toml"
+    scen.write_text(BIG)
+    assert main(["plan", str(scen), "--w", "1", "--out", str(tmp_path / "o"), "--danger"]) == 0
+    cells = features(tmp_path / "o" / "plan.geojson", "danger")
+    # the 13 cells of the kernel around the known agent; the uniform prior is below 0.01
+    assert sorted(tuple(f["properties"]["cell"]) for f in cells) == sorted(
+        (50 + dx, 50 + dy) for dx in range(-2, 3) for dy in range(-2, 3)
+        if abs(dx) + abs(dy) <= 2)
+    assert all(f["properties"]["p_shot"] >= 0.01 for f in cells)
+    assert "danger map of 13 of 10100 cells" in capsys.readouterr().err
