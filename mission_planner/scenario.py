@@ -118,6 +118,18 @@ class SensorConfig:
 
 
 @dataclass(frozen=True)
+class CommsConfig:
+    """The swarm link of the in-process simulation (docs/scenario.md, `[comms]`)."""
+
+    range_m: float = math.inf
+    relay: bool = False
+    latency_s: float = 0.0
+    loss: float = 0.0
+    recovery: bool = False
+    retry_s: float = 1.0
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     grid: Grid
@@ -128,6 +140,7 @@ class Scenario:
     geofence: GeofenceConfig = field(default_factory=GeofenceConfig)
     sensor: SensorConfig = field(default_factory=SensorConfig)
     source: str = "<memory>"
+    comms: CommsConfig | None = None  # None: perfect communication
 
     def uav(self, uav_id: int) -> UavSpec:
         for u in self.fleet.uavs:
@@ -139,7 +152,8 @@ class Scenario:
 # --------------------------------------------------------------------------- validation
 
 _SCHEMA: dict[str, set[str]] = {
-    "": {"name", "grid", "threat", "intel", "planner", "fleet", "geofence", "sensor"},
+    "": {"name", "grid", "threat", "intel", "planner", "fleet", "geofence", "sensor",
+         "comms"},
     "grid": {"nx", "ny", "cell_size_m", "origin_lat", "origin_lon", "heading_deg"},
     "threat": {"n_hostile", "firing_strength", "k_o", "k_n1", "k_n2", "agents"},
     "intel": {"occupied", "empty"},
@@ -148,6 +162,7 @@ _SCHEMA: dict[str, set[str]] = {
     "fleet.uav": {"id", "start", "goal", "speed_mps"},
     "geofence": {"enabled", "n1_ring", "inclusion", "action"},
     "sensor": {"false_positive", "false_negative"},
+    "comms": {"range_m", "relay", "latency_s", "loss", "recovery", "retry_s"},
 }
 
 
@@ -366,8 +381,24 @@ def parse_scenario(data: dict[str, Any], src: str) -> Scenario:
         false_positive=se.float_("false_positive", default=0.0, lo=0.0, hi=1.0),
         false_negative=se.float_("false_negative", default=0.0, lo=0.0, hi=1.0),
     )
+    comms = parse_comms(top.sub("comms")) if top.has("comms") else None
     return Scenario(name=name, grid=grid, threat=threat, intel=intel, planner=planner,
-                    fleet=fleet, geofence=geofence, sensor=sensor, source=src)
+                    fleet=fleet, geofence=geofence, sensor=sensor, source=src, comms=comms)
+
+
+def parse_comms(c: _Reader) -> CommsConfig:
+    """`[comms]`: `range_m` is a number >= 0 or "inf" (the default)."""
+    range_m = math.inf
+    if c.has("range_m") and c.table["range_m"] != "inf":
+        range_m = c.float_("range_m", lo=0.0)
+    return CommsConfig(
+        range_m=range_m,
+        relay=c.bool_("relay", False),
+        latency_s=c.float_("latency_s", default=0.0, lo=0.0, hi=1e6),
+        loss=c.float_("loss", default=0.0, lo=0.0, hi=1.0),
+        recovery=c.bool_("recovery", False),
+        retry_s=c.float_("retry_s", default=1.0, lo=0.0, lo_open=True, hi=1e6),
+    )
 
 
 def bundled_names() -> list[str]:

@@ -161,6 +161,10 @@ def simulate(scenario: Scenario, config: RunConfig,
              progress: Callable[[float, int, int], None] | None = None,
              max_events: int | None = None) -> RunResult:
     """Fly the whole fleet in process; returns the Table 2 metrics per UAV."""
+    if scenario.comms is not None:  # a limited swarm link: docs/scenario.md, [comms]
+        from mission_planner.comms_mission import simulate_with_comms
+
+        return simulate_with_comms(scenario, config, progress, max_events)
     import time
 
     t_wall = time.perf_counter()
