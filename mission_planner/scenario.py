@@ -169,11 +169,13 @@ _SCHEMA: dict[str, set[str]] = {
 class _Reader:
     """Typed access to one TOML table, raising ScenarioError that names file and field."""
 
-    def __init__(self, src: str, table: dict[str, Any], path: str) -> None:
+    def __init__(self, src: str, table: dict[str, Any], path: str,
+                 allowed: set[str] | None = None) -> None:
         self.src = src
         self.table = table
         self.path = path
-        allowed = _SCHEMA.get(path.split("[")[0], set())
+        if allowed is None:
+            allowed = _SCHEMA.get(path.split("[")[0], set())
         for key in table:
             if key not in allowed:
                 where = f"{path}.{key}" if path else key
@@ -257,6 +259,9 @@ class _Reader:
 
 
 _REQUIRED = object()
+
+# Field-by-field reading of other TOML documents (generator tables, experiment specs).
+TableReader = _Reader
 
 
 def check_number(v: Any, fail: Any, lo: float | None = None, hi: float | None = None,
