@@ -23,6 +23,7 @@ COMMAND_MODULES = (
     "mavplan.commands.link",       # link (fake-link UDP proxy)
     "mavplan.commands.sitl_cmd",   # sitl
     "mavplan.commands.loop",       # replan, demo
+    "mavplan.commands.experiment", # experiment, generate
 )
 
 

@@ -1,0 +1,171 @@
+"""Where tasks run: local worker processes (the default), or an existing Dask cluster.
+
+Both engines take batches of tasks and give back their rows; `run_campaign` sizes the
+batches so that each takes at least `MIN_BATCH_S` (measured on the batches done so far),
+keeps every worker busy with two batches in flight, and hands each finished batch to
+the caller at once (it is written before the next one is waited for). Workers live for
+the whole campaign, so the numba kernels are loaded once per worker.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import multiprocessing
+import os
+import re
+import signal
+from collections import deque
+from collections.abc import Callable
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from typing import Any, Protocol
+
+from mavplan.experiments.tasks import Task, run_batch
+from mission_planner.errors import InputError
+
+__all__ = ["DaskEngine", "Engine", "LocalEngine", "check_scheduler_address", "run_campaign"]
+
+log = logging.getLogger(__name__)
+
+MIN_BATCH_S = 0.1
+MAX_BATCH = 256
+SCHEDULER_RE = re.compile(r"^(tcp|tls|inproc|ucx)://(\[[0-9a-fA-F:]+\]|[A-Za-z0-9.\-_]+):(\d+)$")
+
+Rows = list[dict[str, Any]]
+
+
+class Engine(Protocol):
+    workers: int
+
+    def submit(self, batch: list[Task]) -> Any: ...
+
+    def wait_any(self, futures: set[Any]) -> tuple[set[Any], set[Any]]: ...
+
+    def result(self, future: Any) -> tuple[Rows, float]: ...
+
+    def close(self, cancel: bool = False) -> None: ...
+
+
+def _init_worker() -> None:
+    """Ctrl-C is the parent's to handle; load the search kernels once."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    from mission_planner.search import warm_up
+
+    warm_up()
+
+
+class LocalEngine:
+    """Worker processes on this machine (spawned, so no lock is inherited mid-use)."""
+
+    def __init__(self, workers: int | None = None) -> None:
+        self.workers = workers or os.cpu_count() or 1
+        ctx = multiprocessing.get_context("spawn")
+        self.pool = ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_init_worker)
+
+    def submit(self, batch: list[Task]) -> Future[tuple[Rows, float]]:
+        return self.pool.submit(run_batch, batch)
+
+    def wait_any(self, futures: set[Any]) -> tuple[set[Any], set[Any]]:
+        done, pending = wait(futures, return_when=FIRST_COMPLETED)
+        return set(done), set(pending)
+
+    def result(self, future: Any) -> tuple[Rows, float]:
+        rows, secs = future.result()
+        return rows, secs
+
+    def close(self, cancel: bool = False) -> None:
+        if cancel:
+            self.pool.shutdown(wait=False, cancel_futures=True)
+            # the pool's own workers (children of this process), by PID
+            for p in multiprocessing.active_children():
+                p.terminate()
+            for p in multiprocessing.active_children():
+                p.join(timeout=5)
+        else:
+            self.pool.shutdown(wait=True)
+
+
+def check_scheduler_address(address: str) -> str:
+    """`tcp://HOST:PORT` (also tls://, ucx://, inproc://); raises InputError naming the flag."""
+    m = SCHEDULER_RE.match(address.strip())
+    if not m or not 0 < int(m.group(3)) < 65536:
+        raise InputError(f"--scheduler: expected tcp://HOST:PORT, got {address!r}")
+    return address.strip()
+
+
+class DaskEngine:
+    """An existing Dask distributed cluster (`dask scheduler` / `dask worker`)."""
+
+    def __init__(self, address: str, timeout_s: float = 10.0) -> None:
+        try:
+            from distributed import Client
+        except ImportError as exc:  # pragma: no cover - a declared dependency
+            raise InputError(f"--scheduler: dask distributed is not installed ({exc}); "
+                             "pip install 'dask[distributed]'") from None
+        address = check_scheduler_address(address)
+        try:
+            self.client = Client(address, timeout=timeout_s)
+        except (OSError, TimeoutError) as exc:
+            raise InputError(f"--scheduler: cannot reach {address}: {exc}") from None
+        self.workers = max(1, len(self.client.scheduler_info().get("workers", {})))
+
+    def submit(self, batch: list[Task]) -> Any:
+        return self.client.submit(run_batch, batch, pure=False)
+
+    def wait_any(self, futures: set[Any]) -> tuple[set[Any], set[Any]]:
+        from distributed import wait as dask_wait
+
+        res = dask_wait(list(futures), return_when="FIRST_COMPLETED")
+        return set(res.done), set(res.not_done)
+
+    def result(self, future: Any) -> tuple[Rows, float]:
+        rows, secs = future.result()
+        return rows, secs
+
+    def close(self, cancel: bool = False) -> None:
+        self.client.close()
+
+
+def run_campaign(tasks: list[Task], engine: Engine,
+                 on_batch: Callable[[Rows, int], None]) -> int:
+    """Run every task; `on_batch(rows, n_tasks)` gets each finished batch.
+
+    Returns
+    -------
+    int
+        the number of tasks run. On KeyboardInterrupt (or a task that fails) the engine
+        is stopped (what finished has already been handed over) and the error propagates.
+    """
+    queue = deque(tasks)
+    inflight: dict[Any, int] = {}
+    spent_s, spent_tasks = 0.0, 0
+    done = 0
+
+    def next_size() -> int:
+        if spent_tasks == 0:
+            return 1
+        per_task = spent_s / spent_tasks
+        size = math.ceil(MIN_BATCH_S / per_task) if per_task > 0 else MAX_BATCH
+        # keep about four batches per worker left, so the last ones balance
+        share = max(1, len(queue) // (4 * engine.workers))
+        return max(1, min(size, share, MAX_BATCH))
+
+    try:
+        while queue or inflight:
+            while queue and len(inflight) < 2 * engine.workers:
+                n = next_size()
+                batch = [queue.popleft() for _ in range(min(n, len(queue)))]
+                inflight[engine.submit(batch)] = len(batch)
+            finished, _ = engine.wait_any(set(inflight))
+            for fut in finished:
+                n = inflight.pop(fut)
+                rows, secs = engine.result(fut)
+                spent_s += secs
+                spent_tasks += n
+                done += n
+                on_batch(rows, n)
+    except BaseException:  # Ctrl-C or a failed task: stop the workers, keep what is written
+        engine.close(cancel=True)
+        raise
+    engine.close()
+    return done

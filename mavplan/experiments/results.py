@@ -1,0 +1,73 @@
+"""The Parquet dataset of a campaign: one file per finished batch, written atomically.
+
+A batch's rows go to `results/part-<hash>.parquet` through a temporary file and a
+rename, so a campaign killed at any moment leaves only whole tasks behind; `--resume`
+reads the `task` column of the parts to skip what is done.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from mavplan.experiments.tasks import ROW_COLUMNS
+
+__all__ = ["ResultStore", "SCHEMA"]
+
+SCHEMA = pa.schema([(name, getattr(pa, kind)()) for name, kind in ROW_COLUMNS.items()])
+PART_GLOB = "part-*.parquet"
+
+
+class ResultStore:
+    """The `results/` folder under a campaign's `--out`."""
+
+    def __init__(self, out: Path) -> None:
+        self.out = out
+        self.folder = out / "results"
+
+    def has_results(self) -> bool:
+        return self.folder.is_dir() and any(self.folder.glob(PART_GLOB))
+
+    def parts(self) -> list[Path]:
+        return sorted(self.folder.glob(PART_GLOB)) if self.folder.is_dir() else []
+
+    def done_tasks(self) -> set[str]:
+        done: set[str] = set()
+        for p in self.parts():
+            col = pq.read_table(p, columns=["task"]).column("task")
+            done.update(col.to_pylist())
+        return done
+
+    def append(self, rows: list[dict[str, Any]]) -> Path | None:
+        """Write one batch's rows; nothing if there are none."""
+        if not rows:
+            return None
+        self.folder.mkdir(parents=True, exist_ok=True)
+        table = pa.Table.from_pylist(rows, schema=SCHEMA)
+        tasks = sorted({r["task"] for r in rows})
+        name = hashlib.sha256("\n".join(tasks).encode()).hexdigest()[:16]
+        final = self.folder / f"part-{name}.parquet"
+        tmp = self.folder / f".tmp-{name}-{os.getpid()}.parquet"
+        pq.write_table(table, tmp)
+        with open(tmp, "rb") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, final)
+        return final
+
+    def read(self) -> pa.Table:
+        """Every row, sorted by task and UAV (the order does not depend on the engine)."""
+        parts = self.parts()
+        if not parts:
+            return SCHEMA.empty_table()
+        table = pa.concat_tables(pq.read_table(p, schema=SCHEMA) for p in parts)
+        return table.sort_by([("task", "ascending"), ("uav", "ascending")])
+
+
+def rows_of(table: pa.Table) -> Iterable[dict[str, Any]]:
+    return table.to_pylist()
