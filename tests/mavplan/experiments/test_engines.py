@@ -1,0 +1,90 @@
+"""Local worker processes and a Dask cluster give the rows of a serial run."""
+
+from __future__ import annotations
+
+import math
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.mavplan.experiments.helpers import (
+    free_port,
+    mavplan,
+    serial_rows,
+    stored_rows,
+    write_spec,
+)
+
+
+def _same(a: list[dict[str, object]], b: list[dict[str, object]]) -> bool:
+    def norm(rows: list[dict[str, object]]) -> list[dict[str, object]]:
+        return [{k: ("nan" if isinstance(v, float) and math.isnan(v) else v)
+                 for k, v in r.items()} for r in rows]
+    return norm(a) == norm(b)
+
+
+def test_two_workers_equal_serial_row_for_row(tmp_path: Path) -> None:
+    spec = write_spec(tmp_path, seeds=3, factors="comm_range_m = [0.0, \"inf\"]")
+    out = tmp_path / "out"
+    res = mavplan("experiment", str(spec), "--workers", "2", "--out", str(out))
+    assert res.returncode == 0, res.stderr
+    rows = stored_rows(out)
+    assert len(rows) == 3 * 3 * 2 * 2   # modes x seeds x ranges x UAVs
+    assert _same(rows, serial_rows(spec))
+    assert (out / "summary.md").is_file() and (out / "summary.csv").is_file()
+    assert (out / "danger_time_vs_w.png").is_file() and (out / "comms.png").is_file()
+
+
+def _dask_bin() -> str:
+    exe = Path(sys.executable).with_name("dask")
+    return str(exe) if exe.exists() else (shutil.which("dask") or "dask")
+
+
+@pytest.mark.slow
+def test_dask_cluster_gives_the_local_rows(tmp_path: Path) -> None:
+    from distributed import Client
+
+    spec = write_spec(tmp_path, seeds=2)
+    port = free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    procs = []
+    try:
+        procs.append(subprocess.Popen(
+            [_dask_bin(), "scheduler", "--host", "127.0.0.1", "--port", str(port),
+             "--no-dashboard"], cwd=tmp_path, stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL))
+        procs.append(subprocess.Popen(
+            [_dask_bin(), "worker", address, "--nworkers", "1", "--nthreads", "1",
+             "--no-nanny", "--no-dashboard", "--host", "127.0.0.1"], cwd=tmp_path,
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        deadline = time.monotonic() + 120
+        while True:  # the scheduler takes a moment to listen
+            try:
+                with Client(address, timeout=5) as c:
+                    c.wait_for_workers(1, timeout=max(1.0, deadline - time.monotonic()))
+                break
+            except OSError:
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.5)
+        out = tmp_path / "dask"
+        res = mavplan("experiment", str(spec), "--scheduler", address, "--out", str(out))
+        assert res.returncode == 0, res.stderr
+        local = tmp_path / "local"
+        assert mavplan("experiment", str(spec), "--workers", "1", "--out",
+                       str(local)).returncode == 0
+        assert len(stored_rows(out)) == 3 * 2 * 2
+        assert _same(stored_rows(out), stored_rows(local))
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
