@@ -58,11 +58,15 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     from mavplan.experiments.results import ResultStore
 
     plan = prepare(args.spec, args.out, args.workers, args.scheduler, args.resume)
-    print(f"experiment {plan.spec.name}: {len(plan.tasks)} tasks "
-          f"({len(plan.spec.sources)} scenario entries, {len(plan.spec.seeds)} seeds) "
-          f"-> {plan.out}", file=sys.stderr)
+
+    def announce(todo: int, done: int, workers: int) -> None:
+        where = f"Dask scheduler {plan.scheduler}" if plan.scheduler else "local processes"
+        print(f"experiment {plan.spec.name}: {len(plan.tasks)} tasks "
+              f"({len(plan.spec.sources)} scenario entries, {len(plan.spec.seeds)} seeds), "
+              f"{todo} to run on {workers} workers ({where}) -> {plan.out}", file=sys.stderr)
+
     try:
-        report = run(plan)
+        report = run(plan, announce=announce)
     except Interrupted as exc:
         print(f"mavplan: {exc}", file=sys.stderr)
         return 130

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import logging
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -99,8 +100,11 @@ def _bundled_text(name: str) -> str:
     return resources.files(SPECS_PACKAGE).joinpath(name + ".toml").read_text("utf-8")
 
 
-def run(plan: Plan, show_progress: bool = True) -> CampaignReport:
+def run(plan: Plan, show_progress: bool = True,
+        announce: Callable[[int, int, int], None] | None = None) -> CampaignReport:
     """Run the tasks not yet in `plan.out`, then write summary.md, summary.csv and plots.
+
+    `announce(to_run, already_done, workers)` is called once the engine is up.
 
     Raises
     ------
@@ -117,6 +121,8 @@ def run(plan: Plan, show_progress: bool = True) -> CampaignReport:
     if todo:
         engine = (DaskEngine(plan.scheduler) if plan.scheduler is not None
                   else LocalEngine(plan.workers))
+    if announce is not None:
+        announce(len(todo), skipped, engine.workers if engine is not None else 0)
     plan.out.mkdir(parents=True, exist_ok=True)
     (plan.out / "spec.toml").write_text(plan.spec_text, "utf-8")
     ran = 0

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import pytest
 
+from mavplan.cli import main
 from tests.mavplan.experiments.helpers import (
     free_port,
-    mavplan,
     serial_rows,
     stored_rows,
     write_spec,
@@ -27,11 +27,11 @@ def _same(a: list[dict[str, object]], b: list[dict[str, object]]) -> bool:
     return norm(a) == norm(b)
 
 
+@pytest.mark.slow
 def test_two_workers_equal_serial_row_for_row(tmp_path: Path) -> None:
     spec = write_spec(tmp_path, seeds=3, factors="comm_range_m = [0.0, \"inf\"]")
     out = tmp_path / "out"
-    res = mavplan("experiment", str(spec), "--workers", "2", "--out", str(out))
-    assert res.returncode == 0, res.stderr
+    assert main(["experiment", str(spec), "--workers", "2", "--out", str(out)]) == 0
     rows = stored_rows(out)
     assert len(rows) == 3 * 3 * 2 * 2   # modes x seeds x ranges x UAVs
     assert _same(rows, serial_rows(spec))
@@ -72,13 +72,9 @@ def test_dask_cluster_gives_the_local_rows(tmp_path: Path) -> None:
                     raise
                 time.sleep(0.5)
         out = tmp_path / "dask"
-        res = mavplan("experiment", str(spec), "--scheduler", address, "--out", str(out))
-        assert res.returncode == 0, res.stderr
-        local = tmp_path / "local"
-        assert mavplan("experiment", str(spec), "--workers", "1", "--out",
-                       str(local)).returncode == 0
+        assert main(["experiment", str(spec), "--scheduler", address, "--out", str(out)]) == 0
         assert len(stored_rows(out)) == 3 * 2 * 2
-        assert _same(stored_rows(out), stored_rows(local))
+        assert _same(stored_rows(out), serial_rows(spec))  # = the local engine's, above
     finally:
         for p in reversed(procs):
             p.terminate()
