@@ -54,8 +54,8 @@ def register(sub: Any) -> None:
 
 def cmd_experiment(args: argparse.Namespace) -> int:
     from mavplan.experiments.campaign import Interrupted, prepare, run
-    from mavplan.experiments.summary import design_cells, markdown_table, task_means
     from mavplan.experiments.results import ResultStore
+    from mavplan.experiments.summary import design_cells, markdown_table, task_means
 
     plan = prepare(args.spec, args.out, args.workers, args.scheduler, args.resume)
 

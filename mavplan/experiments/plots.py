@@ -40,7 +40,7 @@ def _errorbars(ax: Any, xs: list[float], cells: list[Cell], metric: str, label: 
 def _vs_w(records: Sequence[dict[str, Any]], out: Path) -> list[str]:
     import matplotlib.pyplot as plt
 
-    made = []
+    made: list[str] = []
     fixed = [r for r in records if r["w"] == r["w"]]
     if len({r["w"] for r in fixed}) < 2:
         return made
@@ -83,7 +83,7 @@ def _pareto(records: Sequence[dict[str, Any]], out: Path) -> list[str]:
         return []
     pts = [(c.stats["distance_m"][0], c.stats["posterior_danger_sum"][0],
             " ".join(str(c.levels[k]) for k in cols)) for c in cells]
-    front = []
+    front: list[tuple[float, float, str]] = []
     for x, y, lab in sorted(pts):
         if not front or y < front[-1][1]:
             front.append((x, y, lab))

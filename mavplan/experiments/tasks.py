@@ -79,7 +79,7 @@ def expand(spec: ExperimentSpec) -> list[Task]:
         modes = [()]
     names = list(factors)
     crossed = list(itertools.product(*(factors[n] for n in names)))
-    tasks = []
+    tasks: list[Task] = []
     for source in spec.sources:
         for mode in modes:
             for combo in crossed:
