@@ -1,7 +1,7 @@
 """The swarm link of the in-process simulation: who hears an observation, and when.
 
 A scenario's `[comms]` table (docs/scenario.md) limits the perfect communication of
-MODEL.md section 7: an observation reaches only the UAVs within `range_m` metres of its
+docs/model.md, section 7: an observation reaches only the UAVs within `range_m` metres of its
 sender (with `relay`, also those reached through a chain of UAVs each within range of the
 next), `latency_s` seconds after it was sent per hop, and each hop loses it with
 probability `loss`. Without `recovery` a lost (or out of range) message is gone; with it,

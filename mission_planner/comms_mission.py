@@ -1,6 +1,6 @@
 """The in-process mission over a limited swarm link (a scenario with a `[comms]` table).
 
-The same flights as `simulate.simulate` (MODEL.md section 7), except that each UAV keeps
+The same flights as `simulate.simulate` (docs/model.md, section 7), except that each UAV keeps
 its own belief: its own sensing enters it at once, the others' only when the link model
 of `comms.py` delivers them. A UAV replans when its own belief changes. Events at one
 instant: cell arrivals in increasing UAV id, then the deliveries due, in the order they
