@@ -104,22 +104,30 @@ def _pareto(records: Sequence[dict[str, Any]], out: Path) -> list[str]:
 def _comms(records: Sequence[dict[str, Any]], out: Path) -> list[str]:
     import matplotlib.pyplot as plt
 
-    axes_for = [c for c in ("comm_range_m", "comm_latency_s")
-                if len({r[c] for r in records}) > 1]
+    names = {"comm_range_m": "comm range (m)", "comm_latency_s": "latency (s)"}
+    axes_for = [c for c in names if len({r[c] for r in records}) > 1]
     if not axes_for:
         return []
-    fig, axes = plt.subplots(1, len(axes_for), figsize=(5 * len(axes_for), 3.8), squeeze=False)
+    fig, axes = plt.subplots(1, len(axes_for), figsize=(5.5 * len(axes_for), 3.8),
+                             squeeze=False)
     for ax, col in zip(axes[0], axes_for, strict=True):
-        for planner in sorted({r["planner"] for r in records}):
-            sub = [r for r in records if r["planner"] == planner]
+        other = [c for c in axes_for if c != col]
+        # one line per level of the other link factor (or per planner mode)
+        line_col = other[0] if other else "planner"
+        levels = sorted({r[line_col] for r in records}, key=lambda v: (str(type(v)), v))
+        xs_all = sorted({r[col] for r in records})
+        finite = [x for x in xs_all if not math.isinf(x)]
+        top = max(finite) * 1.5 if finite and max(finite) > 0 else 1.0
+        pos = {x: (top if math.isinf(x) else x) for x in xs_all}
+        for level in levels:
+            sub = [r for r in records if r[line_col] == level]
             cells = sorted(group_by(sub, [col]), key=lambda c: c.levels[col])
-            finite = [c.levels[col] for c in cells if not math.isinf(c.levels[col])]
-            top = (max(finite) * 1.5 if finite and max(finite) > 0 else 1.0)
-            xs = [top if math.isinf(c.levels[col]) else c.levels[col] for c in cells]
-            _errorbars(ax, xs, cells, "posterior_danger_sum", planner)
-            if any(math.isinf(c.levels[col]) for c in cells):
-                ax.annotate("inf", (top, 0), xycoords=("data", "axes fraction"), fontsize=7)
-        ax.set_xlabel({"comm_range_m": "comm range (m)", "comm_latency_s": "latency (s)"}[col])
+            label = level if line_col == "planner" else f"{names[line_col]} {level:g}"
+            _errorbars(ax, [pos[c.levels[col]] for c in cells], cells,
+                       "posterior_danger_sum", str(label))
+        ax.set_xticks([pos[x] for x in xs_all],
+                      ["inf" if math.isinf(x) else f"{x:g}" for x in xs_all])
+        ax.set_xlabel(names[col])
         ax.set_ylabel("mean posterior danger sum")
         ax.legend(fontsize=7)
     fig.suptitle("effect of the swarm link")
