@@ -115,7 +115,8 @@ def run(plan: Plan, show_progress: bool = True,
     """
     store = ResultStore(plan.out)
     done_ids = store.done_tasks() if plan.resume else set()
-    todo = [t for t in plan.tasks if t.id not in done_ids]
+    # in id (hash) order: slow and fast settings mix, so the rate and time left are honest
+    todo = sorted((t for t in plan.tasks if t.id not in done_ids), key=lambda t: t.id)
     skipped = len(plan.tasks) - len(todo)
     engine: Engine | None = None
     if todo:
