@@ -38,11 +38,11 @@ class ResultStore:
         return sorted(self.folder.glob(PART_GLOB)) if self.folder.is_dir() else []
 
     def done_tasks(self) -> set[str]:
-        done: set[str] = set()
-        for p in self.parts():
-            col = pq.read_table(p, columns=["task"]).column("task")
-            done.update(col.to_pylist())
-        return done
+        if not self.parts():
+            return set()
+        # the folder as one dataset (files starting with "." are skipped: unfinished parts)
+        col = pq.read_table(self.folder, columns=["task"], schema=SCHEMA).column("task")
+        return set(col.to_pylist())
 
     def append(self, rows: list[dict[str, Any]]) -> Path | None:
         """Write one batch's rows; nothing if there are none."""
@@ -65,7 +65,7 @@ class ResultStore:
         parts = self.parts()
         if not parts:
             return SCHEMA.empty_table()
-        table = pa.concat_tables(pq.read_table(p, schema=SCHEMA) for p in parts)
+        table = pq.read_table(self.folder, schema=SCHEMA)
         return table.sort_by([("task", "ascending"), ("uav", "ascending")])
 
 

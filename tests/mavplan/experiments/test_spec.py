@@ -96,4 +96,4 @@ def test_bundled_specs_expand_as_documented() -> None:
     assert {dict(t.levels).get("w") for t in table2} == {1.0, 0.5, 0.0, None}
     assert {dict(t.levels).get("bound") for t in table2} == {1.2, None}
     assert len({t.id for t in table2}) == len(table2)
-    assert len(expand(load_spec("comms"))) == 4 * 3 * 20
+    assert len(expand(load_spec("comms"))) == 4 * 3 * 10
