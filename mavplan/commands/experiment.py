@@ -73,7 +73,8 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     if report.skipped:
         print(f"{report.skipped} tasks were already done, {report.ran} run now",
               file=sys.stderr)
-    rows = ResultStore(plan.out).read().to_pylist()
+    wanted = {t.id for t in plan.tasks}
+    rows = [r for r in ResultStore(plan.out).read().to_pylist() if r["task"] in wanted]
     print(markdown_table(design_cells(task_means(rows))), end="")
     print("wrote " + ", ".join(str(f) for f in report.files))
     return 0

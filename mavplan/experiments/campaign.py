@@ -147,7 +147,8 @@ def run(plan: Plan, show_progress: bool = True,
             raise Interrupted(skipped + ran, len(plan.tasks), plan.out) from None
         if bar is not None:
             bar.close()
-    rows = store.read().to_pylist()
+    wanted = {t.id for t in plan.tasks}  # the folder may hold other specs' tasks too
+    rows = [r for r in store.read().to_pylist() if r["task"] in wanted]
     plots = write_plots(task_means(rows), plan.out) if rows else []
     md, csv_path = write_summary(rows, plan.out, f"Experiment {plan.spec.name}", plots)
     files = [md, csv_path] + [plan.out / p for p in plots]
