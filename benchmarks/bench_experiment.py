@@ -48,14 +48,31 @@ def _plain_loop(tasks: list[Task]) -> float:
     return time.perf_counter() - t0
 
 
-def _through(engine: Engine, tasks: list[Task], out: Path) -> tuple[float, float]:
-    """(start-up seconds, campaign seconds) on an engine, results into `out`."""
+BUSY: dict[str, float] = {}
+
+
+def _through(engine: Engine, tasks: list[Task], out: Path, tag: str) -> tuple[float, float]:
+    """(start-up seconds, campaign seconds) on an engine, results into `out`.
+
+    BUSY[tag] gets the seconds the workers spent inside their batches: over the wall
+    time, how many workers were computing on average (2.0 = both all the time)."""
     t0 = time.perf_counter()
     ready = engine.submit([])  # returns once a worker is up (initializer done)
     engine.result(ready)
     t1 = time.perf_counter()
     store = ResultStore(out)
+    busy = 0.0
+    result = engine.result
+
+    def timed(fut: object) -> tuple[list[dict[str, object]], float]:
+        nonlocal busy
+        rows, secs = result(fut)
+        busy += secs
+        return rows, secs
+
+    engine.result = timed  # type: ignore[method-assign]
     run_campaign(tasks, engine, lambda rows, n: store.append(rows))
+    BUSY[tag] = busy
     return t1 - t0, time.perf_counter() - t1
 
 
@@ -94,7 +111,7 @@ def _dask(tasks: list[Task], out: Path, work: Path) -> tuple[float, float]:
         engine = DaskEngine(address)
         futs = [engine.client.submit(run_batch, [], pure=False) for _ in range(4)]
         engine.client.gather(futs)
-        return _through(engine, tasks, out)
+        return _through(engine, tasks, out, "dask")
     finally:
         for p in reversed(procs):
             p.terminate()
@@ -116,14 +133,17 @@ def run() -> None:
     try:
         res: dict[str, tuple[float, float]] = {}
         for workers in (1, 2):
-            res[f"local{workers}"] = _through(LocalEngine(workers), tasks, work / f"l{workers}")
-            up, wall = res[f"local{workers}"]
+            tag = f"local{workers}"
+            res[tag] = _through(LocalEngine(workers), tasks, work / f"l{workers}", tag)
+            up, wall = res[tag]
             print(f"local, {workers} worker(s): {wall:.1f} s ({n / wall:.2f} tasks/s), "
-                  f"start-up {up:.1f} s", flush=True)
+                  f"start-up {up:.1f} s, workers busy {BUSY[tag] / wall:.2f} on average",
+                  flush=True)
         res["dask"] = _dask(tasks, work / "dask", work)
         up, wall = res["dask"]
         print(f"dask, scheduler + 2 workers on 127.0.0.1: {wall:.1f} s ({n / wall:.2f} "
-              f"tasks/s), connect + warm-up {up:.1f} s")
+              f"tasks/s), connect + warm-up {up:.1f} s, workers busy "
+              f"{BUSY['dask'] / wall:.2f} on average")
         one, two = res["local1"][1], res["local2"][1]
         print(f"speed-up 2 workers / 1 worker: {one / two:.2f}x (target >= 1.8x)")
         print(f"overhead per task, 1 worker vs plain loop: {100 * (one - loop_s) / loop_s:+.1f}% "
