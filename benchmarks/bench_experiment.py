@@ -76,6 +76,14 @@ def _through(engine: Engine, tasks: list[Task], out: Path, tag: str) -> tuple[fl
     return t1 - t0, time.perf_counter() - t1
 
 
+def _canon(out: Path) -> list[dict[str, object]]:
+    """Rows sorted by (task, uav), NaN (w of a bound run, bound of a fixed-w run) as None:
+    arrow's equality never finds NaN equal to NaN."""
+    rows = ResultStore(out).read().to_pylist()
+    return [{k: (None if isinstance(v, float) and v != v else v) for k, v in r.items()}
+            for r in rows]
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -148,11 +156,11 @@ def run() -> None:
         print(f"speed-up 2 workers / 1 worker: {one / two:.2f}x (target >= 1.8x)")
         print(f"overhead per task, 1 worker vs plain loop: {100 * (one - loop_s) / loop_s:+.1f}% "
               f"({(one - loop_s) / n * 1000:+.0f} ms per task; target < 5%)")
-        local = ResultStore(work / "l2").read()
-        same = local.equals(ResultStore(work / "dask").read())
-        same1 = local.equals(ResultStore(work / "l1").read())
+        local = _canon(work / "l2")
+        same = local == _canon(work / "dask")
+        same1 = local == _canon(work / "l1")
         print(f"Parquet content (sorted) identical: dask vs local {same}, "
-              f"1 vs 2 workers {same1}; {local.num_rows} rows")
+              f"1 vs 2 workers {same1}; {len(local)} rows")
         print(f"load average at the end {os.getloadavg()[0]:.1f}")
     finally:
         shutil.rmtree(work, ignore_errors=True)
