@@ -23,7 +23,7 @@ from mission_planner.scenario import CommsConfig, Scenario
 from mission_planner.simulate import RunConfig, simulate
 from mission_planner.sweep import l_min
 
-__all__ = ["ROW_COLUMNS", "Task", "expand", "run_batch", "run_task"]
+__all__ = ["ROW_COLUMNS", "Task", "configure", "expand", "run_batch", "run_task"]
 
 TASK_VERSION = 1  # bump when a task's rows would change for the same inputs
 
