@@ -61,6 +61,9 @@ class LocalEngine:
         self.workers = workers or os.cpu_count() or 1
         ctx = multiprocessing.get_context("spawn")
         self.pool = ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_init_worker)
+        # the pool spawns a worker only when none is idle: start them all now, together,
+        # rather than one late in the campaign
+        wait([self.pool.submit(run_batch, []) for _ in range(self.workers)])
 
     def submit(self, batch: list[Task]) -> Future[tuple[Rows, float]]:
         return self.pool.submit(run_batch, batch)
