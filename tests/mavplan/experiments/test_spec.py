@@ -97,3 +97,13 @@ def test_bundled_specs_expand_as_documented() -> None:
     assert {dict(t.levels).get("bound") for t in table2} == {1.2, None}
     assert len({t.id for t in table2}) == len(table2)
     assert len(expand(load_spec("comms"))) == 4 * 3 * 10
+
+
+def test_bad_scenario_ref_is_named(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    spec = tmp_path / "s.toml"
+    spec.write_text('seeds = 1\n[[scenario]]\nref = "nowhere"\n[factors]\nw = [1.0]\n')
+    out = tmp_path / "out"
+    _fails(capsys, ["experiment", str(spec), "--out", str(out)], "s.toml: scenario[0].ref", out)
+    spec.write_text('seeds = 1\n[[scenario]]\nref = "small"\nnote = 1\n')
+    _fails(capsys, ["experiment", str(spec), "--out", str(out)],
+           "s.toml: scenario[0].note: unknown field", out)
