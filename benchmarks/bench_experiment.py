@@ -142,8 +142,12 @@ def run() -> None:
         res: dict[str, tuple[float, float]] = {}
         for workers in (1, 2):
             tag = f"local{workers}"
-            res[tag] = _through(LocalEngine(workers), tasks, work / f"l{workers}", tag)
-            up, wall = res[tag]
+            t0 = time.perf_counter()
+            engine = LocalEngine(workers)   # spawns and warms every worker
+            spawn_s = time.perf_counter() - t0
+            up, wall = _through(engine, tasks, work / f"l{workers}", tag)
+            res[tag] = (up + spawn_s, wall)
+            up += spawn_s
             print(f"local, {workers} worker(s): {wall:.1f} s ({n / wall:.2f} tasks/s), "
                   f"start-up {up:.1f} s, workers busy {BUSY[tag] / wall:.2f} on average",
                   flush=True)
