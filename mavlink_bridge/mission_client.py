@@ -1,29 +1,37 @@
 """GCS side of the mission microservice: upload, download, clear, set current.
 
-Spec and timing: MAVLINK.md 1.3-1.5 (PX4), 1.6 and 10 (ArduPilot). Why our own client:
-it has to survive a bad link (20 % loss each way plus duplication and reordering) where
-MAVSDK's gives up (issue 4). The rules that make it robust:
+Spec and timing: MAVLINK.md 1.3-1.5 (PX4), 1.6 and 10 (ArduPilot); docs/protocol.md
+("Transfer timing"). Why our own client: it has to survive a bad link (20 % loss each
+way plus duplication and reordering) where MAVSDK's gives up, and it has to be quick
+there. The rules that make it so:
 
-* Re-send the pending message (MISSION_COUNT, the last item, a request) every
-  `item_timeout` (250 ms) while the vehicle is silent. A step only fails after
-  `max_retries` (5) whole `ack_timeout` periods (1500 ms each) without hearing anything
-  from the vehicle for this transfer: MissionTimeout.
+* Timing adapts to the link (mavlink_bridge.rtt): every answered request gives a
+  round-trip sample (never a re-sent one); the pending message (MISSION_COUNT, the last
+  item, a request) is re-sent after RTO = SRTT + 4 RTTVAR, kept between
+  `MissionTiming.min_timeout` and the spec's 1.5 s (`ack_timeout`); each re-send doubles
+  the RTO until the vehicle answers again, so one message is in flight at a time and a
+  dead link is never flooded. A step only fails after `max_retries` whole `ack_timeout`
+  periods without hearing anything from the vehicle for this transfer: MissionTimeout.
 * Answer every MISSION_REQUEST_INT *and* legacy MISSION_REQUEST for a seq in range with
   MISSION_ITEM_INT (duplicated and stale requests get their item again; the vehicle drops
   items it does not expect).
 * An ACCEPTED ack only ends an upload once the last item has been sent (a late duplicate
   of a previous transfer's ACK cannot end this one early).
-* An error ack is final only if the vehicle does not go on requesting items within
-  `ack_timeout` (PX4 answers a duplicated MISSION_COUNT with ERROR without resetting the
+* An error ack is final only if the vehicle does not go on requesting items within a
+  settling time (PX4 answers a duplicated MISSION_COUNT with ERROR without resetting the
   transfer, MAVLINK.md 1.5; ArduPilot keeps going after an error ack, 1.6). Before the
   first request an error usually means the vehicle is still in a download whose final ACK
   was lost: we send it an ACK to end that, then MISSION_COUNT again.
-* Final ACK lost: re-sending the last item makes PX4 re-send its ACK; if the vehicle stays
-  silent for `ack_timeout`, we download the plan and compare (asking the vehicle, not
+* Final ACK lost: re-sending the last item makes PX4 re-send its ACK; if the vehicle does
+  not answer a few re-sends, we download the plan and compare (asking the vehicle, not
   failing).
+* The vehicle gave up (its own timeout, a final error ack such as MAV_MISSION_ERROR, or
+  the check download shows it does not hold the plan): the whole upload starts over, at
+  most `max_restarts` times. Refusals about the content (NO_SPACE, UNSUPPORTED_FRAME,
+  INVALID_PARAM...) are reported at once: sending the same plan again cannot help.
 * A download the vehicle aborts (PX4 aborts on an unexpected request) or abandons (a
-  duplicated ACK ended it) is restarted from MISSION_REQUEST_LIST after `ack_timeout` of
-  silence; a phantom upload the vehicle started from a stale MISSION_COUNT is cancelled.
+  duplicated ACK ended it) is restarted from MISSION_REQUEST_LIST after a few unanswered
+  re-sends; a phantom upload the vehicle started from a stale MISSION_COUNT is cancelled.
 """
 
 from __future__ import annotations
@@ -36,6 +44,7 @@ from typing import Any
 
 from mavlink_bridge.connection import MavConnection
 from mavlink_bridge.dialect import mavlink
+from mavlink_bridge.rtt import RttEstimator
 from mission_planner.mission_items import (
     FRAME_GLOBAL,
     FRAME_GLOBAL_INT,
@@ -51,7 +60,15 @@ Progress = Callable[[int, int], None]
 
 MAV_MISSION_ACCEPTED = 0
 MAV_MISSION_ERROR = 1
+MAV_MISSION_INVALID_SEQUENCE = 13
 MAV_MISSION_OPERATION_CANCELLED = 15
+# results after which the same plan sent again may well succeed (the vehicle lost track)
+_RESTARTABLE = frozenset({MAV_MISSION_ERROR, MAV_MISSION_INVALID_SEQUENCE,
+                          MAV_MISSION_OPERATION_CANCELLED})
+_CONFIRM_AFTER = 3
+"""Unanswered re-sends of the last item before the upload is checked by a download."""
+_RESTART_AFTER = 4
+"""Unanswered re-sends of a download request before the download starts over."""
 MAV_CMD_DO_SET_MISSION_CURRENT = 224
 MAV_RESULT_ACCEPTED = 0
 MAV_RESULT_UNSUPPORTED = 3
@@ -100,11 +117,23 @@ class MissionVerifyError(MissionError):
 
 @dataclass(frozen=True)
 class MissionTiming:
-    """MAVLINK.md 1.4: the spec's recommended values (QGC uses the same)."""
+    """Timer bounds; the spec recommends 250 ms per item, 1.5 s, 5 retries (MAVLINK.md 1.4).
+
+    item_timeout: re-send timeout before the first round trip is measured.
+    min_timeout: floor of the adaptive re-send timeout.
+    ack_timeout: its ceiling, and the unit of the silence budget (max_retries of them).
+    max_restarts: whole-transfer restarts after the vehicle gave up on one.
+    """
 
     item_timeout: float = 0.25
     ack_timeout: float = 1.5
     max_retries: int = 5
+    min_timeout: float = 0.05
+    max_restarts: int = 3
+
+    def estimator(self) -> RttEstimator:
+        return RttEstimator(initial=self.item_timeout, floor=self.min_timeout,
+                            ceiling=self.ack_timeout)
 
 
 @dataclass
@@ -114,6 +143,7 @@ class TransferStats:
     stale: int = 0
     error_acks_ignored: int = 0
     download_restarts: int = 0
+    upload_restarts: int = 0
     recovered_by_download: int = 0
 
 
@@ -128,37 +158,54 @@ class UploadResult:
 
 @dataclass
 class _Retry:
-    """Re-send timer plus the silence budget of one step (see module docstring)."""
+    """Re-send timer, round-trip sampling and silence budget of one step (module docstring).
+
+    `sent(fresh=True)` marks a new message whose answer may be timed; `heard(sample=True)`
+    is that answer (sampled unless the message had to be re-sent: Karn's rule).
+    """
 
     client: MissionClient
     what: str
     resend: Callable[[], None]
     last_send: float = 0.0
+    first_send: float = 0.0
+    resent: bool = False
     window_start: float = 0.0
     windows: int = 0
+    unanswered: int = 0
     heard_any: bool = False
 
     def __post_init__(self) -> None:
         now = self.client.conn.now()
-        self.last_send = self.window_start = now
+        self.last_send = self.first_send = self.window_start = now
 
-    def sent(self) -> None:
-        self.last_send = self.client.conn.now()
+    def sent(self, fresh: bool = True) -> None:
+        now = self.client.conn.now()
+        self.last_send = now
+        if fresh:
+            self.first_send = now
+            self.resent = False
 
-    def heard(self) -> None:
-        self.window_start = self.client.conn.now()
+    def heard(self, sample: bool = False) -> None:
+        now = self.client.conn.now()
+        if sample and not self.resent:
+            self.client.rtt.sample(now - self.first_send)
+        else:
+            self.client.rtt.answered()
+        self.window_start = now
         self.windows = 0
+        self.unanswered = 0
         self.heard_any = True
 
     @property
     def due(self) -> float:
-        return self.last_send + self.client.timing.item_timeout
+        return self.last_send + self.client.rtt.rto
 
     def silent_for(self) -> float:
         return self.client.conn.now() - self.window_start
 
     def tick(self) -> None:
-        """Call when `due` has passed: maybe give up, else re-send."""
+        """Call when `due` has passed: maybe give up, else back off and re-send."""
         t = self.client.timing
         now = self.client.conn.now()
         if now - self.window_start >= t.ack_timeout:
@@ -168,9 +215,12 @@ class _Retry:
                 raise MissionTimeout(
                     f"{self.what}: no answer from system {self.client.target_system} "
                     f"after {t.max_retries} retries of {t.ack_timeout:g} s")
+        self.client.rtt.timed_out()
         self.resend()
         self.client.stats.resends += 1
-        self.sent()
+        self.resent = True
+        self.unanswered += 1
+        self.last_send = now
 
 
 @dataclass
@@ -184,6 +234,11 @@ class MissionClient:
     stats: TransferStats = field(default_factory=TransferStats)
     autopilot: int | None = None
     """MAV_AUTOPILOT of the target, from its HEARTBEATs (3 = ArduPilot: seq 0 is home)."""
+    rtt: RttEstimator = field(init=False)
+    """Round-trip estimate of the link, kept across transfers."""
+
+    def __post_init__(self) -> None:
+        self.rtt = self.timing.estimator()
 
     @property
     def is_ardupilot(self) -> bool:
@@ -228,14 +283,50 @@ class MissionClient:
 
     def upload(self, items: Sequence[MissionItem], mission_type: int | None = None,
                progress: Progress | None = None) -> UploadResult:
-        """Upload `items` (seq 0..n-1) as the plan of `mission_type` (default: the items')."""
+        """Upload `items` (seq 0..n-1) as the plan of `mission_type` (default: the items').
+
+        Parameters
+        ----------
+        items : the plan, numbered 0..n-1.
+        mission_type : MAV_MISSION_TYPE (default: the items' own).
+        progress : called with (items sent so far, n).
+
+        Returns
+        -------
+        UploadResult with the vehicle's opaque id (0 if it has none).
+
+        Raises
+        ------
+        MissionTransferError : the vehicle refused the plan (or kept failing it).
+        MissionTimeout : the vehicle stopped answering, or kept giving up.
+        ValueError : items not numbered 0..n-1, or of several mission types.
+        """
         mtype = _plan_type(items, mission_type)
         plan = [replace(it, mission_type=mtype) for it in items]
         for i, it in enumerate(plan):
             if it.seq != i:
                 raise ValueError(f"item {i} has seq {it.seq}: renumber the plan first")
-        n = len(plan)
         what = f"{_MISSION_TYPE_NAMES.get(mtype, mtype)} upload"
+        restart = _Restart("")
+        for attempt in range(self.timing.max_restarts + 1):
+            if attempt:
+                self.stats.upload_restarts += 1
+                log.info("%s: %s; starting over (%d/%d)", what, restart.reason, attempt,
+                         self.timing.max_restarts)
+            try:
+                return self._upload_once(plan, mtype, what, progress)
+            except _Restart as exc:
+                restart = exc
+        message = f"{what}: {restart.reason} ({self.timing.max_restarts} restarts)"
+        if restart.result is not None:
+            raise MissionTransferError(message, restart.result,
+                                       mission_result_name(restart.result))
+        raise MissionTimeout(message)
+
+    def _upload_once(self, plan: list[MissionItem], mtype: int, what: str,
+                     progress: Progress | None) -> UploadResult:
+        """One MISSION_COUNT .. final ACK exchange; _Restart when the vehicle gave up."""
+        n = len(plan)
         types = frozenset({"MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK",
                            "MISSION_COUNT"})
 
@@ -248,6 +339,7 @@ class MissionClient:
         send_count()
         retry.sent()
         requested = -1
+        last_sent_seq = -1
         sent_last = n == 0
         pending_error: tuple[int, float] | None = None
         confirms = 0
@@ -259,20 +351,24 @@ class MissionClient:
             now = self.conn.now()
             if msg is None:
                 if pending_error is not None and now >= pending_error[1]:
-                    raise MissionTransferError(what, pending_error[0],
-                                               mission_result_name(pending_error[0]))
+                    result = pending_error[0]
+                    if sent_last and n:
+                        held = self._confirm_by_download(plan, mtype)
+                        if held:
+                            return self._recovered(n, mtype, progress)
+                    if result in _RESTARTABLE:
+                        raise _Restart(f"vehicle answered {mission_result_name(result)}",
+                                       result)
+                    raise MissionTransferError(what, result, mission_result_name(result))
                 if now >= retry.due:
-                    if sent_last and n and retry.silent_for() >= self.timing.ack_timeout:
+                    if sent_last and n and retry.unanswered >= _CONFIRM_AFTER:
                         confirms += 1
                         held = self._confirm_by_download(plan, mtype)
                         if held:
-                            self.stats.recovered_by_download += 1
-                            if progress:
-                                progress(n, n)
-                            return UploadResult(n, mtype, 0, recovered=True)
+                            return self._recovered(n, mtype, progress)
                         if held is False:
-                            raise MissionTimeout(f"{what}: no final MISSION_ACK and the "
-                                                 "vehicle holds a different plan")
+                            raise _Restart("no final MISSION_ACK and the vehicle holds a "
+                                           "different plan")
                         if confirms >= self.timing.max_retries:
                             raise MissionTimeout(f"{what}: no final MISSION_ACK and the plan "
                                                  "could not be downloaded to check it")
@@ -288,12 +384,13 @@ class MissionClient:
                 if not 0 <= seq < n:
                     self.stats.stale += 1
                     continue
-                retry.heard()
+                retry.heard(sample=seq == requested + 1)
                 pending_error = None
                 item = plan[seq]
                 self._send_item(item)
                 state["last"] = lambda it=item: self._send_item(it)  # type: ignore[misc]
-                retry.sent()
+                retry.sent(fresh=seq != last_sent_seq)
+                last_sent_seq = seq
                 self.stats.answered_requests += 1
                 if seq > requested:
                     requested = seq
@@ -305,6 +402,7 @@ class MissionClient:
                 result = int(msg.type)
                 if result == MAV_MISSION_ACCEPTED:
                     if sent_last:
+                        retry.heard(sample=True)
                         if progress:
                             progress(n, n)
                         return UploadResult(n, mtype, int(getattr(msg, "opaque_id", 0) or 0))
@@ -312,13 +410,24 @@ class MissionClient:
                     continue
                 retry.heard()
                 if pending_error is None:
-                    pending_error = (result, now + self.timing.ack_timeout)
+                    pending_error = (result, now + self._settle_time())
                 if requested < 0:
                     # probably a download whose final ACK got lost: end it, then re-count
                     self._ack(mtype, MAV_MISSION_OPERATION_CANCELLED)
                     state["last"] = send_count
                 self.stats.error_acks_ignored += 1
             # a MISSION_COUNT from the vehicle during an upload is a stale duplicate
+
+    def _settle_time(self) -> float:
+        """How long an error ack waits for the vehicle to go on requesting: longer than a
+        vehicle's own re-request period (PX4 250 ms, MAVSDK 500 ms) and a few RTOs."""
+        return min(self.timing.ack_timeout, max(0.75, 3 * self.rtt.base))
+
+    def _recovered(self, n: int, mtype: int, progress: Progress | None) -> UploadResult:
+        self.stats.recovered_by_download += 1
+        if progress:
+            progress(n, n)
+        return UploadResult(n, mtype, 0, recovered=True)
 
     def _confirm_by_download(self, plan: list[MissionItem], mtype: int) -> bool | None:
         """Final ACK lost: does the vehicle hold `plan` now? None if it cannot be told."""
@@ -367,9 +476,9 @@ class MissionClient:
         while True:
             msg = self._next(retry.due, types)
             if msg is None:
-                if count is not None and retry.silent_for() >= self.timing.ack_timeout:
+                if count is not None and retry.unanswered >= _RESTART_AFTER:
                     # e.g. a duplicated ACK ended the vehicle's side: ask again from 0
-                    raise _Restart()
+                    raise _Restart("the vehicle stopped answering requests")
                 retry.tick()
                 continue
             kind = msg.get_type()
@@ -382,14 +491,14 @@ class MissionClient:
                 continue
             if kind == "MISSION_ACK":
                 if int(msg.type) != MAV_MISSION_ACCEPTED and count is not None:
-                    raise _Restart()
+                    raise _Restart(f"vehicle answered {mission_result_name(int(msg.type))}")
                 self.stats.stale += 1
                 continue
             if kind == "MISSION_COUNT":
                 if count is not None:
                     self.stats.stale += 1
                     continue
-                retry.heard()
+                retry.heard(sample=True)
                 count = int(msg.count)
                 if progress:
                     progress(0, count)
@@ -404,7 +513,7 @@ class MissionClient:
             if count is None or int(msg.seq) != len(items):
                 self.stats.stale += 1
                 continue
-            retry.heard()
+            retry.heard(sample=True)
             items.append(_item_from_msg(msg, mtype))
             if progress:
                 progress(len(items), count)
@@ -446,6 +555,7 @@ class MissionClient:
             mt = getattr(msg, "mission_type", 0)
             if mt != mission_type and not (mission_type == 255 and mt == 0):
                 continue
+            retry.heard(sample=True)
             result = int(msg.type)
             if result == MAV_MISSION_ACCEPTED:
                 return
@@ -482,11 +592,12 @@ class MissionClient:
                 continue
             if msg.get_type() == "MISSION_CURRENT":
                 if int(msg.seq) == seq:
+                    retry.heard()
                     return
                 continue
             if int(msg.command) != MAV_CMD_DO_SET_MISSION_CURRENT:
                 continue
-            retry.heard()
+            retry.heard(sample=True)
             result = int(msg.result)
             if result == MAV_RESULT_ACCEPTED:
                 return
@@ -501,7 +612,12 @@ class MissionClient:
 
 
 class _Restart(Exception):
-    """The vehicle aborted a download: start it again."""
+    """The vehicle gave up on a transfer: start it again (`result`: its error ack, if any)."""
+
+    def __init__(self, reason: str, result: int | None = None) -> None:
+        super().__init__(reason)
+        self.reason = reason
+        self.result = result
 
 
 def _plan_type(items: Sequence[MissionItem], mission_type: int | None) -> int:

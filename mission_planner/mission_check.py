@@ -74,8 +74,13 @@ TYPE_NAMES = {MISSION_TYPE_MISSION: "mission", MISSION_TYPE_FENCE: "fence",
 
 @dataclass(frozen=True)
 class Problem:
-    seq: int  # item number (position in the list)
+    """One defect: `seq` is the item's position in the list; `field` the MISSION_ITEM_INT
+    field it is about ("position" for x and y together, "count" for the list's length), so
+    that a reader which could not read that field can drop the consequential problem."""
+
+    seq: int
     message: str
+    field: str = ""
 
     def __str__(self) -> str:
         return f"item {self.seq}: {self.message}"
@@ -86,96 +91,135 @@ def _positional(autopilot: str, command: int) -> bool:
 
 
 def check(items: Sequence[MissionItem], autopilot: str = "px4",
-          mission_type: int | None = None, on_ground: bool = True) -> list[Problem]:
+          mission_type: int | None = None, on_ground: bool = True,
+          home_row: bool = False) -> list[Problem]:
     """All problems of `items` for `autopilot` ("px4" or "ardupilot"), in item order.
 
-    `mission_type` defaults to the first item's; `on_ground=False` skips ArduPilot's
-    takeoff-at-seq-1 rule (a replacement mission uploaded in flight).
+    Parameters
+    ----------
+    items : the list as uploaded (seq 0..N-1), or with `home_row` a WPL file's rows.
+    autopilot : "px4" or "ardupilot".
+    mission_type : defaults to the first item's.
+    on_ground : False skips ArduPilot's takeoff-at-seq-1 rule (an in-flight replacement).
+    home_row : items[0] is a WPL file's home row (row 0). It keeps its number; unless it is
+        ArduPilot's own seq-0 home (an ArduPilot mission) it is not uploaded, so only its
+        numbering, values and (for a mission) current flag are checked, and it does not
+        count towards capacity.
+
+    Returns
+    -------
+    The problems, sorted by item number.
+
+    Raises
+    ------
+    ValueError : for an unknown autopilot.
     """
     if autopilot not in ("px4", "ardupilot"):
         raise ValueError(f"autopilot must be px4 or ardupilot, got {autopilot!r}")
     probs: list[Problem] = []
     if not items:
         return probs
-    mtype = items[0].mission_type if mission_type is None else mission_type
+    if mission_type is None:
+        mission_type = items[1 if home_row and len(items) > 1 else 0].mission_type
+    mtype = mission_type
     tname = TYPE_NAMES.get(mtype, str(mtype))
+    # a home row that the autopilot does not receive as an item of this list
+    extra = 1 if home_row and not (autopilot == "ardupilot"
+                                    and mtype == MISSION_TYPE_MISSION) else 0
 
     cap = CAPACITY.get((autopilot, mtype))
-    if cap is not None and len(items) > cap:
-        probs.append(Problem(cap, f"{len(items)} {tname} items exceed the {autopilot} "
-                                  f"capacity of {cap} (items {cap}..{len(items) - 1} do not fit)"))
+    if cap is not None and len(items) - extra > cap:
+        probs.append(Problem(cap + extra,
+                             f"{len(items) - extra} {tname} items exceed the {autopilot} "
+                             f"capacity of {cap} (items {cap + extra}..{len(items) - 1} "
+                             f"do not fit)", "count"))
 
-    currents = [i for i, it in enumerate(items) if it.current == 1]
+    counted = 1 if extra and mtype != MISSION_TYPE_MISSION else 0
+    currents = [i for i, it in enumerate(items) if it.current == 1 and i >= counted]
     if not currents:
-        probs.append(Problem(0, "no item has current=1 (exactly one must)"))
+        probs.append(Problem(counted, "no item has current=1 (exactly one must)", "current"))
     for i in currents[1:]:
         probs.append(Problem(i, f"current=1 again (item {currents[0]} is already current; "
-                                f"exactly one must be)"))
+                                f"exactly one must be)", "current"))
 
     if autopilot == "ardupilot" and mtype == MISSION_TYPE_MISSION and on_ground:
         if len(items) < 2:
             probs.append(Problem(len(items), "ArduPilot needs NAV_TAKEOFF at seq 1 "
-                                             "(seq 0 is home); the mission ends before it"))
+                                             "(seq 0 is home); the mission ends before it",
+                                 "count"))
         elif items[1].command != CMD_NAV_TAKEOFF:
             probs.append(Problem(1, f"ArduPilot needs NAV_TAKEOFF (22) at seq 1, got command "
-                                    f"{items[1].command}"))
+                                    f"{items[1].command}", "command"))
 
     for i, it in enumerate(items):
-        msgs: list[str] = []
-        if it.seq != i:
-            msgs.append(f"seq is {it.seq}, expected {i}")
-        if it.mission_type != mtype:
-            msgs.append(f"mission_type {it.mission_type} in a {tname} list ({mtype})")
-        if it.current not in (0, 1):
-            msgs.append(f"current must be 0 or 1, got {it.current}")
-        if it.autocontinue not in (0, 1):
-            msgs.append(f"autocontinue must be 0 or 1, got {it.autocontinue}")
-        floats = {"param1": it.param1, "param2": it.param2, "param3": it.param3,
-                  "param4": it.param4, "z": it.z}
-        for name, v in floats.items():
-            if math.isinf(v):
-                msgs.append(f"{name} is infinite")
-            elif math.isnan(v) and name != "param4":
-                msgs.append(f"{name} is NaN (only param4 may be NaN)")
-            elif (math.isnan(v) and autopilot == "ardupilot"
-                  and 4 not in ARDU_NAN_OK.get(it.command, set())):
-                msgs.append(f"param4 is NaN, which ArduPilot refuses for command {it.command}")
-
-        cmd = it.command
-        fence_cmd = cmd in FENCE_COMMANDS
-        rally_cmd = cmd == CMD_NAV_RALLY_POINT
-        if mtype == MISSION_TYPE_MISSION and (fence_cmd or rally_cmd):
-            msgs.append(f"command {cmd} belongs in a {'fence' if fence_cmd else 'rally'} list, "
-                        f"not a mission")
-        elif mtype == MISSION_TYPE_FENCE and not fence_cmd:
-            msgs.append(f"command {cmd} is not a fence command (5000-5004)")
-        elif mtype == MISSION_TYPE_RALLY and not rally_cmd:
-            msgs.append(f"command {cmd} is not a rally point (5100)")
-        else:
-            msgs += _frame_and_command(autopilot, it)
-        if _positional(autopilot, cmd) and it.frame in (0, 3, 5, 6, 10, 11):
-            if not -900_000_000 <= it.x <= 900_000_000:
-                msgs.append(f"latitude {it.x / 1e7:.7f} outside [-90, 90]")
-            if not -1_800_000_000 <= it.y <= 1_800_000_000:
-                msgs.append(f"longitude {it.y / 1e7:.7f} outside [-180, 180]")
-            if it.x == 0 and it.y == 0 and not (autopilot == "ardupilot" and i == 0):
-                msgs.append("latitude = longitude = 0 (ArduPilot reads it as 'current "
-                            "position'; never intended)")
-
-        if mtype == MISSION_TYPE_FENCE and cmd in CIRCLE_COMMANDS and not it.param1 > 0:
-            msgs.append(f"circle radius (param1) must be > 0, got {it.param1:g}")
-
-        probs += [Problem(i, m) for m in msgs]
+        probs += [Problem(i, m, f) for f, m in _item_problems(autopilot, mtype, tname, it, i,
+                                                              is_home=extra == 1 and i == 0)]
     if mtype == MISSION_TYPE_FENCE:
-        probs += _polygon_problems(items)
+        probs += _polygon_problems(items, extra)
     probs.sort(key=lambda p: p.seq)
     return probs
 
 
-def _polygon_problems(items: Sequence[MissionItem]) -> list[Problem]:
+def _item_problems(autopilot: str, mtype: int, tname: str, it: MissionItem, i: int,
+                   is_home: bool) -> list[tuple[str, str]]:
+    """(field, message) for one item; a home row that is not uploaded skips the list rules."""
+    msgs: list[tuple[str, str]] = []
+    if it.seq != i:
+        msgs.append(("seq", f"seq is {it.seq}, expected {i}"))
+    if it.mission_type != mtype and not is_home:
+        msgs.append(("mission_type", f"mission_type {it.mission_type} in a {tname} list "
+                                     f"({mtype})"))
+    if it.current not in (0, 1):
+        msgs.append(("current", f"current must be 0 or 1, got {it.current}"))
+    if it.autocontinue not in (0, 1):
+        msgs.append(("autocontinue", f"autocontinue must be 0 or 1, got {it.autocontinue}"))
+    floats = {"param1": it.param1, "param2": it.param2, "param3": it.param3,
+              "param4": it.param4, "z": it.z}
+    for name, v in floats.items():
+        if math.isinf(v):
+            msgs.append((name, f"{name} is infinite"))
+        elif math.isnan(v) and name != "param4":
+            msgs.append((name, f"{name} is NaN (only param4 may be NaN)"))
+        elif (math.isnan(v) and autopilot == "ardupilot" and not is_home
+              and it.command in ARDU_POSITIONAL | ARDU_OTHER
+              and 4 not in ARDU_NAN_OK.get(it.command, set())):
+            msgs.append((name, f"param4 is NaN, which ArduPilot refuses for command "
+                               f"{it.command}"))
+
+    cmd = it.command
+    fence_cmd = cmd in FENCE_COMMANDS
+    rally_cmd = cmd == CMD_NAV_RALLY_POINT
+    if is_home:
+        pass
+    elif mtype == MISSION_TYPE_MISSION and (fence_cmd or rally_cmd):
+        msgs.append(("command", f"command {cmd} belongs in a "
+                                f"{'fence' if fence_cmd else 'rally'} list, not a mission"))
+    elif mtype == MISSION_TYPE_FENCE and not fence_cmd:
+        msgs.append(("command", f"command {cmd} is not a fence command (5000-5004)"))
+    elif mtype == MISSION_TYPE_RALLY and not rally_cmd:
+        msgs.append(("command", f"command {cmd} is not a rally point (5100)"))
+    else:
+        msgs += _frame_and_command(autopilot, it)
+    positional = _positional(autopilot, cmd) or (is_home and cmd in PX4_POSITIONAL)
+    if positional and it.frame in (0, 3, 5, 6, 10, 11):
+        if not -900_000_000 <= it.x <= 900_000_000:
+            msgs.append(("x", f"latitude {it.x / 1e7:.7f} outside [-90, 90]"))
+        if not -1_800_000_000 <= it.y <= 1_800_000_000:
+            msgs.append(("y", f"longitude {it.y / 1e7:.7f} outside [-180, 180]"))
+        home = is_home or (autopilot == "ardupilot" and i == 0)
+        if it.x == 0 and it.y == 0 and not home:
+            msgs.append(("position", "latitude = longitude = 0 (ArduPilot reads it as "
+                                     "'current position'; never intended)"))
+
+    if mtype == MISSION_TYPE_FENCE and cmd in CIRCLE_COMMANDS and not it.param1 > 0:
+        msgs.append(("param1", f"circle radius (param1) must be > 0, got {it.param1:g}"))
+    return msgs
+
+
+def _polygon_problems(items: Sequence[MissionItem], start: int = 0) -> list[Problem]:
     """Vertex-count consistency of consecutive polygon vertices (one report per defect)."""
     probs: list[Problem] = []
-    i = 0
+    i = start
     while i < len(items):
         it = items[i]
         if it.command not in POLYGON_COMMANDS:
@@ -195,7 +239,7 @@ def _polygon_problems(items: Sequence[MissionItem]) -> list[Problem]:
         n = int(declared + 0.5)
         if n < 3:
             probs.append(Problem(i, f"polygon vertex count (param1) is {declared:g}; "
-                                    f"must be >= 3"))
+                                    f"must be >= 3", "param1"))
             j = i + 1
             while (j < len(items) and items[j].command == it.command
                    and _same(items[j].param1, declared)):
@@ -207,10 +251,11 @@ def _polygon_problems(items: Sequence[MissionItem]) -> list[Problem]:
             other = items[i + k]
             if math.isfinite(other.param1) and not _same(other.param1, declared):
                 probs.append(Problem(i + k, f"vertex count (param1) {other.param1:g} differs "
-                                            f"from its polygon's {n} (item {i})"))
+                                            f"from its polygon's {n} (item {i})", "param1"))
             k += 1
         if k < n:
-            probs.append(Problem(i, f"polygon declares {n} vertices but only {k} follow"))
+            probs.append(Problem(i, f"polygon declares {n} vertices but only {k} follow",
+                                 "param1"))
         i += k
     return probs
 
@@ -219,7 +264,12 @@ def _same(a: float, b: float) -> bool:
     return a == b or (math.isnan(a) and math.isnan(b))
 
 
-def _frame_and_command(autopilot: str, it: MissionItem) -> list[str]:
+def _frame_and_command(autopilot: str, it: MissionItem) -> list[tuple[str, str]]:
+    return [("frame" if m.startswith("frame") else "command", m)
+            for m in _frame_and_command_msgs(autopilot, it)]
+
+
+def _frame_and_command_msgs(autopilot: str, it: MissionItem) -> list[str]:
     cmd, frame = it.command, it.frame
     if autopilot == "px4":
         if cmd in PX4_POSITIONAL and frame in (0, 3, 5, 6):

@@ -122,8 +122,13 @@ CIRCLE_COMMANDS = frozenset({CMD_NAV_FENCE_CIRCLE_INCLUSION, CMD_NAV_FENCE_CIRCL
 
 
 def f32(value: float) -> float:
-    """The value MISSION_ITEM_INT's float32 fields carry: what MAVSDK and the wire keep."""
-    return float(struct.unpack("<f", struct.pack("<f", value))[0])
+    """The value MISSION_ITEM_INT's float32 fields carry: what MAVSDK and the wire keep.
+
+    A finite value beyond float32's range becomes infinity, as in a C cast."""
+    try:
+        return float(struct.unpack("<f", struct.pack("<f", value))[0])
+    except OverflowError:
+        return math.copysign(math.inf, value)
 
 
 def home_item(home: tuple[float, float, float], current: int = 0) -> MissionItem:

@@ -222,12 +222,45 @@ def make_plan(mission: Sequence[MissionItem], home: tuple[float, float, float],
 
 # --------------------------------------------------------------------------- reading
 
+@dataclass(frozen=True)
+class ReadDefect:
+    """A value `scan_plan` could not accept: `where` is its JSON path; `index` the position
+    in `lst` ("mission", "fence", "rally" or "plan") of the item it belongs to; `field` the
+    MISSION_ITEM_INT field it would have filled ("*" for the whole item)."""
+
+    lst: str
+    index: int
+    field: str
+    where: str
+    message: str
+
+    def __str__(self) -> str:
+        return f"{self.where}: {self.message}"
+
+
+class _FieldError(MissionFileError):
+    def __init__(self, src: str, where: str, msg: str) -> None:
+        super().__init__(f"{src}: {where}: {msg}")
+        self.where = where
+        self.msg = msg
+
+
 class _Ctx:
-    def __init__(self, src: str) -> None:
+    """Reading context: strict (raise at the first bad value) or lenient (record it)."""
+
+    def __init__(self, src: str, lenient: bool = False) -> None:
         self.src = src
+        self.lenient = lenient
+        self.defects: list[ReadDefect] = []
 
     def fail(self, where: str, msg: str) -> MissionFileError:
-        return MissionFileError(f"{self.src}: {where}: {msg}")
+        return _FieldError(self.src, where, msg)
+
+    def soft(self, exc: MissionFileError, lst: str, index: int, field: str) -> None:
+        """Record `exc` against an item in lenient mode; re-raise it in strict mode."""
+        if not self.lenient or not isinstance(exc, _FieldError):
+            raise exc
+        self.defects.append(ReadDefect(lst, index, field, exc.where, exc.msg))
 
     def obj(self, parent: dict[str, Any], key: str, where: str) -> dict[str, Any]:
         v = parent.get(key)
@@ -239,129 +272,202 @@ class _Ctx:
         if v is None and allow_null:
             return math.nan
         if isinstance(v, bool) or not isinstance(v, int | float):
-            raise self.fail(where, f"must be a number, got {v!r}")
+            raise self.fail(where, f"must be a number, got {_short(v)}")
         return float(v)
 
     def int_(self, v: Any, where: str) -> int:
-        if isinstance(v, bool) or not isinstance(v, int | float) or v != int(v):
-            raise self.fail(where, f"must be an integer, got {v!r}")
+        if (isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v)
+                or v != int(v)):
+            raise self.fail(where, f"must be an integer, got {_short(v)}")
+        if not -2**31 <= v < 2**31:
+            raise self.fail(where, f"out of range: {_short(v)}")
         return int(v)
 
     def version(self, d: dict[str, Any], want: int, where: str) -> None:
         if d.get("version") != want:
-            raise self.fail(f"{where}version", f"must be {want}, got {d.get('version')!r}")
+            raise self.fail(f"{where}version", f"must be {want}, got {_short(d.get('version'))}")
 
     def latlon(self, v: Any, where: str, n: int = 2) -> list[float]:
         if not isinstance(v, list) or len(v) != n:
-            raise self.fail(where, f"must be a list of {n} numbers, got {v!r}")
+            raise self.fail(where, f"must be a list of {n} numbers, got {_short(v)}")
         vals = [self.num(x, f"{where}[{i}]") for i, x in enumerate(v)]
         if not (-90.0 <= vals[0] <= 90.0 and -180.0 <= vals[1] <= 180.0):
-            raise self.fail(where, f"latitude/longitude out of range: {v!r}")
+            raise self.fail(where, f"latitude/longitude out of range: {_short(v)}")
         return vals
 
 
-def _item_from_simple(ctx: _Ctx, d: dict[str, Any], where: str) -> tuple[MissionItem, int]:
-    command = ctx.int_(d.get("command"), f"{where}.command")
-    frame = ctx.int_(d.get("frame"), f"{where}.frame")
+def _short(v: Any) -> str:
+    """repr of a JSON value, cut so that one defect stays one line."""
+    text = repr(v)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+_PARAM_FIELDS = ("param1", "param2", "param3", "param4", "x", "y", "z")
+
+
+def _item_from_simple(ctx: _Ctx, d: dict[str, Any], where: str,
+                      pos: int = 0) -> tuple[MissionItem, int]:
+    """One SimpleItem; in lenient mode a bad value is recorded against item `pos`."""
+
+    def get(field: str, default: Any, read: Any) -> Any:
+        try:
+            return read()
+        except MissionFileError as exc:
+            ctx.soft(exc, "mission", pos, field)
+            return default
+
+    command = get("command", 0, lambda: ctx.int_(d.get("command"), f"{where}.command"))
+    frame = get("frame", FRAME_GLOBAL_RELATIVE_ALT,
+                lambda: ctx.int_(d.get("frame"), f"{where}.frame"))
     params = d.get("params")
     if not isinstance(params, list) or len(params) != 7:
-        raise ctx.fail(f"{where}.params", f"must be a list of 7 numbers, got {params!r}")
-    p = [ctx.num(v, f"{where}.params[{i}]", allow_null=True) for i, v in enumerate(params)]
+        ctx.soft(ctx.fail(f"{where}.params", f"must be a list of 7 numbers, got "
+                                             f"{_short(params)}"), "mission", pos, "*")
+        params = [0.0] * 7
+    p = [get(_PARAM_FIELDS[i], 0.0,
+             lambda i=i, v=v: ctx.num(v, f"{where}.params[{i}]", allow_null=True))
+         for i, v in enumerate(params)]
     ac = d.get("autoContinue", True)
     if not isinstance(ac, bool):
-        raise ctx.fail(f"{where}.autoContinue", f"must be true or false, got {ac!r}")
+        ctx.soft(ctx.fail(f"{where}.autoContinue", f"must be true or false, got {_short(ac)}"),
+                 "mission", pos, "autocontinue")
+        ac = True
     jump_id = d.get("doJumpId", 0)
-    jump_id = ctx.int_(jump_id, f"{where}.doJumpId") if jump_id is not None else 0
+    jump_id = get("*", 0, lambda: ctx.int_(jump_id, f"{where}.doJumpId")) \
+        if jump_id is not None else 0
     global_frame = frame in GLOBAL_FRAMES_ALL
-    if global_frame:
-        if math.isnan(p[4]) or math.isnan(p[5]):
-            x = y = 0
-        else:
-            x, y = deg_to_e7(p[4]), deg_to_e7(p[5])
-    else:
-        x = 0 if math.isnan(p[4]) else int(round(p[4]))
-        y = 0 if math.isnan(p[5]) else int(round(p[5]))
-    if not (-2**31 <= x < 2**31 and -2**31 <= y < 2**31):
-        raise ctx.fail(f"{where}.params", "latitude/longitude out of range")
+    xy: list[int] = []
+    for k, name in ((4, "latitude"), (5, "longitude")):
+        v = p[k]
+        if math.isnan(v):
+            xy.append(0)
+            continue
+        e7 = deg_to_e7(v) if global_frame else int(round(v))
+        if not -2**31 <= e7 < 2**31:
+            ctx.soft(ctx.fail(f"{where}.params[{k}]", f"{name} out of range: {v!r}"),
+                     "mission", pos, _PARAM_FIELDS[k])
+            e7 = 0
+        xy.append(e7)
+    x, y = xy
     item = MissionItem(seq=0, frame=frame, command=command, current=0, autocontinue=int(ac),
                        param1=f32(p[0]), param2=f32(p[1]), param3=f32(p[2]), param4=f32(p[3]),
                        x=x, y=y, z=f32(p[6]), mission_type=MISSION_TYPE_MISSION)
     return item, jump_id
 
 
-def _fence_items(ctx: _Ctx, gf: dict[str, Any]) -> list[MissionItem]:
+def _fence_items(ctx: _Ctx, gf: dict[str, Any]) -> tuple[list[MissionItem], list[str]]:
+    """The fence list and, per item, the JSON path it came from."""
     items: list[MissionItem] = []
+    wheres: list[str] = []
 
-    def add(cmd: int, lat: float, lon: float, p1: float, z: float = 0.0,
+    def add(where: str, cmd: int, lat: float, lon: float, p1: float, z: float = 0.0,
             frame: int = FRAME_GLOBAL) -> None:
         items.append(MissionItem(seq=0, frame=frame, command=cmd, current=0, autocontinue=0,
                                  param1=f32(p1), param2=0.0, param3=0.0, param4=0.0,
                                  x=deg_to_e7(lat), y=deg_to_e7(lon), z=f32(z),
                                  mission_type=MISSION_TYPE_FENCE))
+        wheres.append(where)
+
+    def point(v: Any, where: str, n: int = 2) -> tuple[list[float], str]:
+        """lat, lon (, alt) of a vertex; a bad one is recorded and read as 0."""
+        try:
+            return ctx.latlon(v, where, n), ""
+        except MissionFileError as exc:
+            ctx.soft(exc, "fence", len(items), "position")
+            return [0.0] * n, "position"
 
     polys = gf.get("polygons", [])
     if not isinstance(polys, list):
-        raise ctx.fail("geoFence.polygons", "must be a list")
+        ctx.soft(ctx.fail("geoFence.polygons", "must be a list"), "fence", len(items), "*")
+        polys = []
     for i, poly in enumerate(polys):
         w = f"geoFence.polygons[{i}]"
-        if not isinstance(poly, dict):
-            raise ctx.fail(w, "must be an object")
-        pts = poly.get("polygon")
+        pts = poly.get("polygon") if isinstance(poly, dict) else None
         if not isinstance(pts, list) or len(pts) < 3:
-            raise ctx.fail(f"{w}.polygon", "must list at least 3 [lat, lon] vertices")
-        inc = poly.get("inclusion", True)
+            ctx.soft(ctx.fail(f"{w}.polygon", "must list at least 3 [lat, lon] vertices"),
+                     "fence", len(items), "*")
+            continue
+        inc = poly.get("inclusion", True) if isinstance(poly, dict) else True
         cmd = (CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION if inc
                else CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION)
         for j, pt in enumerate(pts):
-            lat, lon = ctx.latlon(pt, f"{w}.polygon[{j}]")
-            add(cmd, lat, lon, float(len(pts)))
+            (lat, lon), _ = point(pt, f"{w}.polygon[{j}]")
+            add(f"{w}.polygon[{j}]", cmd, lat, lon, float(len(pts)))
     circles = gf.get("circles", [])
     if not isinstance(circles, list):
-        raise ctx.fail("geoFence.circles", "must be a list")
+        ctx.soft(ctx.fail("geoFence.circles", "must be a list"), "fence", len(items), "*")
+        circles = []
     for i, c in enumerate(circles):
         w = f"geoFence.circles[{i}]"
         circ = c.get("circle") if isinstance(c, dict) else None
         if not isinstance(circ, dict):
-            raise ctx.fail(f"{w}.circle", "missing or not an object")
-        lat, lon = ctx.latlon(circ.get("center"), f"{w}.circle.center")
-        radius = ctx.num(circ.get("radius"), f"{w}.circle.radius")
+            ctx.soft(ctx.fail(f"{w}.circle", "missing or not an object"), "fence", len(items),
+                     "*")
+            continue
+        (lat, lon), _ = point(circ.get("center"), f"{w}.circle.center")
+        try:
+            radius = ctx.num(circ.get("radius"), f"{w}.circle.radius")
+        except MissionFileError as exc:
+            ctx.soft(exc, "fence", len(items), "param1")
+            radius = 1.0
         cmd = CMD_NAV_FENCE_CIRCLE_INCLUSION if c.get("inclusion", True) \
             else CMD_NAV_FENCE_CIRCLE_EXCLUSION
-        add(cmd, lat, lon, radius)
+        add(w, cmd, lat, lon, radius)
     if "breachReturn" in gf:
-        br = gf["breachReturn"]
-        lat, lon, alt = ctx.latlon(br, "geoFence.breachReturn", 3)
-        add(CMD_NAV_FENCE_RETURN_POINT, lat, lon, 0.0, alt, FRAME_GLOBAL_RELATIVE_ALT)
-    return items
+        (lat, lon, alt), _ = point(gf["breachReturn"], "geoFence.breachReturn", 3)
+        add("geoFence.breachReturn", CMD_NAV_FENCE_RETURN_POINT, lat, lon, 0.0, alt,
+            FRAME_GLOBAL_RELATIVE_ALT)
+    return items, wheres
 
 
-def parse_plan(text: str, src: str = "<plan>", autopilot: str | None = None) -> PlanData:
-    """Parse .plan text; `autopilot` overrides the file's firmwareType for the home item."""
-    ctx = _Ctx(src)
+@dataclass(frozen=True)
+class PlanScan:
+    """A .plan read without stopping at bad values: the lists as far as they could be
+    read, the values that could not (`defects`), and the JSON path of each fence and rally
+    item (their numbering in the file)."""
+
+    data: PlanData
+    defects: list[ReadDefect]
+    fence_where: list[str]
+    rally_where: list[str]
+
+
+def _read(text: str, src: str, autopilot: str | None, lenient: bool) -> PlanScan:
+    ctx = _Ctx(src, lenient)
     try:
         doc = json.loads(text)
     except json.JSONDecodeError as exc:
         raise MissionFileError(f"{src}: line {exc.lineno} column {exc.colno}: "
                                f"not valid JSON: {exc.msg}") from None
+    except RecursionError:
+        raise MissionFileError(f"{src}: not a .plan: JSON nested too deeply") from None
     if not isinstance(doc, dict):
         raise ctx.fail("top level", "must be a JSON object")
     if doc.get("fileType") != "Plan":
-        raise ctx.fail("fileType", f"must be \"Plan\", got {doc.get('fileType')!r}")
+        raise ctx.fail("fileType", f"must be \"Plan\", got {_short(doc.get('fileType'))}")
     ctx.version(doc, 1, "")
     mission = ctx.obj(doc, "mission", "")
     ctx.version(mission, 2, "mission.")
-    gf = ctx.obj(doc, "geoFence", "")
-    ctx.version(gf, 2, "geoFence.")
-    rp = ctx.obj(doc, "rallyPoints", "")
-    ctx.version(rp, 2, "rallyPoints.")
 
-    fw = ctx.int_(mission.get("firmwareType", MAV_AUTOPILOT_PX4), "mission.firmwareType")
+    def plan_value(read: Any, default: Any) -> Any:
+        try:
+            return read()
+        except MissionFileError as exc:
+            ctx.soft(exc, "plan", 0, "*")
+            return default
+
+    fw = plan_value(lambda: ctx.int_(mission.get("firmwareType", MAV_AUTOPILOT_PX4),
+                                     "mission.firmwareType"), MAV_AUTOPILOT_PX4)
     if autopilot is not None:
         fw = MAV_AUTOPILOT_ARDUPILOTMEGA if autopilot == "ardupilot" else MAV_AUTOPILOT_PX4
     home_raw = mission.get("plannedHomePosition")
-    if not isinstance(home_raw, list) or len(home_raw) != 3:
-        raise ctx.fail("mission.plannedHomePosition", "must be [lat, lon, alt]")
-    hl = ctx.latlon(home_raw, "mission.plannedHomePosition", 3)
+    try:
+        if not isinstance(home_raw, list) or len(home_raw) != 3:
+            raise ctx.fail("mission.plannedHomePosition", "must be [lat, lon, alt]")
+        hl = ctx.latlon(home_raw, "mission.plannedHomePosition", 3)
+    except MissionFileError as exc:
+        ctx.soft(exc, "home", 0, "position")
+        hl = [0.0, 0.0, 0.0]
     home = (hl[0], hl[1], hl[2])
 
     raw_items = mission.get("items")
@@ -371,19 +477,28 @@ def parse_plan(text: str, src: str = "<plan>", autopilot: str | None = None) -> 
     jump_ids: list[int] = []
     for i, d in enumerate(raw_items):
         where = f"mission.items[{i}]"
-        if not isinstance(d, dict):
-            raise ctx.fail(where, "must be an object")
-        kind = d.get("type")
+        kind = d.get("type") if isinstance(d, dict) else None
+        if isinstance(d, dict) and kind == "SimpleItem":
+            item, jid = _item_from_simple(ctx, d, where, i)
+            items.append(item)
+            jump_ids.append(jid)
+            continue
         if kind == "ComplexItem":
-            name = d.get("complexItemType", "unknown")
-            raise MissionFileError(f"{src}: {where} (item {i}): ComplexItem {name!r} is not "
-                                   f"supported; only SimpleItems can be read (convert it to "
-                                   f"waypoints in QGroundControl first)")
-        if kind != "SimpleItem":
-            raise ctx.fail(f"{where}.type", f"must be \"SimpleItem\", got {kind!r}")
-        item, jid = _item_from_simple(ctx, d, where)
-        items.append(item)
-        jump_ids.append(jid)
+            name = _short(d.get("complexItemType", "unknown"))
+            msg = (f"ComplexItem {name} is not supported; only SimpleItems can be read "
+                   f"(convert it to waypoints in QGroundControl first)")
+            if not lenient:
+                raise MissionFileError(f"{src}: {where} (item {i}): {msg}")
+            ctx.defects.append(ReadDefect("mission", i, "*", where, msg))
+        elif not isinstance(d, dict):
+            ctx.soft(ctx.fail(where, "must be an object"), "mission", i, "*")
+        else:
+            ctx.soft(ctx.fail(f"{where}.type", f"must be \"SimpleItem\", got {_short(kind)}"),
+                     "mission", i, "*")
+        items.append(MissionItem(seq=0, frame=FRAME_GLOBAL_RELATIVE_ALT, command=0, current=0,
+                                 autocontinue=1, param1=0.0, param2=0.0, param3=0.0,
+                                 param4=0.0, x=0, y=0, z=0.0))
+        jump_ids.append(0)
 
     offset = 0
     if fw == MAV_AUTOPILOT_ARDUPILOTMEGA:
@@ -392,43 +507,98 @@ def parse_plan(text: str, src: str = "<plan>", autopilot: str | None = None) -> 
     jump_to_seq = {jid: i + offset for i, jid in enumerate(jump_ids) if jid}
     fixed: list[MissionItem] = []
     for i, it in enumerate(items):
-        if it.command == CMD_DO_JUMP:
+        if it.command == CMD_DO_JUMP and math.isfinite(it.param1):
             jid = int(it.param1)
-            if jid not in jump_to_seq:
-                raise ctx.fail(f"mission.items[{i - offset}].params[0]",
-                               f"DO_JUMP target doJumpId {jid} does not exist")
-            it = replace(it, param1=float(jump_to_seq[jid]))
+            if jid in jump_to_seq:
+                it = replace(it, param1=float(jump_to_seq[jid]))
+            else:
+                ctx.soft(ctx.fail(f"mission.items[{i - offset}].params[0]",
+                                  f"DO_JUMP target doJumpId {jid} does not exist"),
+                         "mission", i - offset, "param1")
         fixed.append(it)
 
+    try:
+        gf = ctx.obj(doc, "geoFence", "")
+        ctx.version(gf, 2, "geoFence.")
+    except MissionFileError as exc:
+        ctx.soft(exc, "plan", 0, "*")
+        gf = {}
+    fence, fence_where = _fence_items(ctx, gf)
+    rally, rally_where = _rally_items(ctx, doc)
+    data = PlanData(
+        mission=renumber(fixed, 0) if fixed else [],
+        fence=renumber(fence, 0),
+        rally=renumber(rally, 0),
+        home=home,
+        firmware_type=fw,
+        vehicle_type=plan_value(lambda: ctx.int_(mission.get("vehicleType", MAV_TYPE_QUADROTOR),
+                                                 "mission.vehicleType"), MAV_TYPE_QUADROTOR),
+        cruise_speed=plan_value(lambda: ctx.num(mission.get("cruiseSpeed", 15.0),
+                                                "mission.cruiseSpeed"), 15.0),
+        hover_speed=plan_value(lambda: ctx.num(mission.get("hoverSpeed", 5.0),
+                                               "mission.hoverSpeed"), 5.0),
+    )
+    return PlanScan(data, ctx.defects, fence_where, rally_where)
+
+
+def _rally_items(ctx: _Ctx, doc: dict[str, Any]) -> tuple[list[MissionItem], list[str]]:
     rally: list[MissionItem] = []
-    pts = rp.get("points", [])
-    if not isinstance(pts, list):
-        raise ctx.fail("rallyPoints.points", "must be a list")
+    wheres: list[str] = []
+    try:
+        rp = ctx.obj(doc, "rallyPoints", "")
+        ctx.version(rp, 2, "rallyPoints.")
+        pts = rp.get("points", [])
+        if not isinstance(pts, list):
+            raise ctx.fail("rallyPoints.points", "must be a list")
+    except MissionFileError as exc:
+        ctx.soft(exc, "plan", 0, "*")
+        pts = []
     for i, pt in enumerate(pts):
-        lat, lon, alt = ctx.latlon(pt, f"rallyPoints.points[{i}]", 3)
+        where = f"rallyPoints.points[{i}]"
+        try:
+            lat, lon, alt = ctx.latlon(pt, where, 3)
+        except MissionFileError as exc:
+            ctx.soft(exc, "rally", len(rally), "position")
+            lat = lon = alt = 0.0
         rally.append(MissionItem(seq=0, frame=FRAME_GLOBAL_RELATIVE_ALT,
                                  command=CMD_NAV_RALLY_POINT, current=0, autocontinue=0,
                                  param1=0.0, param2=0.0, param3=0.0, param4=0.0,
                                  x=deg_to_e7(lat), y=deg_to_e7(lon), z=f32(alt),
                                  mission_type=MISSION_TYPE_RALLY))
-    return PlanData(
-        mission=renumber(fixed, 0) if fixed else [],
-        fence=renumber(_fence_items(ctx, gf), 0),
-        rally=renumber(rally, 0),
-        home=home,
-        firmware_type=fw,
-        vehicle_type=ctx.int_(mission.get("vehicleType", MAV_TYPE_QUADROTOR),
-                              "mission.vehicleType"),
-        cruise_speed=ctx.num(mission.get("cruiseSpeed", 15.0), "mission.cruiseSpeed"),
-        hover_speed=ctx.num(mission.get("hoverSpeed", 5.0), "mission.hoverSpeed"),
-    )
+        wheres.append(where)
+    return rally, wheres
+
+
+def parse_plan(text: str, src: str = "<plan>", autopilot: str | None = None) -> PlanData:
+    """Parse .plan text; `autopilot` overrides the file's firmwareType for the home item.
+
+    Raises
+    ------
+    MissionFileError : at the first value that cannot be used, naming its JSON path.
+    """
+    return _read(text, src, autopilot, lenient=False).data
+
+
+def scan_plan(text: str, src: str = "<plan>", autopilot: str | None = None) -> PlanScan:
+    """Read .plan text without stopping at bad values (`mavplan check` lists them all).
+
+    Raises
+    ------
+    MissionFileError : only when the text is not a .plan at all (not JSON, no
+        fileType "Plan", no mission object or items list, wrong versions).
+    """
+    return _read(text, src, autopilot, lenient=True)
+
+
+def read_text(path: Path | str) -> str:
+    """A mission file's text; MissionFileError if it is missing or not UTF-8 text."""
+    p = Path(path)
+    try:
+        return p.read_text("utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise MissionFileError(f"{p}: cannot read: {exc}") from None
 
 
 def read_plan(path: Path | str, autopilot: str | None = None) -> PlanData:
     """Read a .plan file (ours or QGroundControl's); MissionFileError names what is wrong."""
-    p = Path(path)
-    try:
-        text = p.read_text("utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MissionFileError(f"{p}: cannot read: {exc}") from None
-    return parse_plan(text, str(p), autopilot)
+    return parse_plan(read_text(path), str(path), autopilot)

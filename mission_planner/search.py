@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import time
 from dataclasses import dataclass
 
@@ -737,6 +738,19 @@ def goal_tree_paths(ncost: FloatMap, step: float, goal: Cell,
     """One reverse search for every start heading to `goal`."""
     tree = GoalTree(ncost, step, goal, starts)
     return [tree.path_from(s) for s in starts]
+
+
+def kernels_cached() -> bool:
+    """True if numba's on-disk cache has an index for every kernel of this module, i.e.
+    using them loads machine code instead of compiling it (the first run on an install)."""
+    for obj in list(globals().values()):
+        if not isinstance(obj, numba.core.registry.CPUDispatcher):
+            continue
+        cache = getattr(obj, "_cache", None)
+        index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
+        if not isinstance(index, str) or not os.path.exists(index):
+            return False
+    return True
 
 
 def warm_up() -> float:

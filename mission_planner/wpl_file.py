@@ -90,72 +90,155 @@ def write_wpl(path: Path | str, items: Sequence[MissionItem], home: tuple[float,
     atomic_write_text(Path(path), format_wpl(items, home, autopilot, str(path)))
 
 
-def _parse_row(src: str, lineno: int, line: str) -> tuple[int, MissionItem]:
+@dataclass(frozen=True)
+class WplRow:
+    """One data row as far as it could be read.
+
+    `index` is the row's position after the header (0 = home), `line` its line number.
+    Fields the reader could not accept hold neutral values in `item` and are named in
+    `bad` ("*" when the row has the wrong number of columns); `defects` says why.
+    """
+
+    index: int
+    line: int
+    item: MissionItem
+    bad: frozenset[str] = frozenset()
+    defects: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class WplScan:
+    """Every row of a WPL file, read without stopping at the first defect."""
+
+    src: str
+    rows: list[WplRow]
+    header_line: int
+
+    @property
+    def mission_type(self) -> int:
+        """FENCE or RALLY when every readable row after home has such a command."""
+        rest = [r.item.command for r in self.rows[1:] if not ({"*", "command"} & r.bad)]
+        if rest and all(c in FENCE_COMMANDS for c in rest):
+            return MISSION_TYPE_FENCE
+        if rest and all(c == CMD_NAV_RALLY_POINT for c in rest):
+            return MISSION_TYPE_RALLY
+        return MISSION_TYPE_MISSION
+
+
+_FIELD_OF = {0: "seq", 1: "current", 2: "frame", 3: "command", 4: "param1", 5: "param2",
+             6: "param3", 7: "param4", 8: "x", 9: "y", 10: "z", 11: "autocontinue"}
+
+
+class _RowReader:
+    """Reads one row's fields, recording (not raising) what it cannot accept."""
+
+    def __init__(self, fields: list[str]) -> None:
+        self.fields = fields
+        self.bad: set[str] = set()
+        self.defects: list[str] = []
+
+    def _refuse(self, i: int, msg: str) -> None:
+        self.bad.add(_FIELD_OF[i])
+        self.defects.append(f"field {COLUMNS[i]}: {msg}")
+
+    def num(self, i: int, default: float = 0.0) -> float:
+        try:
+            return float(self.fields[i])
+        except ValueError:
+            self._refuse(i, f"not a number: {self.fields[i]!r}")
+            return default
+
+    def integer(self, i: int, default: int = 0) -> int:
+        try:
+            v = float(self.fields[i])
+        except ValueError:
+            self._refuse(i, f"not a number: {self.fields[i]!r}")
+            return default
+        if not math.isfinite(v) or v != int(v):
+            self._refuse(i, f"not an integer: {self.fields[i]!r}")
+            return default
+        if not -2**31 <= v < 2**31:
+            self._refuse(i, f"out of range: {self.fields[i]!r}")
+            return default
+        return int(v)
+
+    def coordinate(self, i: int, global_frame: bool) -> int:
+        """degE7 for a global frame (the reader's limit is int32), else the raw integer."""
+        if not global_frame:
+            return self.integer(i)
+        deg = self.num(i)
+        if not math.isfinite(deg):
+            self._refuse(i, f"not finite: {self.fields[i]!r}")
+            return 0
+        e7 = int(round(deg * 1e7))
+        if not -2**31 <= e7 < 2**31:
+            limit = 90 if i == 8 else 180
+            self._refuse(i, f"out of range: {self.fields[i]!r} (must be in "
+                            f"[-{limit}, {limit}])")
+            return 0
+        return e7
+
+
+def _scan_row(index: int, lineno: int, line: str) -> WplRow:
     fields = line.split("\t")
     if len(fields) != 12:
         fields = line.split()
     if len(fields) != 12:
-        raise MissionFileError(f"{src}: line {lineno}: expected 12 tab-separated fields "
-                               f"({' '.join(COLUMNS)}), got {len(fields)}")
-
-    def num(i: int) -> float:
-        try:
-            return float(fields[i])
-        except ValueError:
-            raise MissionFileError(f"{src}: line {lineno}: field {COLUMNS[i]}: not a number: "
-                                   f"{fields[i]!r}") from None
-
-    def integer(i: int) -> int:
-        v = num(i)
-        if not math.isfinite(v) or v != int(v):
-            raise MissionFileError(f"{src}: line {lineno}: field {COLUMNS[i]}: not an integer: "
-                                   f"{fields[i]!r}")
-        return int(v)
-
-    index, current, frame, command = integer(0), integer(1), integer(2), integer(3)
-    autocontinue = integer(11)
-    if frame in GLOBAL_FRAMES_ALL:
-        lat, lon = num(8), num(9)
-        if not (math.isfinite(lat) and math.isfinite(lon)):
-            raise MissionFileError(f"{src}: line {lineno}: field LAT/LON: not finite")
-        x, y = int(round(lat * 1e7)), int(round(lon * 1e7))
-    else:
-        x, y = integer(8), integer(9)
-    if not (-2**31 <= x < 2**31):
-        raise MissionFileError(f"{src}: line {lineno}: field LAT: out of range: {fields[8]!r}")
-    if not (-2**31 <= y < 2**31):
-        raise MissionFileError(f"{src}: line {lineno}: field LON: out of range: {fields[9]!r}")
-    item = MissionItem(seq=index, frame=frame, command=command, current=current,
-                       autocontinue=autocontinue, param1=f32(num(4)), param2=f32(num(5)),
-                       param3=f32(num(6)), param4=f32(num(7)), x=x, y=y, z=f32(num(10)),
+        placeholder = MissionItem(seq=index, frame=0, command=0, current=0, autocontinue=1,
+                                  param1=0.0, param2=0.0, param3=0.0, param4=0.0, x=0, y=0,
+                                  z=0.0)
+        return WplRow(index, lineno, placeholder, frozenset({"*"}),
+                      (f"expected 12 tab-separated fields ({' '.join(COLUMNS)}), "
+                       f"got {len(fields)}",))
+    r = _RowReader(fields)
+    seq, current, frame = r.integer(0, index), r.integer(1), r.integer(2)
+    command, autocontinue = r.integer(3), r.integer(11, 1)
+    global_frame = frame in GLOBAL_FRAMES_ALL or "frame" in r.bad
+    x, y = r.coordinate(8, global_frame), r.coordinate(9, global_frame)
+    item = MissionItem(seq=seq, frame=frame, command=command, current=current,
+                       autocontinue=autocontinue, param1=f32(r.num(4)), param2=f32(r.num(5)),
+                       param3=f32(r.num(6)), param4=f32(r.num(7)), x=x, y=y, z=f32(r.num(10)),
                        mission_type=MISSION_TYPE_MISSION)
-    return index, item
+    return WplRow(index, lineno, item, frozenset(r.bad), tuple(r.defects))
 
 
-def parse_wpl(text: str, src: str = "<wpl>", autopilot: str = "px4") -> WplData:
+def scan_wpl(text: str, src: str = "<wpl>") -> WplScan:
+    """Read every row, keeping per-row defects (`mavplan check` lists them all).
+
+    Raises
+    ------
+    MissionFileError : when the file has no `QGC WPL 110` header.
+    """
     lines = text.splitlines()
     first = next((i for i, ln in enumerate(lines) if ln.strip()), None)
     if first is None or lines[first].strip() != HEADER:
-        got = lines[first].strip() if first is not None else "an empty file"
+        got = lines[first].strip()[:60] if first is not None else "an empty file"
         raise MissionFileError(f"{src}: line {(first or 0) + 1}: expected header {HEADER!r}, "
                                f"got {got!r}")
-    rows: list[MissionItem] = []
+    rows: list[WplRow] = []
     for n, line in enumerate(lines[first + 1:], start=first + 2):
         if not line.strip() or line.lstrip().startswith("#"):
             continue
-        _, item = _parse_row(src, n, line)
-        rows.append(item)
-    if not rows:
-        raise MissionFileError(f"{src}: line {first + 2}: no home row (row 0) after the header")
+        rows.append(_scan_row(len(rows), n, line))
+    return WplScan(src, rows, first + 1)
+
+
+def parse_wpl(text: str, src: str = "<wpl>", autopilot: str = "px4") -> WplData:
+    """The file's mission (or fence / rally) list; MissionFileError at the first defect."""
+    scan = scan_wpl(text, src)
+    for row in scan.rows:
+        if row.defects:
+            raise MissionFileError(f"{src}: line {row.line}: {row.defects[0]}")
+    if not scan.rows:
+        raise MissionFileError(f"{src}: line {scan.header_line + 1}: no home row (row 0) "
+                               f"after the header")
+    rows = [r.item for r in scan.rows]
     h = rows[0]
     home = (h.x / 1e7, h.y / 1e7, h.z)
     rest = rows[1:]
-    if rest and all(it.command in FENCE_COMMANDS for it in rest):
-        return WplData([_retype(it, MISSION_TYPE_FENCE, 1) for it in rest], home,
-                       MISSION_TYPE_FENCE)
-    if rest and all(it.command == CMD_NAV_RALLY_POINT for it in rest):
-        return WplData([_retype(it, MISSION_TYPE_RALLY, 1) for it in rest], home,
-                       MISSION_TYPE_RALLY)
+    mtype = scan.mission_type
+    if mtype != MISSION_TYPE_MISSION:
+        return WplData([_retype(it, mtype, 1) for it in rest], home, mtype)
     if autopilot == "ardupilot":
         return WplData(rows, home)
     return WplData([_retype(it, MISSION_TYPE_MISSION, 1) for it in rest], home)

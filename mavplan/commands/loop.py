@@ -51,7 +51,7 @@ def register(sub: Any) -> None:
     p.add_argument("--status-every", type=float, default=2.0, metavar="S",
                    help="seconds between status lines (default 2)")
     add_link_arguments(p)
-    p.set_defaults(func=cmd_replan)
+    p.set_defaults(func=cmd_replan, needs_kernels=True)
 
     p = sub.add_parser(
         "demo", help="fly the whole loop on loopback and print the paper's Table 2",
@@ -81,7 +81,7 @@ def register(sub: Any) -> None:
     p.add_argument("--timeout", type=float, default=300.0,
                    help="wall seconds allowed per configuration (default 300)")
     p.add_argument("--json", action="store_true", help="print report.json instead of the table")
-    p.set_defaults(func=cmd_demo)
+    p.set_defaults(func=cmd_demo, needs_kernels=True)
 
 
 def cmd_replan(args: argparse.Namespace) -> int:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -17,14 +18,22 @@ from mission_planner.mission_builder import build_mission
 from mission_planner.mission_check import Problem, check
 from mission_planner.mission_items import (
     AUTOPILOTS,
+    MAV_AUTOPILOT_ARDUPILOTMEGA,
     MISSION_TYPE_FENCE,
     MISSION_TYPE_MISSION,
     MISSION_TYPE_RALLY,
     MissionItem,
 )
-from mission_planner.plan_file import PlanData, make_plan, read_plan, write_plan
+from mission_planner.plan_file import (
+    PlanData,
+    make_plan,
+    read_plan,
+    read_text,
+    scan_plan,
+    write_plan,
+)
 from mission_planner.scenario import Cell, Scenario
-from mission_planner.wpl_file import read_wpl, write_wpl
+from mission_planner.wpl_file import read_wpl, scan_wpl, write_wpl
 
 log = logging.getLogger(__name__)
 
@@ -64,30 +73,120 @@ def load_mission_file(path: Path, autopilot: str | None) -> PlanData:
 
 # --------------------------------------------------------------------------- check
 
-def check_file(path: Path, autopilot: str | None = None) -> tuple[PlanData, list[str]]:
-    """Problems of every list in a file, as the lines `mavplan check` prints."""
-    data = load_mission_file(path, autopilot)
+# A field the reader could not accept also hides the problems that follow from the neutral
+# value it put there (a bad frame makes any frame/command/position complaint meaningless).
+_HIDES = {"frame": {"frame", "command", "x", "y", "position"},
+          "command": {"frame", "command", "x", "y", "position", "param4"},
+          "x": {"x", "position"}, "y": {"y", "position"}, "position": {"x", "y", "position"}}
+
+
+def _hidden(prob: Problem, bad: frozenset[str] | set[str]) -> bool:
+    if "*" in bad:
+        return True
+    return any(prob.field in _HIDES.get(b, {b}) for b in bad)
+
+
+@dataclass(frozen=True)
+class CheckReport:
+    """What `mavplan check` prints: the defect lines, the counts, the rules used."""
+
+    lines: list[str]
+    autopilot: str
+    counts: tuple[int, int, int]  # mission, fence, rally items
+
+
+def _check_wpl(path: Path, autopilot: str | None) -> CheckReport:
+    scan = scan_wpl(read_text(path), str(path))
+    if not scan.rows:
+        raise InputError(f"{path}: line {scan.header_line + 1}: no home row (row 0) after "
+                         f"the header")
+    ap = autopilot or "ardupilot"
+    mtype = scan.mission_type
+    items = [r.item if i == 0 else replace(r.item, mission_type=mtype)
+             for i, r in enumerate(scan.rows)]
+    probs = check(items, ap, mission_type=mtype, home_row=True)
+    by_row: dict[int, list[str]] = {}
+    for row in scan.rows:
+        by_row.setdefault(row.index, []).extend(row.defects)
+    extra: list[str] = []
+    for p in probs:
+        if p.seq >= len(scan.rows):
+            extra.append(f"item {p.seq}: {p.message}")
+        elif not _hidden(p, scan.rows[p.seq].bad):
+            by_row.setdefault(p.seq, []).append(p.message)
+    lines = [f"item {i} (line {scan.rows[i].line}): {m}"
+             for i in sorted(by_row) for m in by_row[i]] + extra
+    n = len(scan.rows) - (0 if ap == "ardupilot" and mtype == MISSION_TYPE_MISSION else 1)
+    counts = {MISSION_TYPE_MISSION: (n, 0, 0), MISSION_TYPE_FENCE: (0, n, 0),
+              MISSION_TYPE_RALLY: (0, 0, n)}[mtype]
+    return CheckReport(lines, ap, counts)
+
+
+def _check_plan(path: Path, autopilot: str | None) -> CheckReport:
+    scan = scan_plan(read_text(path), str(path), autopilot)
+    data = scan.data
     ap = autopilot or data.autopilot
-    lines: list[str] = []
-    for label, items, mtype in (("", data.mission, MISSION_TYPE_MISSION),
-                                ("fence ", data.fence, MISSION_TYPE_FENCE),
-                                ("rally ", data.rally, MISSION_TYPE_RALLY)):
-        probs: list[Problem] = check(items, ap, mission_type=mtype)
-        lines += [f"{label}{p}" for p in probs]
-    return data, lines
+    offset = 1 if data.firmware_type == MAV_AUTOPILOT_ARDUPILOTMEGA else 0
+    lines: list[tuple[tuple[int, int], str]] = []
+    bad: dict[tuple[str, int], set[str]] = {}
+    for d in scan.defects:
+        bad.setdefault((d.lst, d.index), set()).add(d.field)
+
+    def label(lst: str, pos: int) -> str:
+        if lst == "mission":
+            return f"item {pos}"
+        if lst == "home":
+            return "plannedHomePosition"
+        wheres = scan.fence_where if lst == "fence" else scan.rally_where
+        where = f" ({wheres[pos]})" if pos < len(wheres) else ""
+        return f"{lst} item {pos}{where}"
+
+    order = {"plan": 0, "home": 1, "mission": 2, "fence": 3, "rally": 4}
+    for d in scan.defects:
+        text = str(d) if d.lst == "plan" else f"{label(d.lst, d.index)}: {d}"
+        lines.append(((order[d.lst], d.index), text))
+    for lst, items, mtype in (("mission", data.mission, MISSION_TYPE_MISSION),
+                              ("fence", data.fence, MISSION_TYPE_FENCE),
+                              ("rally", data.rally, MISSION_TYPE_RALLY)):
+        for p in check(items, ap, mission_type=mtype):
+            pos = p.seq - offset if lst == "mission" else p.seq
+            where = ("home", 0) if lst == "mission" and pos < 0 else (lst, pos)
+            if _hidden(p, bad.get(where, set())):
+                continue
+            lines.append(((order[where[0]], where[1]), f"{label(*where)}: {p.message}"))
+    lines.sort(key=lambda t: t[0])
+    counts = (len(data.mission), len(data.fence), len(data.rally))
+    return CheckReport([t for _, t in lines], ap, counts)
+
+
+def check_file(path: Path, autopilot: str | None = None) -> CheckReport:
+    """Every defect of a mission file, as the lines `mavplan check` prints.
+
+    Items are numbered as the file numbers them: a WPL file's row index (row 0 = home),
+    a .plan's position in mission.items (fence and rally items by their position in
+    the uploaded list, with the JSON path they came from).
+
+    Raises
+    ------
+    InputError : when the file cannot be read at all (missing, not text, no WPL header,
+        not a .plan JSON document).
+    """
+    if file_kind(path, "FILE") == "plan":
+        return _check_plan(path, autopilot)
+    return _check_wpl(path, autopilot)
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
     path = Path(args.file)
-    data, lines = check_file(path, args.autopilot)
-    ap = args.autopilot or data.autopilot
-    for line in lines:
+    report = check_file(path, args.autopilot)
+    for line in report.lines:
         print(line)
-    if lines:
-        print(f"{path}: {len(lines)} problem(s) for {ap}")
+    if report.lines:
+        print(f"{path}: {len(report.lines)} problem(s) for {report.autopilot}")
         return 2
-    print(f"OK: {path}: {len(data.mission)} mission item(s), {len(data.fence)} fence item(s), "
-          f"{len(data.rally)} rally point(s), valid for {ap}")
+    m, f, r = report.counts
+    print(f"OK: {path}: {m} mission item(s), {f} fence item(s), {r} rally point(s), "
+          f"valid for {report.autopilot}")
     return 0
 
 
@@ -183,12 +282,24 @@ def register(sub: Any) -> None:
                    help="mission flavour (default: the .plan's firmwareType, px4 for WPL)")
     p.set_defaults(func=_cmd_convert)
 
-    c = sub.add_parser("check", help="validate a mission file for an autopilot",
-                       description="List every problem of a mission file as 'item N: ...'; "
-                                   "exit code 2 if there is any.")
+    c = sub.add_parser(
+        "check", help="validate a mission file for an autopilot",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="List every defect of a mission file once, as 'item N: ...'; exit code "
+                    "2 if there is any.\n\n"
+                    "Item numbers are the file's own:\n"
+                    "  .waypoints (QGC WPL 110): N is the row index, 0 for the home row\n"
+                    "      right after the header (the line number is shown too);\n"
+                    "  .plan: N is the position in mission.items (0 = first item);\n"
+                    "      'plannedHomePosition' for the home; fence and rally items are\n"
+                    "      numbered as uploaded, with the JSON path they come from.\n"
+                    "Values the reader cannot accept (out of range, not a number, wrong\n"
+                    "column count) are defects of their item; the rest is still checked.\n"
+                    "Only a file that cannot be read at all (not text, no WPL header,\n"
+                    "not a .plan JSON document) is a single error line.")
     c.add_argument("file", metavar="FILE", help="mission file (.plan or .waypoints)")
     c.add_argument("--autopilot", choices=AUTOPILOTS, default=None,
-                   help="flavour to check against (default: the .plan's firmwareType, "
-                        "px4 for WPL)")
+                   help="rules to check against (default: the .plan's firmwareType; "
+                        "ardupilot for WPL, the ArduPilot / Mission Planner format)")
     c.set_defaults(func=_cmd_check)
 

@@ -1,4 +1,8 @@
-"""`mavplan scenarios`, `mavplan plan` and `mavplan simulate`."""
+"""`mavplan scenarios`, `mavplan plan` and `mavplan simulate`.
+
+The planner (numba kernels) is imported inside the commands that run it, so that
+`mavplan --help` and the file and transfer commands start quickly.
+"""
 
 from __future__ import annotations
 
@@ -9,14 +13,14 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from mavplan.report import table, table2
 from mission_planner.errors import InputError
-from mission_planner.habitat import Belief
 from mission_planner.scenario import Scenario, bundled_names, load_scenario
-from mission_planner.simulate import MissionPlanner, RunConfig, hindsight_paths, simulate
-from mission_planner.sweep import l_min
+
+if TYPE_CHECKING:
+    from mission_planner.simulate import RunConfig
 
 
 def register(sub: Any) -> None:
@@ -42,7 +46,7 @@ def register(sub: Any) -> None:
                         "and plan.json into DIR")
     p.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4",
                    help="mission flavour for --out (default px4)")
-    p.set_defaults(func=cmd_plan)
+    p.set_defaults(func=cmd_plan, needs_kernels=True)
 
     p = sub.add_parser(
         "simulate", help="fly the mission in process and print the paper's Table 2",
@@ -61,7 +65,7 @@ def register(sub: Any) -> None:
     p.add_argument("--json", action="store_true", help="print the runs as JSON")
     p.add_argument("--figures", type=Path, metavar="DIR",
                    help="write PNG figures (flown paths, hindsight paths) into DIR")
-    p.set_defaults(func=cmd_simulate)
+    p.set_defaults(func=cmd_simulate, needs_kernels=True)
 
 
 def _planner_flags(p: argparse.ArgumentParser) -> None:
@@ -103,6 +107,8 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
 
 def _config(scenario: Scenario, args: argparse.Namespace, w: float | None,
             bound: float | None) -> RunConfig:
+    from mission_planner.simulate import RunConfig
+
     over: dict[str, Any] = {"criterion": args.criterion, "psi": args.psi, "cost": args.cost,
                             "w_step": args.w_step}
     base = RunConfig.from_scenario(scenario, **over)
@@ -115,6 +121,10 @@ def _config(scenario: Scenario, args: argparse.Namespace, w: float | None,
 
 def plan_document(scenario: Scenario, config: RunConfig) -> dict[str, Any]:
     """The `mavplan plan --json` document."""
+    from mission_planner.habitat import Belief
+    from mission_planner.simulate import MissionPlanner
+    from mission_planner.sweep import l_min
+
     belief = Belief.from_scenario(scenario)
     mp = MissionPlanner(scenario, config)
     uavs = sorted(scenario.fleet.uavs, key=lambda u: u.id)
@@ -172,6 +182,8 @@ def _write_out(scenario: Scenario, doc: dict[str, Any], out: Path, autopilot: st
     if out.exists() and not out.is_dir():
         raise InputError(f"--out: {out} exists and is not a folder")
     out.parent.mkdir(parents=True, exist_ok=True)
+    from mission_planner.habitat import Belief
+
     belief = Belief.from_scenario(scenario)
     occupied = [c for c, occ in belief.observed_cells() if occ]
     paths = {u["id"]: [tuple(c) for c in u["path"]] for u in doc["uavs"]}
@@ -185,6 +197,8 @@ def _write_out(scenario: Scenario, doc: dict[str, Any], out: Path, autopilot: st
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    from mission_planner.simulate import RunConfig, hindsight_paths, simulate
+
     check_flags(args)
     scenario = load_scenario(args.scenario)
     configs = [_config(scenario, args, w, None) for w in args.w]

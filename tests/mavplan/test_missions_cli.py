@@ -58,7 +58,9 @@ def test_check_lists_each_defect_once(tmp_path: Path, capsys: pytest.CaptureFixt
     out = capsys.readouterr().out.splitlines()
     problems = [ln for ln in out if ln.startswith("item ")]
     assert len(problems) == 3
-    assert [p.split(":")[0] for p in problems] == ["item 1", "item 2", "item 3"]
+    # numbered by WPL row (row 0 = home), not by PX4 seq
+    assert [p.split(":")[0] for p in problems] == ["item 2 (line 4)", "item 3 (line 5)",
+                                                   "item 4 (line 6)"]
 
 
 def test_check_ardupilot_wants_takeoff_at_seq_1(tmp_path: Path,
@@ -72,24 +74,25 @@ def test_check_ardupilot_wants_takeoff_at_seq_1(tmp_path: Path,
     capsys.readouterr()
     assert main(["check", str(wpl), "--autopilot", "ardupilot"]) == 2
     out = capsys.readouterr().out
-    assert "item 1: ArduPilot needs NAV_TAKEOFF" in out
+    assert "item 1 (line 3): ArduPilot needs NAV_TAKEOFF" in out
 
 
-def test_check_unparseable_file_is_one_line(tmp_path: Path,
-                                            capsys: pytest.CaptureFixture[str]) -> None:
+def test_check_short_row_is_a_defect_of_its_item(tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
     path = tmp_path / "bad.waypoints"
     path.write_text("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47\t8\t0\t1\n1\t0\t3\tX\n")
     assert main(["check", str(path)]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and str(path) in err[0] and "line 3" in err[0]
+    out = capsys.readouterr()
+    assert out.err == ""
+    assert out.out.splitlines()[0].startswith("item 1 (line 3): expected 12 tab-separated")
 
 
 def test_check_survey_plan_is_refused(shared_dir: Path,
                                       capsys: pytest.CaptureFixture[str]) -> None:
     path = shared_dir / "data" / "qgc" / "qgroundcontrol_sample_with_survey.plan"
     assert main(["check", str(path)]) == 2
-    err = capsys.readouterr().err
-    assert "ComplexItem 'survey'" in err and "Traceback" not in err
+    out = capsys.readouterr().out
+    assert "ComplexItem 'survey'" in out and "Traceback" not in out
 
 
 def test_check_subprocess_exit_code_and_no_traceback(tmp_path: Path) -> None:
