@@ -746,6 +746,8 @@ def kernels_cached() -> bool:
     for obj in list(globals().values()):
         if not isinstance(obj, numba.core.registry.CPUDispatcher):
             continue
+        if obj.targetoptions.get("inline", "never") != "never":
+            continue  # inlined into its callers, never compiled (nor cached) on its own
         cache = getattr(obj, "_cache", None)
         index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
         if not isinstance(index, str) or not os.path.exists(index):

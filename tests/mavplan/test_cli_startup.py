@@ -88,3 +88,10 @@ def test_kernels_cached_is_false_for_an_empty_numba_cache(tmp_path: Path) -> Non
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=120, env=env_empty, cwd=Path(__file__).resolve().parents[2])
     assert proc.stdout.strip() == "False", proc.stderr
+
+
+def test_kernels_cached_once_the_kernels_are_compiled() -> None:
+    from mission_planner.search import kernels_cached, warm_up
+
+    warm_up()  # compiles into numba's cache, or loads from it
+    assert kernels_cached()
