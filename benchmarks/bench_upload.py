@@ -1,23 +1,36 @@
-"""Upload a 500-item mission over loopback UDP to a fake PX4-like vehicle (target < 1 s).
+"""Mission transfers: loss-free speed, and upload + verify through a bad link.
 
-The vehicle (mavlink_bridge.testing.FakeVehicle) runs in a child process, as a real
-vehicle would, bound to its own port and sending to ours (MAVLINK.md 4.1). Then, through
-the fake link's UDP proxy at 20 % loss each way + 10 % duplication and reordering,
-MAVSDK 4.1's MissionRaw client and ours upload the same 50-item mission over the same
-seeded links (MAVLINK_BENCH_TRIALS trials each, default 5): success counts and times.
+1. A 500-item mission over loopback UDP to a fake PX4-like vehicle in a child process
+   (target < 1 s).
+2. mavplan's SITL (`mavplan sitl small`, a child process) behind the lossy UDP proxy
+   (mavlink_bridge.link.UdpLinkProxy) at 20 % loss + 10 % duplication + 10 % reordering
+   each way, 5 ms latency: per seeded trial a 6-item mission and a 4-item fence are
+   uploaded and verified by downloading both (what `mavplan upload --verify` does).
+   Targets: median under 2 s, every trial succeeds (BENCH_UPLOAD_TRIALS, default 100).
+   Then a 500-item mission through the same link (BENCH_UPLOAD_BIG_TRIALS, default 3;
+   target under 20 s), and MAVSDK 4.1's MissionRaw client doing the same 6 + 4 upload and
+   verify on the same seeds (BENCH_UPLOAD_MAVSDK_TRIALS, default 20), so that the two
+   clients are measured in the same run.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import math
 import multiprocessing as mp
 import os
 import socket
 import statistics
+import subprocess
+import sys
 import time
+from collections.abc import Callable, Iterator
+from typing import Any
 
 N_ITEMS = 500
 REPEATS = 5
+LOSSY = {"loss": 0.2, "dup": 0.1, "reorder": 0.1, "latency_ms": 5.0}
 
 
 def _free_port() -> int:
@@ -28,8 +41,7 @@ def _free_port() -> int:
     return port
 
 
-def _vehicle(port: int, gcs_port: int, ready: mp.synchronize.Event,
-             stop: mp.synchronize.Event) -> None:
+def _vehicle(port: int, gcs_port: int, ready: Any, stop: Any) -> None:
     from mavlink_bridge.connection import open_connection
     from mavlink_bridge.testing import FakeVehicle
 
@@ -44,37 +56,26 @@ def _vehicle(port: int, gcs_port: int, ready: mp.synchronize.Event,
     conn.close()
 
 
-def _mission(n: int) -> list:
+def _mission(n: int, mission_type: int = 0) -> list:
     from mission_planner.mission_items import MissionItem, renumber
 
-    return renumber([MissionItem(i, 6, 16, 0, 1, 0.0, 2.0, 0.0, float("nan"),
-                                 473977420 + 100 * i, 85455940 + 50 * (i % 20), 30.0, 0)
+    return renumber([MissionItem(i, 6, 16 if i else 22, 0, 1, 0.0, 2.0, 0.0, math.nan,
+                                 473977420 + 100 * i, 85455940 + 50 * (i % 20), 30.0,
+                                 mission_type)
                      for i in range(n)])
 
 
-def _measure(gcs_url: str, items: list, repeats: int) -> list[float]:
+def _fence() -> list:
+    from mission_planner.mission_items import MissionItem
+
+    return [MissionItem(i, 0, 5001, int(i == 0), 0, 4.0, 0.0, 0.0, 0.0,
+                        473970000 + 3000 * (i % 2), 85450000 + 3000 * (i // 2), 0.0, 1)
+            for i in range(4)]
+
+
+def _loss_free() -> None:
     from mavlink_bridge.connection import open_connection
     from mavlink_bridge.mission_client import MissionClient
-
-    conn = open_connection(gcs_url, 245, 190)
-    try:
-        hb = conn.wait_heartbeat(5.0, system_id=1)
-        if hb is None:
-            raise RuntimeError("vehicle not heard")
-        client = MissionClient(conn, 1, 1)
-        times = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            client.upload(items)
-            times.append(time.perf_counter() - t0)
-        assert len(client.download()) == len(items)
-        return times
-    finally:
-        conn.close()
-
-
-def run() -> None:
-    from mavlink_bridge.link import LinkConfig, UdpLinkProxy
 
     ctx = mp.get_context("spawn")
     port, gcs_port = _free_port(), _free_port()
@@ -85,87 +86,197 @@ def run() -> None:
         if not ready.wait(30):
             raise RuntimeError("vehicle process did not start")
         items = _mission(N_ITEMS)
-        times = _measure(f"udpin:127.0.0.1:{gcs_port}", items, REPEATS)
-        print(f"upload {N_ITEMS} items, loopback UDP: median {statistics.median(times):.3f} s, "
-              f"best {min(times):.3f} s over {REPEATS} (target < 1 s)")
+        conn = open_connection(f"udpin:127.0.0.1:{gcs_port}", 245, 190)
+        try:
+            if conn.wait_heartbeat(5.0, system_id=1) is None:
+                raise RuntimeError("vehicle not heard")
+            client = MissionClient(conn, 1, 1)
+            times = []
+            for _ in range(REPEATS):
+                t0 = time.perf_counter()
+                client.upload(items)
+                times.append(time.perf_counter() - t0)
+            assert len(client.download()) == len(items)
+        finally:
+            conn.close()
+        print(f"upload {N_ITEMS} items, loopback UDP, no loss: median "
+              f"{statistics.median(times):.3f} s, best {min(times):.3f} s over {REPEATS} "
+              f"(target < 1 s)")
     finally:
         stop.set()
         proc.join(5)
-    trials = int(os.environ.get("MAVLINK_BENCH_TRIALS", "5"))
-    if trials > 0:
-        _lossy_comparison(items[:50], trials, UdpLinkProxy, LinkConfig)
 
 
-def _lossy_comparison(items: list, trials: int, proxy_cls: type, config_cls: type) -> None:
-    """Vehicle -> lossy proxy -> GCS; the same seeds for MAVSDK's client and ours."""
+class _Sitl:
+    """`mavplan sitl small` in a child process; vehicle 1 sends to `remote` (the proxy)."""
+
+    def __init__(self) -> None:
+        self.remote = _free_port()
+        base = _free_port()
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "mavplan", "sitl", "small", "--base-port", str(base),
+             "--remote-base-port", str(self.remote), "--duration", "3600"],
+            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        assert self.proc.stdout is not None
+        line = self.proc.stdout.readline()
+        if "vehicle 1" not in line:
+            self.stop()
+            raise RuntimeError(f"SITL did not start: {line!r}")
+
+    def stop(self) -> None:
+        self.proc.terminate()
+        try:
+            self.proc.wait(10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait(10)
+
+
+def _ours(gport: int, link: Callable[[int], Any], seeds: range, mission: list,
+          fence: list) -> list[tuple[bool, float, str]]:
     from mavlink_bridge.connection import open_connection
-    from mavlink_bridge.mission_client import MissionClient, MissionError
-    from mavlink_bridge.testing import FakeVehicle, VehicleThread
+    from mavlink_bridge.mission_client import MissionClient, MissionError, compare_plans
 
-    vport, pport, gport = _free_port(), _free_port(), _free_port()
-    vconn = open_connection(f"udpin:127.0.0.1:{vport}", 1, 1, clients=[("127.0.0.1", pport)])
-    vehicle = FakeVehicle(vconn, heartbeat_period=0.5)
-
-    def link(seed: int):
-        cfg = config_cls(loss=0.2, dup=0.1, reorder=0.1, latency_ms=5.0, seed=seed)
-        return proxy_cls(("127.0.0.1", pport), ("127.0.0.1", gport), cfg)
-
-    results: dict[str, list[tuple[bool, float]]] = {"ours": [], "MAVSDK 4.1": []}
-    with VehicleThread(vehicle):
-        conn = open_connection(f"udpin:127.0.0.1:{gport}", 245, 190)
+    out: list[tuple[bool, float, str]] = []
+    conn = open_connection(f"udpin:127.0.0.1:{gport}", 245, 190)
+    try:
         with link(10_000):
-            conn.wait_heartbeat(10.0, system_id=1)
+            if conn.wait_heartbeat(10.0, system_id=1) is None:
+                raise RuntimeError("SITL vehicle 1 not heard")
         client = MissionClient(conn, 1, 1)
-        for k in range(trials):
-            vehicle.plans[0], vehicle.opaque[0], vehicle.state = [], 0, "idle"
+        for k in seeds:
             with link(k):
                 t0 = time.perf_counter()
+                why = ""
                 try:
-                    client.upload(items)
-                    ok = vehicle.plans[0] == items
-                except MissionError:
-                    ok = False
-                results["ours"].append((ok, time.perf_counter() - t0))
+                    client.upload(mission)
+                    if fence:
+                        client.upload(fence)
+                    diffs = compare_plans(mission, client.download(0))
+                    if fence:
+                        diffs += compare_plans(fence, client.download(1))
+                    ok = not diffs
+                    why = "; ".join(diffs[:2])
+                except MissionError as exc:
+                    ok, why = False, str(exc)
+                out.append((ok, time.perf_counter() - t0, why))
+    finally:
         conn.close()
-        try:
-            results["MAVSDK 4.1"] = asyncio.run(_mavsdk_trials(items, trials, gport, link,
-                                                               vehicle))
-        except ImportError:
-            del results["MAVSDK 4.1"]
-    for name, rs in results.items():
-        ok_times = [t for ok, t in rs if ok]
-        mean = f", mean {statistics.mean(ok_times):.1f} s" if ok_times else ""
-        print(f"{name}: {sum(ok for ok, _ in rs)}/{len(rs)} uploads of {len(items)} items "
-              f"succeeded at 20 % loss each way + 10 % dup/reorder{mean}")
+    return out
 
 
-async def _mavsdk_trials(items: list, trials: int, gport: int, link, vehicle) -> list:
+async def _mavsdk(gport: int, link: Callable[[int], Any], seeds: range, mission: list,
+                  fence: list) -> list[tuple[bool, float, str]]:
     from mavsdk import ComponentType
     from mavsdk.asyncio import Configuration, Mavsdk
     from mavsdk.asyncio.plugins.mission_raw import MissionItem, MissionRawAsync
 
-    plan = [MissionItem(seq=i.seq, frame=i.frame, command=i.command, current=i.current,
-                        autocontinue=i.autocontinue, param1=i.param1, param2=i.param2,
-                        param3=i.param3, param4=i.param4, x=i.x, y=i.y, z=i.z,
-                        mission_type=i.mission_type) for i in items]
-    out = []
+    def raw(items: list) -> list:
+        return [MissionItem(seq=i.seq, frame=i.frame, command=i.command, current=i.current,
+                            autocontinue=i.autocontinue, param1=i.param1, param2=i.param2,
+                            param3=i.param3, param4=i.param4, x=i.x, y=i.y, z=i.z,
+                            mission_type=i.mission_type) for i in items]
+
+    def same(sent: list, got: list) -> bool:
+        from mavlink_bridge.mission_client import compare_plans
+        from mission_planner.mission_items import MissionItem as Ours
+
+        mine = [Ours(g.seq, g.frame, g.command, g.current, g.autocontinue, g.param1,
+                     g.param2, g.param3, g.param4, g.x, g.y, g.z, g.mission_type) for g in got]
+        return not compare_plans(sent, mine)
+
+    out: list[tuple[bool, float, str]] = []
     cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
     async with Mavsdk(cfg) as gcs:
         await gcs.add_any_connection(f"udpin://127.0.0.1:{gport}")
         with link(10_000):
             system = await gcs.first_autopilot(timeout_s=10.0)
-        mission = MissionRawAsync(system)
-        for k in range(trials):
-            vehicle.plans[0], vehicle.opaque[0], vehicle.state = [], 0, "idle"
+        if system is None:
+            raise RuntimeError("MAVSDK did not see the SITL vehicle")
+        client = MissionRawAsync(system)
+        for k in seeds:
             with link(k):
                 t0 = time.perf_counter()
                 try:
-                    await mission.upload_mission(plan)
-                    ok = vehicle.plans[0] == items
-                except Exception:  # MissionRawError and friends
-                    ok = False
-                out.append((ok, time.perf_counter() - t0))
+                    await client.upload_mission(raw(mission))
+                    await client.upload_geofence(raw(fence))
+                    ok = same(mission, await client.download_mission())
+                    ok = ok and same(fence, await client.download_geofence())
+                    why = "" if ok else "different plan"
+                except Exception as exc:  # MissionRawError and friends
+                    ok, why = False, f"{type(exc).__name__}: {exc}"
+                out.append((ok, time.perf_counter() - t0, why))
     return out
+
+
+def _report(name: str, what: str, rs: list[tuple[bool, float, str]]) -> None:
+    times = sorted(t for _, t, _ in rs)
+    ok = sum(ok for ok, _, _ in rs)
+    print(f"{name}: {ok}/{len(rs)} {what} succeeded; median {statistics.median(times):.2f} s, "
+          f"p90 {times[int(0.9 * (len(times) - 1))]:.2f} s, max {times[-1]:.2f} s")
+    for k, (good, _, why) in enumerate(rs):
+        if not good:
+            print(f"    seed {k}: {why}")
+
+
+class _Link:
+    """One lossy proxy for the whole run (as a radio link stays up); `link(seed)` gives
+    both directions fresh models for that seed, so every trial sees the same packet
+    fates whichever client runs it."""
+
+    def __init__(self, listen: int, to: int) -> None:
+        from mavlink_bridge.link import LinkConfig, UdpLinkProxy
+
+        self._config = LinkConfig
+        self.proxy = UdpLinkProxy(("127.0.0.1", listen), ("127.0.0.1", to),
+                                  LinkConfig(seed=10_000, **LOSSY)).start()
+
+    @contextlib.contextmanager
+    def __call__(self, seed: int) -> Iterator[None]:
+        from mavlink_bridge.link import LinkModel
+
+        cfg = self._config(seed=seed, **LOSSY)
+        self.proxy.forward, self.proxy.backward = LinkModel(cfg, 0), LinkModel(cfg, 1)
+        yield
+
+    def stop(self) -> None:
+        self.proxy.stop()
+
+
+def _lossy() -> None:
+    trials = int(os.environ.get("BENCH_UPLOAD_TRIALS", "100"))
+    big = int(os.environ.get("BENCH_UPLOAD_BIG_TRIALS", "3"))
+    msdk = int(os.environ.get("BENCH_UPLOAD_MAVSDK_TRIALS", "20"))
+    sitl = _Sitl()
+    gport = _free_port()
+    link = _Link(sitl.remote, gport)
+    try:
+        label = "20 % loss + 10 % dup + 10 % reorder each way"
+        mission, fence = _mission(6), _fence()
+        if trials:
+            rs = _ours(gport, link, range(trials), mission, fence)
+            _report("ours", f"uploads + verify of 6 mission + 4 fence items at {label} "
+                            f"(target: all, median < 2 s)", rs)
+        if big:
+            rs = _ours(gport, link, range(1000, 1000 + big), _mission(N_ITEMS), [])
+            _report("ours", f"uploads + verify of {N_ITEMS} items at {label} "
+                            f"(target < 20 s)", rs)
+        if msdk:
+            try:
+                rs = asyncio.run(_mavsdk(gport, link, range(msdk), mission, fence))
+            except ImportError:
+                print("MAVSDK not installed: no comparison")
+            else:
+                _report("MAVSDK 4.1", f"uploads + verify of 6 mission + 4 fence items at "
+                                      f"{label}, same seeds", rs)
+    finally:
+        link.stop()
+        sitl.stop()
+
+
+def run() -> None:
+    _loss_free()
+    _lossy()
 
 
 if __name__ == "__main__":

@@ -8,13 +8,15 @@ there. The rules that make it so:
 * Timing adapts to the link (mavlink_bridge.rtt): every answered request gives a
   round-trip sample (never a re-sent one); the pending message (MISSION_COUNT, the last
   item, a request) is re-sent after RTO = SRTT + 4 RTTVAR, kept between
-  `MissionTiming.min_timeout` and the spec's 1.5 s (`ack_timeout`); each re-send doubles
-  the RTO until the vehicle answers again, so one message is in flight at a time and a
-  dead link is never flooded. A step only fails after `max_retries` whole `ack_timeout`
-  periods without hearing anything from the vehicle for this transfer: MissionTimeout.
+  `MissionTiming.min_timeout` and the spec's 1.5 s (`ack_timeout`); from the second
+  timeout in a row each re-send doubles the RTO until the vehicle answers again, so one
+  message is in flight at a time and a dead link is never flooded. A step only fails
+  after `max_retries` whole `ack_timeout` periods without hearing anything from the
+  vehicle for this transfer: MissionTimeout.
 * Answer every MISSION_REQUEST_INT *and* legacy MISSION_REQUEST for a seq in range with
   MISSION_ITEM_INT (duplicated and stale requests get their item again; the vehicle drops
-  items it does not expect).
+  items it does not expect). A timed-out item is re-sent together with the next one, in
+  case it was the vehicle's request that got lost.
 * An ACCEPTED ack only ends an upload once the last item has been sent (a late duplicate
   of a previous transfer's ACK cannot end this one early).
 * An error ack is final only if the vehicle does not go on requesting items within a
@@ -68,7 +70,13 @@ _RESTARTABLE = frozenset({MAV_MISSION_ERROR, MAV_MISSION_INVALID_SEQUENCE,
 _CONFIRM_AFTER = 3
 """Unanswered re-sends of the last item before the upload is checked by a download."""
 _RESTART_AFTER = 4
-"""Unanswered re-sends of a download request before the download starts over."""
+"""Unanswered re-sends of a download request (or an upload item) before the transfer
+starts over ..."""
+_GIVEN_UP_S = 1.0
+"""... provided, for an upload, the vehicle was silent this long: a vehicle still in the
+transfer re-requests on its own every 250 ms (PX4) or 500 ms (MAVSDK), MAVLINK.md 1.4.
+A download (where the vehicle only answers) waits the spec's 1.5 s: starting a long
+download over costs far more than waiting."""
 MAV_CMD_DO_SET_MISSION_CURRENT = 224
 MAV_RESULT_ACCEPTED = 0
 MAV_RESULT_UNSUPPORTED = 3
@@ -128,7 +136,7 @@ class MissionTiming:
     item_timeout: float = 0.25
     ack_timeout: float = 1.5
     max_retries: int = 5
-    min_timeout: float = 0.05
+    min_timeout: float = 0.03
     max_restarts: int = 3
 
     def estimator(self) -> RttEstimator:
@@ -145,6 +153,7 @@ class TransferStats:
     download_restarts: int = 0
     upload_restarts: int = 0
     recovered_by_download: int = 0
+    speculative_items: int = 0
 
 
 @dataclass(frozen=True)
@@ -236,6 +245,8 @@ class MissionClient:
     """MAV_AUTOPILOT of the target, from its HEARTBEATs (3 = ArduPilot: seq 0 is home)."""
     rtt: RttEstimator = field(init=False)
     """Round-trip estimate of the link, kept across transfers."""
+    _last_download_type: int | None = field(init=False, default=None)
+    """Plan type of the last download we closed (its final ACK may have been lost)."""
 
     def __post_init__(self) -> None:
         self.rtt = self.timing.estimator()
@@ -340,6 +351,7 @@ class MissionClient:
         retry.sent()
         requested = -1
         last_sent_seq = -1
+        sent_ahead = [-1]
         sent_last = n == 0
         pending_error: tuple[int, float] | None = None
         confirms = 0
@@ -373,12 +385,22 @@ class MissionClient:
                             raise MissionTimeout(f"{what}: no final MISSION_ACK and the plan "
                                                  "could not be downloaded to check it")
                         retry.heard()
+                    elif (not sent_last and retry.heard_any
+                          and retry.unanswered >= _RESTART_AFTER
+                          and retry.silent_for() >= _GIVEN_UP_S):
+                        # e.g. a stale item of another plan type made it abort this one
+                        raise _Restart("the vehicle stopped requesting items")
                     retry.tick()
-                continue
-            if getattr(msg, "mission_type", 0) != mtype:
-                self.stats.stale += 1
+                sent_last = sent_last or sent_ahead[0] == n - 1
                 continue
             kind = msg.get_type()
+            other = int(getattr(msg, "mission_type", 0))
+            if other != mtype:
+                self.stats.stale += 1
+                if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+                    # a phantom upload from one of our stale MISSION_COUNTs: cancel it
+                    self._ack(other, MAV_MISSION_OPERATION_CANCELLED)
+                continue
             if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
                 seq = int(msg.seq)
                 if not 0 <= seq < n:
@@ -386,9 +408,8 @@ class MissionClient:
                     continue
                 retry.heard(sample=seq == requested + 1)
                 pending_error = None
-                item = plan[seq]
-                self._send_item(item)
-                state["last"] = lambda it=item: self._send_item(it)  # type: ignore[misc]
+                self._send_item(plan[seq])
+                state["last"] = self._item_resender(plan, seq, sent_ahead)
                 retry.sent(fresh=seq != last_sent_seq)
                 last_sent_seq = seq
                 self.stats.answered_requests += 1
@@ -412,11 +433,33 @@ class MissionClient:
                 if pending_error is None:
                     pending_error = (result, now + self._settle_time())
                 if requested < 0:
-                    # probably a download whose final ACK got lost: end it, then re-count
-                    self._ack(mtype, MAV_MISSION_OPERATION_CANCELLED)
+                    # probably a download whose final ACK got lost: end it (the vehicle
+                    # only takes an ACK of that download's plan type), then re-count
+                    for t in dict.fromkeys((mtype, self._last_download_type)):
+                        if t is not None:
+                            self._ack(t, MAV_MISSION_OPERATION_CANCELLED)
                     state["last"] = send_count
                 self.stats.error_acks_ignored += 1
             # a MISSION_COUNT from the vehicle during an upload is a stale duplicate
+
+    def _item_resender(self, plan: list[MissionItem], seq: int,
+                       sent_ahead: list[int]) -> Callable[[], None]:
+        """Re-send after a timeout: item `seq` and, unless it is the last, item seq + 1.
+
+        Either our item or the vehicle's next request was lost; the vehicle drops the
+        item it does not expect (PX4 silently, mavlink.io: out-of-sequence items are
+        recoverable), so sending both saves a lost request the vehicle's own re-request
+        period (250 ms on PX4). Still one exchange at a time, backed off like any re-send.
+        `sent_ahead[0]` records the highest seq sent that way (the last item sent ahead
+        lets the final ACK end the upload).
+        """
+        def resend() -> None:
+            self._send_item(plan[seq])
+            if seq + 1 < len(plan):
+                self._send_item(plan[seq + 1])
+                self.stats.speculative_items += 1
+                sent_ahead[0] = max(sent_ahead[0], seq + 1)
+        return resend
 
     def _settle_time(self) -> float:
         """How long an error ack waits for the vehicle to go on requesting: longer than a
@@ -476,7 +519,8 @@ class MissionClient:
         while True:
             msg = self._next(retry.due, types)
             if msg is None:
-                if count is not None and retry.unanswered >= _RESTART_AFTER:
+                if (count is not None and retry.unanswered >= _RESTART_AFTER
+                        and retry.silent_for() >= self.timing.ack_timeout):
                     # e.g. a duplicated ACK ended the vehicle's side: ask again from 0
                     raise _Restart("the vehicle stopped answering requests")
                 retry.tick()
@@ -498,13 +542,20 @@ class MissionClient:
                 if count is not None:
                     self.stats.stale += 1
                     continue
+                # a late copy of a re-sent MISSION_REQUEST_LIST would restart the
+                # vehicle's side under our feet: let it arrive first (as for requests)
+                hold = retry.last_send + self.rtt.base - self.conn.now() if retry.resent \
+                    else 0.0
                 retry.heard(sample=True)
                 count = int(msg.count)
                 if progress:
                     progress(0, count)
                 if count == 0:
                     self._ack(mtype, MAV_MISSION_ACCEPTED)
+                    self._last_download_type = mtype
                     return []
+                if hold > 0:
+                    self._next(self.conn.now() + hold, frozenset())  # drain, discard
                 state["last"] = self._requester(0, mtype)
                 state["last"]()
                 retry.sent()
@@ -513,6 +564,9 @@ class MissionClient:
             if count is None or int(msg.seq) != len(items):
                 self.stats.stale += 1
                 continue
+            # copies of a re-sent request may still be on their way; PX4 aborts a download
+            # on a request older than the previous item, so let them arrive first
+            hold = retry.last_send + self.rtt.base - self.conn.now() if retry.resent else 0.0
             retry.heard(sample=True)
             items.append(_item_from_msg(msg, mtype))
             if progress:
@@ -521,9 +575,11 @@ class MissionClient:
                 # if this ACK is lost the vehicle stays in its download until its own
                 # timeout; the next upload's error path releases it (see upload)
                 self._ack(mtype, MAV_MISSION_ACCEPTED)
+                self._last_download_type = mtype
                 return items
-            if pace > 0:
-                self._next(self.conn.now() + pace, frozenset())  # drain, discard
+            wait = max(pace, hold)
+            if wait > 0 and len(items) < count:
+                self._next(self.conn.now() + wait, frozenset())  # drain, discard
             state["last"] = self._requester(len(items), mtype)
             state["last"]()
             retry.sent()

@@ -4,8 +4,10 @@ Why: a fixed 250 ms / 1.5 s timer makes every lost packet on a fast link cost fa
 than the round trip. The client measures each answered request (Karn's rule: never from
 a re-sent one), keeps SRTT and RTTVAR, and re-sends after RTO = SRTT + 4 RTTVAR, kept
 between a floor (the vehicle needs some time to answer) and the mission protocol's
-1.5 s ceiling (mavlink.io/en/services/mission.html, "Timeouts and retries"). Each timeout
-doubles the RTO (backoff) until an answer arrives, so a dead link is never flooded.
+1.5 s ceiling (mavlink.io/en/services/mission.html, "Timeouts and retries"). A single
+timeout re-sends at the same RTO (one lost packet on a radio link says nothing about
+congestion); each further timeout in a row doubles it (backoff) until an answer
+arrives, so a dead link is never flooded.
 docs/protocol.md describes the timing.
 """
 
@@ -36,8 +38,14 @@ class RttEstimator:
     ceiling: float = 1.5
     srtt: float | None = None
     rttvar: float = 0.0
-    backoff: int = 0
+    timeouts: int = 0
+    """Timeouts in a row since the last answer."""
     samples: int = 0
+
+    @property
+    def backoff(self) -> int:
+        """Doublings of the RTO: none for the first timeout, one per further one."""
+        return min(max(0, self.timeouts - 1), _MAX_BACKOFF)
 
     def sample(self, rtt: float) -> None:
         """Add one measured round trip (seconds); ends any backoff."""
@@ -47,16 +55,16 @@ class RttEstimator:
         else:
             self.rttvar = (1 - _BETA) * self.rttvar + _BETA * abs(self.srtt - rtt)
             self.srtt = (1 - _ALPHA) * self.srtt + _ALPHA * rtt
-        self.backoff = 0
+        self.timeouts = 0
         self.samples += 1
 
     def timed_out(self) -> None:
-        """A re-send was needed: double the RTO (up to the ceiling)."""
-        self.backoff = min(self.backoff + 1, _MAX_BACKOFF)
+        """A re-send was needed (from the second in a row on, the RTO doubles)."""
+        self.timeouts = min(self.timeouts + 1, _MAX_BACKOFF + 1)
 
     def answered(self) -> None:
         """The peer answered (even if the answer gives no clean sample): stop backing off."""
-        self.backoff = 0
+        self.timeouts = 0
 
     @property
     def base(self) -> float:

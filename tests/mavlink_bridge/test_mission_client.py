@@ -103,7 +103,9 @@ def test_no_vehicle_times_out_after_retries() -> None:
     with pytest.raises(MissionTimeout):
         client.upload(make_mission(3))
     assert 7.0 <= sched.now() <= 9.0  # 5 retries x 1.5 s of silence
-    assert client.stats.resends >= 25
+    # backoff 0.25, 0.5, 1.0, then the 1.5 s ceiling: a dead link is not flooded
+    assert 5 <= client.stats.resends <= 8
+    assert client.rtt.rto == 1.5
 
 
 def test_fence_and_rally_kept_apart_from_mission() -> None:
