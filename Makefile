@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 TEST_STAMP := $(VENV)/.installed-test
 
-.PHONY: demo test bench lint venv clean
+.PHONY: demo test bench lint venv clean fuzz
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -34,6 +34,12 @@ test: $(TEST_STAMP)
 
 bench: $(TEST_STAMP)
 	$(BIN)/python -m benchmarks
+
+# Coverage-guided fuzzing of every parser and network input (docs/testing.md, Fuzzing):
+# FUZZ_S seconds per target; `make test` runs a 2 s pass of each.
+FUZZ_S ?= 60
+fuzz: $(TEST_STAMP)
+	$(BIN)/python -m tests.fuzz.run --seconds $(FUZZ_S)
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache
