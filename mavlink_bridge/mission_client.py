@@ -373,7 +373,8 @@ class MissionClient:
                                        result)
                     raise MissionTransferError(what, result, mission_result_name(result))
                 if now >= retry.due:
-                    if sent_last and n and retry.unanswered >= _CONFIRM_AFTER:
+                    if (sent_last and n and pending_error is None
+                            and retry.unanswered >= _CONFIRM_AFTER):
                         confirms += 1
                         held = self._confirm_by_download(plan, mtype)
                         if held:

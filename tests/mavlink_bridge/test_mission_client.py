@@ -15,6 +15,7 @@ from mavlink_bridge.mission_client import (
     compare_plans,
     mission_result_name,
 )
+from mavlink_bridge.testing import FakeVehicle
 from mission_planner.mission_items import MissionItem
 from tests.mavlink_bridge.helpers import make_mission, sim_rig
 
@@ -239,3 +240,87 @@ def test_download_restarted_when_vehicle_aborts() -> None:
     r.vehicle._on_mission_request_int = flaky  # type: ignore[method-assign]
     assert r.client.download() == r.vehicle.plans[0]
     assert r.client.stats.download_restarts == 1
+
+
+# ---------------------------------------------------------------- adaptive timing, restarts
+
+
+def test_timeout_follows_the_measured_round_trip() -> None:
+    r = sim_rig(LinkConfig(latency_ms=20.0))
+    items = make_mission(10)
+    r.client.upload(items)
+    assert r.client.stats.resends == 0  # a 40 ms link, no loss: never timed out
+    assert r.client.rtt.srtt == pytest.approx(0.04, abs=0.005)
+    assert 0.04 < r.client.rtt.rto < 0.25  # below the spec's fixed 250 ms
+
+
+def test_slow_link_raises_the_timeout_without_spurious_resends() -> None:
+    r = sim_rig(LinkConfig(latency_ms=300.0))  # 600 ms round trip: over the 250 ms default
+    items = make_mission(8)
+    r.client.upload(items)
+    first = r.client.stats.resends
+    assert r.client.rtt.rto > 0.6
+    r.client.upload(make_mission(8, salt=1))
+    assert r.client.stats.resends == first  # once measured, no more early re-sends
+    assert compare_plans(make_mission(8, salt=1), r.client.download()) == []
+
+
+class _GivesUpOnce(FakeVehicle):
+    """Answers ERROR at item 3 of the first upload (as after its own timeout)."""
+
+    def __init__(self, *a, fail_times: int = 1, **kw) -> None:
+        super().__init__(*a, **kw)
+        self.fail_times = fail_times
+
+    def _on_mission_item_int(self, msg, sender, mtype) -> None:
+        if self.state == "receiving" and int(msg.seq) == 3 and self.fail_times > 0:
+            self.fail_times -= 1
+            self._ack(sender, mtype, 1)  # MAV_MISSION_ERROR
+            self.state = "idle"
+            return
+        super()._on_mission_item_int(msg, sender, mtype)
+
+
+def _rig_with(vehicle_cls, **kw):
+    sched, a, b = sim_pair(LinkConfig())
+    gcs, veh = MavConnection(a, 245, 190), MavConnection(b, 1, 1)
+    vehicle = vehicle_cls(veh, **kw)
+    vehicle.attach_sim(b)
+    return vehicle, MissionClient(gcs, 1, 1)
+
+
+def test_upload_starts_over_when_the_vehicle_gives_up() -> None:
+    vehicle, client = _rig_with(_GivesUpOnce)
+    items = make_mission(6)
+    client.upload(items)
+    assert client.stats.upload_restarts == 1
+    assert vehicle.plans[0] == items
+
+
+def test_restarts_are_bounded() -> None:
+    vehicle, client = _rig_with(_GivesUpOnce, fail_times=100)
+    with pytest.raises(MissionTransferError) as exc:
+        client.upload(make_mission(6))
+    assert exc.value.result_name == "MAV_MISSION_ERROR"
+    assert client.stats.upload_restarts == client.timing.max_restarts == 3
+    assert vehicle.plans[0] == []
+
+
+def test_content_refusal_is_not_retried() -> None:
+    r = sim_rig(capacity=3)
+    with pytest.raises(MissionTransferError):
+        r.client.upload(make_mission(5))
+    assert r.client.stats.upload_restarts == 0
+
+
+def test_lossy_uploads_of_mission_and_fence_with_verify_all_succeed() -> None:
+    fence = [MissionItem(i, 0, 5001, int(i == 0), 0, 4.0, 0, 0, 0,
+                         473970000 + 3000 * (i % 2), 85450000 + 3000 * (i // 2), 0.0, 1)
+             for i in range(4)]
+    mission = make_mission(6)
+    for seed in range(40):
+        r = sim_rig(LinkConfig(loss=0.2, dup=0.1, reorder=0.1, latency_ms=1.0, seed=seed))
+        r.client.upload(mission)
+        r.client.upload(fence)
+        assert compare_plans(mission, r.client.download(0)) == [], seed
+        assert compare_plans(fence, r.client.download(1)) == [], seed

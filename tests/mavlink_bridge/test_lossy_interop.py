@@ -1,0 +1,108 @@
+"""Transfers through the lossy UDP proxy (20 % loss, 10 % dup, 10 % reorder each way)
+against vehicle sides we did not write for the client: MAVSDK 4.1's mission_raw_server
+and mavplan's SITL (a separate process)."""
+
+from __future__ import annotations
+
+import asyncio
+import socket
+import subprocess
+import sys
+
+import pytest
+
+from mavlink_bridge.connection import open_connection
+from mavlink_bridge.link import LinkConfig, LinkModel, UdpLinkProxy
+from mavlink_bridge.mission_client import MissionClient, compare_plans
+from mission_planner.mission_items import MissionItem
+from tests.mavlink_bridge.helpers import make_mission
+
+pytestmark = pytest.mark.slow
+
+BAD = {"loss": 0.2, "dup": 0.1, "reorder": 0.1, "latency_ms": 2.0}
+
+
+def _free_port() -> int:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = int(s.getsockname()[1])
+    s.close()
+    return port
+
+
+def _reseed(proxy: UdpLinkProxy, seed: int) -> None:
+    cfg = LinkConfig(seed=seed, **BAD)
+    proxy.forward, proxy.backward = LinkModel(cfg, 0), LinkModel(cfg, 1)
+
+
+def _fence() -> list[MissionItem]:
+    return [MissionItem(i, 0, 5001, int(i == 0), 0, 4.0, 0, 0, 0, 473970000 + 3000 * (i % 2),
+                        85450000 + 3000 * (i // 2), 0.0, 1) for i in range(4)]
+
+
+def test_uploads_to_mavsdk_mission_server_through_a_bad_link() -> None:
+    pytest.importorskip("mavsdk.asyncio")
+    from mavsdk import ComponentType
+    from mavsdk.asyncio import Configuration, Mavsdk
+    from mavsdk.asyncio.plugins.mission_raw_server import MissionRawServerAsync
+
+    items = make_mission(6)
+    seeds = range(8)
+
+    async def scenario() -> list[tuple[int, list[str], int]]:
+        listen, gport = _free_port(), _free_port()
+        proxy = UdpLinkProxy(("127.0.0.1", listen), ("127.0.0.1", gport),
+                             LinkConfig(seed=99)).start()
+        cfg = Configuration.create_with_component_type(ComponentType.AUTOPILOT)
+        out = []
+        try:
+            async with Mavsdk(cfg) as veh:
+                await veh.add_any_connection(f"udpout://127.0.0.1:{listen}")
+                server = MissionRawServerAsync(await veh.server_component())
+                conn = open_connection(f"udpin:127.0.0.1:{gport}", 245, 190)
+                try:
+                    hb = await asyncio.to_thread(conn.wait_heartbeat, 10.0)
+                    assert hb is not None
+                    client = MissionClient(conn, hb.get_srcSystem(), hb.get_srcComponent())
+                    for seed in seeds:
+                        _reseed(proxy, seed)
+                        await asyncio.to_thread(client.upload, items)
+                        got = await asyncio.to_thread(client.download)
+                        out.append((seed, compare_plans(items, got),
+                                    client.stats.upload_restarts))
+                finally:
+                    conn.close()
+                del server
+        finally:
+            proxy.stop()
+        return out
+
+    results = asyncio.run(asyncio.wait_for(scenario(), 240))
+    assert [(seed, diffs) for seed, diffs, _ in results] == [(s, []) for s in seeds]
+
+
+def test_upload_and_verify_against_the_sitl_through_a_bad_link() -> None:
+    remote, base, gport = _free_port(), _free_port(), _free_port()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mavplan", "sitl", "small", "--base-port", str(base),
+         "--remote-base-port", str(remote), "--duration", "120"],
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    proxy = UdpLinkProxy(("127.0.0.1", remote), ("127.0.0.1", gport), LinkConfig()).start()
+    conn = open_connection(f"udpin:127.0.0.1:{gport}", 245, 190)
+    try:
+        assert proc.stdout is not None and "vehicle 1" in proc.stdout.readline()
+        assert conn.wait_heartbeat(20.0, system_id=1) is not None
+        client = MissionClient(conn, 1, 1)
+        mission, fence = make_mission(6), _fence()
+        for seed in range(5):
+            _reseed(proxy, seed)
+            client.upload(mission)
+            client.upload(fence)
+            assert compare_plans(mission, client.download(0)) == [], seed
+            assert compare_plans(fence, client.download(1)) == [], seed
+        assert client.stats.resends > 0  # the link did lose packets
+    finally:
+        conn.close()
+        proxy.stop()
+        proc.terminate()
+        proc.wait(10)
