@@ -14,6 +14,7 @@ instead of stopping at the checksum; a share of raw bytes is mixed in.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import struct
 import tomllib
@@ -70,10 +71,8 @@ def fuzz_scenario_toml(data: bytes) -> None:
         doc = tomllib.loads(_text(data))
     except tomllib.TOMLDecodeError:
         return  # load_scenario turns this into ScenarioError ("malformed TOML")
-    try:
+    with contextlib.suppress(ScenarioError):
         parse_scenario(doc, "fuzz.toml")
-    except ScenarioError:
-        pass
 
 
 def fuzz_plan_file(data: bytes) -> None:
@@ -133,10 +132,8 @@ def fuzz_observation_payload(data: bytes) -> None:
         decode_observation,
     )
 
-    try:
+    with contextlib.suppress(ObservationDecodeError):
         decode_observation(data)
-    except ObservationDecodeError:
-        pass
     rx = ObservationReceiver(grid_size=(64, 64))
     rx.handle_payload(data)
     s = rx.stats
@@ -146,10 +143,8 @@ def fuzz_observation_payload(data: bytes) -> None:
 def fuzz_lockstep_payload(data: bytes) -> None:
     from mavlink_bridge import lockstep
 
-    try:
+    with contextlib.suppress(lockstep.LockstepDecodeError):
         lockstep.decode(data)
-    except lockstep.LockstepDecodeError:
-        pass
 
 
 # --------------------------------------------------------------------------- MAVLink
@@ -274,10 +269,8 @@ def fuzz_swarm_port(data: bytes) -> None:
         for msg in conn.feed(d):
             rx.handle_message(msg)
             if msg.get_type() == "TUNNEL" and msg.payload_type == lockstep.PAYLOAD_TYPE_LOCKSTEP:
-                try:
+                with contextlib.suppress(lockstep.LockstepDecodeError):
                     lockstep.decode(bytes(msg.payload)[:msg.payload_length])
-                except lockstep.LockstepDecodeError:
-                    pass
 
 
 def fuzz_agent_vehicle_link(data: bytes) -> None:
@@ -295,10 +288,8 @@ def fuzz_agent_vehicle_link(data: bytes) -> None:
                                  85455940, 20.0) for i in range(3)])
     for op in (lambda: client.upload(plan), lambda: client.download(0),
                lambda: client.set_current(1), lambda: client.clear(0)):
-        try:
+        with contextlib.suppress(MissionError):
             op()
-        except MissionError:
-            pass
     assert t.t < 600, "the client waited far beyond its silence budget"
 
 
