@@ -27,3 +27,15 @@ def test_every_seed_input_passes_its_target(target: str) -> None:
     assert seeds
     for data in seeds:
         targets.TARGETS[target](data)
+
+
+def test_runner_refuses_a_bad_duration() -> None:
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    proc = subprocess.run([sys.executable, "-m", "tests.fuzz.run", "--seconds", "0"],
+                          capture_output=True, text=True, timeout=120,
+                          cwd=Path(__file__).resolve().parents[2])
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines()[-1].endswith("--seconds: must be > 0, got 0")
