@@ -204,7 +204,7 @@ async def _mavsdk(gport: int, link: Callable[[int], Any], seeds: range, mission:
                     ok = ok and same(fence, await client.download_geofence())
                     why = "" if ok else "different plan"
                 except Exception as exc:  # MissionRawError and friends
-                    ok, why = False, f"{type(exc).__name__}: {exc}"
+                    ok, why = False, f"{type(exc).__name__}: {str(exc).split('; params')[0]}"
                 out.append((ok, time.perf_counter() - t0, why))
     return out
 
