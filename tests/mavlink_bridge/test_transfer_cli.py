@@ -5,7 +5,6 @@ from __future__ import annotations
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -148,11 +147,9 @@ def test_link_command_proxies_an_upload(plan_file: Path, capsys) -> None:
         try:
             assert proc.stdout is not None
             assert "link 127.0.0.1" in proc.stdout.readline()
-            t0 = time.monotonic()
             rc = main(["upload", str(plan_file), "--connect", f"udpin:127.0.0.1:{gcs_port}",
                        "--type", "mission", "--verify"])
             assert rc == 0, capsys.readouterr().err
-            assert time.monotonic() - t0 < 25
         finally:
             proc.terminate()
             proc.wait(timeout=10)

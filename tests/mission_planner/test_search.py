@@ -13,7 +13,6 @@ from hypothesis import strategies as st
 
 from mission_planner.search import (
     METHODS,
-    SQRT2,
     GoalTree,
     SearchResult,
     _tree_kernel,
@@ -27,6 +26,8 @@ from mission_planner.search import (
 
 Cell = tuple[int, int]
 MOVES = [(dx, dy) for dx in (-1, 0, 1) for dy in (-1, 0, 1) if (dx, dy) != (0, 0)]
+# the reference's own diagonal step, not the constant of the module under test
+DIAGONAL = 1.4142135623730951  # sqrt(2) to double precision
 FAST = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
@@ -38,7 +39,7 @@ def neighbours(cell: Cell, nx: int, ny: int) -> list[tuple[Cell, float]]:
     for dx, dy in MOVES:
         x, y = cell[0] + dx, cell[1] + dy
         if 0 <= x < nx and 0 <= y < ny:
-            out.append(((x, y), SQRT2 if dx and dy else 1.0))
+            out.append(((x, y), DIAGONAL if dx and dy else 1.0))
     return out
 
 
@@ -89,7 +90,7 @@ def ref_to(ncost: np.ndarray, step: float, goal: Cell) -> np.ndarray:
 def path_cost(ncost: np.ndarray, step: float, path: list[Cell]) -> tuple[float, float]:
     cost = length = 0.0
     for a, b in zip(path, path[1:], strict=False):
-        d = SQRT2 if a[0] != b[0] and a[1] != b[1] else 1.0
+        d = DIAGONAL if a[0] != b[0] and a[1] != b[1] else 1.0
         cost += edge_cost(ncost, step, b, d)
         length += d
     return cost, length
@@ -421,11 +422,25 @@ def test_node_costs_modes() -> None:
 
 
 def test_octile() -> None:
-    assert octile((0, 0), (3, 1)) == pytest.approx(2 + SQRT2)
+    assert octile((0, 0), (3, 1)) == pytest.approx(2 + math.sqrt(2.0), abs=1e-12)
     assert octile((5, 5), (5, 5)) == 0.0
     assert all(octile(a, b) == octile(b, a)
                for a, b in itertools.product([(0, 0), (2, 7), (9, 1)], repeat=2))
 
 
 def test_warm_up_compiles_every_kernel() -> None:
-    assert warm_up() >= 0.0
+    """After warm_up, a real search compiles nothing new: every kernel it needs is ready."""
+    import numba.core.registry
+
+    import mission_planner.search as search
+
+    warm_up()
+    kernels = {name: f for name, f in vars(search).items()
+               if isinstance(f, numba.core.registry.CPUDispatcher)}
+    before = {name: len(f.signatures) for name, f in kernels.items()}
+    assert sum(before.values()) > 0
+    ncost = node_costs(np.random.default_rng(1).random((7, 9)), 0.5, "linear")
+    astar(ncost, 0.3, (0, 0), (8, 6))
+    for method in METHODS:
+        GoalTree(ncost, 0.3, (8, 6), [(0, 0), (3, 2)], method=method).path_from((3, 2))
+    assert {name: len(f.signatures) for name, f in kernels.items()} == before

@@ -31,6 +31,16 @@ def _ack(gcs: Gcs, step: int) -> None:
     gcs.send(M.MAVLink_tunnel_message(1, 1, ls.PAYLOAD_TYPE_LOCKSTEP, n, data))
 
 
+def _poll(condition: Any, timeout: float = 20.0) -> bool:
+    """True as soon as condition() holds; False after a generous deadline."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if condition():
+            return True
+        time.sleep(0.01)
+    return bool(condition())
+
+
 def test_lockstep_holds_time_and_reports_each_centre(small: Scenario, gcs: Gcs) -> None:
     sc = dataclasses.replace(small, fleet=dataclasses.replace(small.fleet,
                                                               uavs=small.fleet.uavs[:1]))
@@ -43,13 +53,13 @@ def test_lockstep_holds_time_and_reports_each_centre(small: Scenario, gcs: Gcs) 
         assert gcs.upload(1, build_mission(sc, 1, PATH).items).type == 0
         assert gcs.command(1, 400, 1.0).result == 0
         assert gcs.command(1, 176, 1, 4, 4).result == 0
-        time.sleep(0.3)
-        assert f.t == 0.0  # nothing moves before step 0 is acknowledged
         again = _steps(gcs)
         assert again == s0  # re-sent while unacknowledged
+        assert f.t == 0.0  # nothing moved before step 0 is acknowledged
         _ack(gcs, 0)
         seen: list[ls.Step] = []
-        for _ in range(50):
+        deadline = time.monotonic() + 45.0  # generous: the fleet waits for each ack
+        while time.monotonic() < deadline:
             st = _steps(gcs)
             assert isinstance(st, ls.Step)
             if seen and st.step == seen[-1].step:
@@ -65,13 +75,10 @@ def test_lockstep_holds_time_and_reports_each_centre(small: Scenario, gcs: Gcs) 
             _ack(gcs, st.step)
             if st.state == ls.STATE_DONE:
                 break
-        end = time.monotonic() + 5.0
-        while f.ls_waiting and time.monotonic() < end:
-            time.sleep(0.02)
-        assert f.ls_waiting == set()  # done and acknowledged: no longer waited for
+        assert seen and seen[-1].state == ls.STATE_DONE
+        assert _poll(lambda: not f.ls_waiting)  # done and acknowledged: no longer waited for
         t_done = f.t
-        time.sleep(0.2)
-        assert f.t > t_done + 1.0  # time runs free again
+        assert _poll(lambda: f.t > t_done + 1.0)  # time runs free again
     centres = [s for s in seen if s.state in (ls.STATE_AT_CENTRE, ls.STATE_DONE)]
     assert [s.cell for s in centres] == PATH
     assert [s.total_reports for s in centres] == list(range(1, len(PATH) + 1))

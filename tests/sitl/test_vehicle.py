@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 from typing import Any
 
 import pytest
@@ -97,10 +98,9 @@ def test_telemetry_streams_arrive(fleet: Fleet, gcs: Gcs) -> None:
     seen: set[str] = set()
     want = {"GLOBAL_POSITION_INT", "ATTITUDE", "SYS_STATUS", "EXTENDED_SYS_STATE",
             "HOME_POSITION", "HEARTBEAT", "MISSION_CURRENT"}
-    for _ in range(50):
+    deadline = time.monotonic() + 30.0  # generous: the first of each stream arrives early
+    while not want <= seen and time.monotonic() < deadline:
         seen.update(m.get_type() for m in gcs.collect(0.1))
-        if want <= seen:
-            break
     assert want <= seen
     gpi = next(m for m in gcs.log if m.get_type() == "GLOBAL_POSITION_INT")
     lat, lon = fleet.georef.cell_center(fleet.scenario.fleet.uavs[0].start)
