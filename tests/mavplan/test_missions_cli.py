@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -84,9 +85,9 @@ def test_check_unparseable_file_is_one_line(tmp_path: Path,
     assert len(err) == 1 and str(path) in err[0] and "line 3" in err[0]
 
 
-def test_check_survey_plan_is_refused(shared_dir: Path,
+def test_check_survey_plan_is_refused(shared_file: Any,
                                       capsys: pytest.CaptureFixture[str]) -> None:
-    path = shared_dir / "data" / "qgc" / "qgroundcontrol_sample_with_survey.plan"
+    path = shared_file("data/qgc/qgroundcontrol_sample_with_survey.plan")
     assert main(["check", str(path)]) == 2
     err = capsys.readouterr().err
     assert "ComplexItem 'survey'" in err and "Traceback" not in err

@@ -139,8 +139,8 @@ def test_mavsdk_importer_reads_our_ardupilot_plan(tmp_path: Path, mavsdk_importe
     assert fence == data.fence
 
 
-def test_qgc_sample_reads_like_mavsdk(shared_dir: Path, mavsdk_importer: Any) -> None:
-    path = shared_dir / "data" / "qgc" / "qgroundcontrol_sample.plan"
+def test_qgc_sample_reads_like_mavsdk(shared_file: Any, mavsdk_importer: Any) -> None:
+    path = shared_file("data/qgc/qgroundcontrol_sample.plan")
     ours = read_plan(path)
     mission, fence, rally = mavsdk_import(mavsdk_importer, path, 12)
     assert len(ours.mission) == 6
@@ -151,8 +151,8 @@ def test_qgc_sample_reads_like_mavsdk(shared_dir: Path, mavsdk_importer: Any) ->
     assert ours.home == (47.3977507, 8.5456075, 488.93101752001763)
 
 
-def test_qgc_survey_is_refused_naming_the_complex_item(shared_dir: Path) -> None:
-    path = shared_dir / "data" / "qgc" / "qgroundcontrol_sample_with_survey.plan"
+def test_qgc_survey_is_refused_naming_the_complex_item(shared_file: Any) -> None:
+    path = shared_file("data/qgc/qgroundcontrol_sample_with_survey.plan")
     with pytest.raises(MissionFileError) as exc:
         read_plan(path)
     msg = str(exc.value)
