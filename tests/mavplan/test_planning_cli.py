@@ -124,3 +124,92 @@ def test_plan_out_writes_missions(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert {f"uav{i}.waypoints" for i in range(1, 11)} <= names
     assert "uav1.fence.waypoints" in names        # the intel knows one occupied cell
     assert not any(p.name.startswith(".mavplan-") for p in tmp_path.iterdir())
+
+
+# --------------------------------------------------------------------------- plan --out
+
+# MAV_CMD numbers and QGroundControl firmwareType values, as the files must carry them
+# (mavlink.io common.xml; QGC's MAV_AUTOPILOT codes: 12 PX4, 3 ArduPilot)
+NAV_WAYPOINT, NAV_LAND, NAV_TAKEOFF, DO_CHANGE_SPEED = 16, 21, 22, 178
+FIRMWARE = {"px4": 12, "ardupilot": 3}
+
+
+def _cell_of(lat: float, lon: float, scenario) -> tuple[int, int]:
+    """The grid cell of a point, by pyproj.Geod from the grid corner (heading 0 grids)."""
+    from pyproj import Geod
+
+    g = scenario.grid
+    assert g.heading_deg == 0.0
+    az, _, dist = Geod(ellps="WGS84").inv(g.origin_lon, g.origin_lat, lon, lat)
+    import math
+
+    east, north = dist * math.sin(math.radians(az)), dist * math.cos(math.radians(az))
+    return int(east // g.cell_size_m), int(north // g.cell_size_m)
+
+
+def _on_segment(a: tuple[int, int], b: tuple[int, int], c: tuple[int, int]) -> bool:
+    """c lies on the straight 8-connected run from a to b."""
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    n = max(abs(dx), abs(dy))
+    if n == 0:
+        return c == a
+    if not (abs(dx) in (0, n) and abs(dy) in (0, n)):
+        return False
+    return any((a[0] + k * dx // n, a[1] + k * dy // n) == c for k in range(n + 1))
+
+
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_plan_out_files_fly_the_planned_paths(autopilot: str, tmp_path: Path,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    from mission_planner.scenario import load_scenario
+
+    sc = load_scenario("small")
+    assert main(["plan", "small", "--json"]) == 0
+    planned = {u["id"]: [tuple(c) for c in u["path"]]
+               for u in json.loads(capsys.readouterr().out)["uavs"]}
+    assert all(len(p) > 2 for p in planned.values())
+    out = tmp_path / "m"
+    assert main(["plan", "small", "--out", str(out), "--autopilot", autopilot]) == 0
+    doc = json.loads((out / "plan.json").read_text("utf-8"))
+    assert {u["id"]: [tuple(c) for c in u["path"]] for u in doc["uavs"]} == planned
+    for uid, path in planned.items():
+        plan = json.loads((out / f"uav{uid}.plan").read_text("utf-8"))["mission"]
+        assert plan["firmwareType"] == FIRMWARE[autopilot]
+        items = plan["items"]
+        cmds = [it["command"] for it in items]
+        assert cmds[:2] == [NAV_TAKEOFF, DO_CHANGE_SPEED] and cmds[-1] == NAV_LAND
+        assert set(cmds[2:-1]) == {NAV_WAYPOINT}
+        assert items[1]["params"][1] == sc.uav(uid).speed_mps
+        cells = [_cell_of(it["params"][4], it["params"][5], sc) for it in items
+                 if it["command"] != DO_CHANGE_SPEED]
+        assert cells[0] == path[0] and cells[-1] == path[-1] == cells[-2]
+        assert all(it["params"][6] == sc.fleet.altitude_m for it in items
+                   if it["command"] in (NAV_TAKEOFF, NAV_WAYPOINT))
+        # every waypoint is a cell of the path, in order, and the path runs straight
+        # from one waypoint to the next
+        idx = [path.index(c) for c in cells[:-1]]
+        assert idx == sorted(idx) and idx[-1] == len(path) - 1
+        for i, j in zip(idx, idx[1:], strict=False):
+            assert all(_on_segment(path[i], path[j], path[k]) for k in range(i, j + 1))
+        home = plan["plannedHomePosition"]
+        assert _cell_of(home[0], home[1], sc) == path[0]
+
+
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_plan_out_waypoints_file_matches_the_plan(autopilot: str, tmp_path: Path) -> None:
+    out = tmp_path / "m"
+    assert main(["plan", "small", "--out", str(out), "--autopilot", autopilot]) == 0
+    items = json.loads((out / "uav2.plan").read_text("utf-8"))["mission"]["items"]
+    lines = (out / "uav2.waypoints").read_text("utf-8").splitlines()
+    assert lines[0] == "QGC WPL 110"
+    rows = [line.split("\t") for line in lines[1:]]
+    assert [int(r[0]) for r in rows] == list(range(len(items) + 1))  # home row, then items
+    assert [int(r[3]) for r in rows[1:]] == [it["command"] for it in items]
+    for r, it in zip(rows[1:], items, strict=True):
+        if it["command"] != DO_CHANGE_SPEED:
+            assert float(r[8]) == pytest.approx(it["params"][4], abs=1e-7)
+            assert float(r[9]) == pytest.approx(it["params"][5], abs=1e-7)
+    # which row is current says the flavour: ArduPilot's seq 0 is home, PX4's the takeoff
+    current = [int(r[1]) for r in rows]
+    assert current == ([1] + [0] * len(items) if autopilot == "ardupilot"
+                       else [0, 1] + [0] * (len(items) - 1))
