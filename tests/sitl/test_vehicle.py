@@ -227,3 +227,64 @@ def test_request_message_answers_streams_with_contiguous_sequence(small: Scenari
     assert kinds.count("COMMAND_ACK") == 8
     seqs = [m.get_seq() for m in msgs]
     assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))  # no gap, nothing reused
+
+
+# --------------------------------------------------------------- protocol timers, no sockets
+
+def _sent(v: Any, kind: str) -> list[Any]:
+    parser = M.MAVLink(None, 0, 0)
+    return [m for d in v.take_datagrams() for m in parser.parse_buffer(d) or []
+            if m.get_type() == kind]
+
+
+def _timer_run(small: Scenario, opts: Any) -> tuple[list[float], float | None]:
+    """Start an upload, go silent after item 0; (times of re-requests, time it gave up)."""
+    from sitl.vehicle import Vehicle
+
+    v = Vehicle(small, small.fleet.uavs[0], 1, opts)
+    items = build_mission(small, 1, [(0, 2), (1, 2), (2, 3)]).items
+    gcs = M.MAVLink(None, 245, 190)
+    t0 = 50.0
+    v.receive(M.MAVLink_mission_count_message(1, 1, len(items), 0, 0).pack(gcs), t0)
+    first = items[0]
+    v.receive(M.MAVLink_mission_item_int_message(
+        1, 1, 0, first.frame, first.command, first.current, first.autocontinue, first.param1,
+        first.param2, first.param3, first.param4, first.x, first.y, first.z, 0).pack(gcs), t0)
+    assert [m.seq for m in _sent(v, "MISSION_REQUEST_INT")] == [0, 1]
+    resent: list[float] = []
+    gave_up = None
+    dt = 0.005
+    for k in range(1, int(12.0 / dt)):
+        now = t0 + k * dt
+        v.step(k * dt, dt, now)
+        resent += [now for m in _sent(v, "MISSION_REQUEST_INT") if m.seq == 1]
+        if gave_up is None and not v.server.busy:
+            gave_up = now
+    return resent, gave_up
+
+
+@pytest.mark.parametrize(("retry", "timeout"), [(None, None), (0.6, 2.0)])
+def test_vehicle_options_drive_the_mission_protocol_timers(small: Scenario, retry, timeout):
+    """The vehicle re-requests every VehicleOptions.retry_s (PX4: 250 ms) and gives up
+    after VehicleOptions.timeout_s (PX4: 5 s) of silence."""
+    from sitl.vehicle import VehicleOptions
+
+    opts = VehicleOptions() if retry is None else VehicleOptions(retry_s=retry,
+                                                                 timeout_s=timeout)
+    want_retry, want_timeout = (0.25, 5.0) if retry is None else (retry, timeout)
+    resent, gave_up = _timer_run(small, opts)
+    assert resent, "no re-request at all"
+    gaps = [b - a for a, b in zip([50.0, *resent], resent, strict=False)]
+    assert all(g == pytest.approx(want_retry, abs=0.006) for g in gaps), gaps
+    assert gave_up == pytest.approx(50.0 + want_timeout, abs=0.006)
+    assert len(resent) == int(want_timeout / want_retry)
+
+
+def test_fleet_options_reach_each_vehicles_protocol_timers(small: Scenario) -> None:
+    f = Fleet(small, FleetOptions(local_ports=(0, 0, 0), remote_ports=(9, 9, 9),
+                                  retry_s=0.7, timeout_s=3.5))
+    try:
+        assert [(v.server.retry_s, v.server.timeout_s) for v in f.vehicles] == [(0.7, 3.5)] * 3
+        assert all(v.opts.retry_s == 0.7 for v in f.vehicles)
+    finally:
+        f.close()
