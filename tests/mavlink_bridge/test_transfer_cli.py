@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import socket
 import subprocess
 import sys
@@ -34,12 +35,13 @@ def free_port() -> int:
 class Vehicle:
     """A FakeVehicle bound to its own port, sending to the GCS port (PX4 style)."""
 
-    def __init__(self, key: bytes | None = None, **kw) -> None:
+    def __init__(self, key: bytes | None = None, cls: type[FakeVehicle] = FakeVehicle,
+                 **kw) -> None:
         self.gcs_port, self.port = free_port(), free_port()
         signing = SigningConfig(key) if key else None
         self.conn = open_connection(f"udpin:127.0.0.1:{self.port}", 1, 1, signing,
                                     clients=[("127.0.0.1", self.gcs_port)])
-        self.vehicle = FakeVehicle(self.conn, heartbeat_period=0.1, **kw)
+        self.vehicle = cls(self.conn, heartbeat_period=0.1, **kw)
         self.thread = VehicleThread(self.vehicle)
 
     @property
@@ -199,9 +201,15 @@ def test_upload_verify_download_against_the_sitl_vehicle(plan_file: Path, tmp_pa
         out = tmp_path / "back.plan"
         assert main(["download", "--connect", url, "-o", str(out)]) == 0
         sent, got = read_plan(plan_file), read_plan(out)
-        assert [(i.command, i.x, i.y, i.z) for i in got.mission] == [
-            (i.command, i.x, i.y, i.z) for i in sent.mission]
-        assert len(got.fence) == len(sent.fence) == 4
+        assert _fields(got.mission) == _fields(sent.mission)
+        assert _fields(got.fence) == _fields(sent.fence) and len(got.fence) == 4
+        # home is what the vehicle's HOME_POSITION says: vehicle 1's start cell centre
+        from mission_planner.geodesy import georef_for
+        from mission_planner.scenario import load_scenario
+
+        sc = load_scenario("paper")
+        lat, lon = georef_for(sc.grid).cell_center(sc.fleet.uavs[0].start)
+        assert got.home == pytest.approx((lat, lon, 0.0), abs=1e-7)
     finally:
         proc.terminate()
         proc.wait(timeout=10)
@@ -213,3 +221,68 @@ def test_upload_with_udpout_to_the_vehicle_port(plan_file: Path, capsys) -> None
                    "--type", "mission", "--timeout", "3"])
         assert rc == 0, capsys.readouterr().err
         assert len(v.vehicle.plans[0]) == 12
+
+
+class AlteringVehicle(FakeVehicle):
+    """Stores a mission other than the one it was sent: item 3 ends up 5 m higher."""
+
+    def _final_ack(self, sender, mtype, crc) -> None:
+        plan = self.plans[mtype]
+        if mtype == 0 and len(plan) > 3:
+            plan[3] = dataclasses.replace(plan[3], z=plan[3].z + 5.0)
+        super()._final_ack(sender, mtype, crc)
+
+
+def test_verify_fails_on_a_vehicle_that_stores_something_else(plan_file: Path, capsys) -> None:
+    with Vehicle(cls=AlteringVehicle) as v:
+        rc = main(["upload", str(plan_file), "--connect", v.url, "--verify", "--type",
+                   "mission"])
+    out, err = capsys.readouterr()
+    assert rc == 2
+    assert "uploaded 12 mission item(s)" in out and "verified" not in out
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("mavplan: error: --verify: mission on system 1 differs")
+    assert "3" in last and "Traceback" not in err
+
+
+def test_verify_passes_the_same_upload_on_an_honest_vehicle(plan_file: Path, capsys) -> None:
+    with Vehicle() as v:
+        rc = main(["upload", str(plan_file), "--connect", v.url, "--verify", "--type",
+                   "mission"])
+    assert rc == 0, capsys.readouterr().err
+    assert "verified 12 mission item(s)" in capsys.readouterr().out
+
+
+def _fields(items: list[MissionItem]) -> list[tuple]:
+    """Every field of every item (NaN made comparable)."""
+    return [tuple("nan" if isinstance(v, float) and v != v else v
+                  for v in dataclasses.astuple(i)) for i in items]
+
+
+@pytest.mark.parametrize("flavour", ["px4", "ardupilot"])
+def test_download_writes_the_whole_plan_home_included(flavour: str, plan_file: Path,
+                                                      tmp_path: Path, capsys) -> None:
+    vehicle_home = (473981234, 85467890, 512.5)  # not the file's home
+    with Vehicle(flavour=flavour, home=vehicle_home) as v:
+        assert main(["upload", str(plan_file), "--connect", v.url]) == 0, \
+            capsys.readouterr().err
+        stored = {t: list(v.vehicle.plans[t]) for t in (0, 1)}
+        out = tmp_path / "back.plan"
+        assert main(["download", "--connect", v.url, "-o", str(out)]) == 0
+    sent = read_plan(plan_file, flavour)
+    got = read_plan(out)
+    assert got.autopilot == flavour
+    assert _fields(got.fence) == _fields(stored[1]) == _fields(sent.fence)
+    assert got.rally == []
+    if flavour == "ardupilot":
+        # seq 0 is the vehicle's own home: the file's home is that one, altitude included
+        assert got.home == (vehicle_home[0] / 1e7, vehicle_home[1] / 1e7, vehicle_home[2])
+        h = got.mission[0]
+        assert (h.command, h.x, h.y, h.z) == (16, *vehicle_home)
+        assert _fields(got.mission[1:]) == _fields(stored[0][1:]) == _fields(sent.mission[1:])
+    else:
+        # this vehicle answers no HOME_POSITION: home is the first positional item, at 0 m
+        # AMSL, and the items are exactly those sent
+        first = next(i for i in sent.mission if i.frame in (0, 3, 5, 6) and (i.x or i.y))
+        assert got.home == (first.x / 1e7, first.y / 1e7, 0.0)
+        assert _fields(got.mission) == _fields(stored[0]) == _fields(sent.mission)
