@@ -83,8 +83,10 @@ def options_from_args(args: argparse.Namespace) -> FleetOptions:
         raise InputError(f"--dt {args.dt}: must be in (0, 1] seconds")
     if args.telemetry_cap is not None and args.telemetry_cap <= 0:
         raise InputError(f"--telemetry-cap {args.telemetry_cap}: must be > 0 Hz")
-    if args.duration is not None and args.duration <= 0:
+    if args.duration is not None and not args.duration > 0:
         raise InputError(f"--duration {args.duration}: must be > 0 s")
+    if not (math.isfinite(args.status_every) and args.status_every > 0):
+        raise InputError(f"--status-every {args.status_every}: must be > 0 s")
     link = link_config_from_args(args)
     if link.range_m is not None:
         raise InputError("--link-range: a range limit applies between vehicles (the swarm "

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import signal
 import sys
 import threading
@@ -42,6 +43,8 @@ def parse_address(text: str, flag: str) -> tuple[str, int]:
 
 
 def cmd_link(args: argparse.Namespace) -> int:
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise InputError(f"--duration {args.duration:g}: must be > 0 s")
     listen = parse_address(args.listen, "--listen")
     to = parse_address(args.to, "--to")
     cfg = link_config_from_args(args)

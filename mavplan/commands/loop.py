@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import faulthandler
+import math
 import signal
 import sys
 import threading
@@ -89,6 +90,10 @@ def cmd_replan(args: argparse.Namespace) -> int:
     from mavplan.daemon.runner import DaemonOptions, FleetDaemon, write_json_atomic
 
     check_flags(args)
+    _positive(args.status_every, "--status-every")
+    for flag, folder in (("--state", args.state), ("--missions-dir", args.missions_dir),
+                         ("--tlog-dir", args.tlog_dir)):
+        _folder(folder, flag)
     scenario = load_scenario(args.scenario)
     config = _config(scenario, args, args.w, args.bound)
     link = link_config_from_args(args)
@@ -135,6 +140,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from mavplan.demo import DemoOptions, run_demo
 
     check_flags(args)
+    _positive(args.speedup, "--speedup")
+    _positive(args.timeout, "--timeout")
+    _folder(args.out, "--out")
     scenario = load_scenario(args.scenario)
     ws = args.w
     bounds = args.bound
@@ -148,6 +156,16 @@ def cmd_demo(args: argparse.Namespace) -> int:
                        swarm_port=args.swarm_port, lethal=args.lethal, seed=args.seed,
                        timeout=args.timeout, planner_flags=_flags_of(args))
     return run_demo(opts, json_out=args.json, stream=sys.stdout)
+
+
+def _positive(value: float, flag: str) -> None:
+    if not (math.isfinite(value) and value > 0):
+        raise InputError(f"{flag} {value:g}: must be > 0")
+
+
+def _folder(path: Path | None, flag: str) -> None:
+    if path is not None and path.exists() and not path.is_dir():
+        raise InputError(f"{flag}: {path} exists and is not a folder")
 
 
 def _flags_of(args: argparse.Namespace) -> list[str]:

@@ -186,6 +186,8 @@ def _write_out(scenario: Scenario, doc: dict[str, Any], out: Path, autopilot: st
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     check_flags(args)
+    if args.figures is not None and args.figures.exists() and not args.figures.is_dir():
+        raise InputError(f"--figures: {args.figures} exists and is not a folder")
     scenario = load_scenario(args.scenario)
     configs = [_config(scenario, args, w, None) for w in args.w]
     configs += [_config(scenario, args, None, b) for b in args.bound]

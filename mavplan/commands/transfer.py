@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -92,6 +93,18 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 
 # ------------------------------------------------------------------------------ plumbing
+
+
+def _check_common(args: argparse.Namespace) -> None:
+    """The numeric flags of _common, before anything is opened."""
+    if not (math.isfinite(args.timeout) and args.timeout > 0):
+        raise InputError(f"--timeout {args.timeout:g}: must be > 0 s")
+    if args.target_system is not None and not 1 <= args.target_system <= 255:
+        raise InputError(f"--target-system {args.target_system}: must be 1..255")
+    if not 0 <= args.target_component <= 255:
+        raise InputError(f"--target-component {args.target_component}: must be 0..255")
+    if not 1 <= args.system_id <= 255:
+        raise InputError(f"--system-id {args.system_id}: must be 1..255")
 
 
 def _connect(args: argparse.Namespace) -> tuple[MavConnection, MissionClient]:
@@ -182,6 +195,7 @@ def _lists(data: PlanData) -> dict[int, list[MissionItem]]:
 def cmd_upload(args: argparse.Namespace) -> int:
     path = Path(args.file)
     file_kind(path, "FILE")
+    _check_common(args)
     if not path.exists():
         raise InputError(f"{path}: no such file")
     conn, client = _connect(args)
@@ -217,6 +231,7 @@ def cmd_upload(args: argparse.Namespace) -> int:
 def cmd_download(args: argparse.Namespace) -> int:
     out = Path(args.output)
     kind = file_kind(out, "-o")
+    _check_common(args)
     conn, client = _connect(args)
     with conn:
         autopilot = "ardupilot" if client.is_ardupilot else "px4"
