@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import tomllib
+
 import numpy as np
 import pytest
 
@@ -134,3 +136,123 @@ def test_path_danger_excludes_start() -> None:
     r, s = path_danger(d, [(0, 0), (1, 0), (2, 0)])
     assert r == pytest.approx(0.3)
     assert s == pytest.approx(0.9 * 0.8)
+
+
+# --------------------------------------------------------------- belief bookkeeping
+
+THREAT = Threat(n_hostile=3, agents=((1, 1), (4, 3), (0, 3)))
+
+
+def test_observe_returns_only_the_new_information() -> None:
+    b = Belief(GRID, THREAT)
+    assert b.version == 0
+    got = b.observe([((5, 0), True), ((1, 1), True), ((0, 4), False), ((2, 2), True),
+                     ((3, 0), False)])
+    # off-grid cells (x = 5, y = 4) are skipped, not the end of the list
+    assert got == [((1, 1), True), ((2, 2), True), ((3, 0), False)]
+    assert (b.n_observed, b.n_occupied, b.version) == (3, 2, 1)
+    assert b.prior == pytest.approx((3 - 2) / (20 - 3))
+    assert b.observe([((1, 1), True), ((3, 0), False)]) == []  # nothing new
+    assert b.version == 1
+    assert b.observe([((3, 0), True)]) == [((3, 0), True)]  # empty -> occupied wins
+    assert (b.n_observed, b.n_occupied, b.version) == (3, 3, 2)
+
+
+def test_edge_cells_are_observed() -> None:
+    b = Belief(GRID, THREAT)
+    assert b.observe([((4, 3), True), ((4, 0), False), ((0, 3), False)]) == [
+        ((4, 3), True), ((4, 0), False), ((0, 3), False)]
+
+
+def test_known_and_observed_cells() -> None:
+    b = Belief(GRID, THREAT)
+    b.observe([((4, 1), True), ((2, 3), False)])
+    assert [b.known(c) for c in [(4, 1), (2, 3), (1, 4 - 1), (1, 0)]] == [1, 0, -1, -1]
+    assert sorted(b.observed_cells()) == [((2, 3), False), ((4, 1), True)]
+
+
+def test_copy_is_independent() -> None:
+    b = Belief(GRID, THREAT)
+    b.observe([((1, 1), True)])
+    d = b.danger()
+    c = b.copy()
+    assert c.grid == GRID and c.threat == THREAT
+    assert (c.n_observed, c.n_occupied, c.version) == (1, 1, 1)
+    assert c.danger() is d  # the cached map travels with the copy
+    c.observe([((2, 2), False)])
+    assert b.known((2, 2)) == -1 and b.n_observed == 1 and b.danger() is d
+    assert c.known((1, 1)) == 1 and c.n_observed == 2
+
+
+def test_danger_map_is_cached_read_only() -> None:
+    b = Belief(GRID, THREAT)
+    d = b.danger()
+    assert not d.flags.writeable
+    assert b.danger() is d
+    b.observe([((0, 0), False)])
+    assert b.danger() is not d
+
+
+def test_from_scenario_applies_the_intel() -> None:
+    sc = parse_scenario(tomllib.loads(SCENARIO_WITH_INTEL), "intel.toml")
+    b = Belief.from_scenario(sc)
+    assert sorted(b.observed_cells()) == [((0, 0), False), ((2, 1), True), ((3, 3), False)]
+    assert Belief.from_scenario(sc, with_intel=False).n_observed == 0
+
+
+SCENARIO_WITH_INTEL = """
+name = "intel"
+[grid]
+nx = 5
+ny = 4
+cell_size_m = 10.0
+origin_lat = 47.0
+origin_lon = 8.0
+[threat]
+n_hostile = 2
+agents = [[2, 1], [4, 0]]
+[intel]
+occupied = [[2, 1]]
+empty = [[0, 0], [3, 3]]
+[fleet]
+altitude_m = 30.0
+speed_mps = 5.0
+[[fleet.uav]]
+id = 1
+start = [0, 0]
+goal = [4, 3]
+"""
+
+
+def test_truth_occupancy_marks_the_agents() -> None:
+    from mission_planner.habitat import truth_occupancy
+
+    occ = truth_occupancy(GRID, THREAT)
+    assert occ.dtype == bool and occ.shape == (4, 5)
+    assert sorted((int(x), int(y)) for y, x in zip(*np.nonzero(occ), strict=True)) == [
+        (0, 3), (1, 1), (4, 3)]
+
+
+def test_sense_block_is_the_3x3_block_clipped_at_the_border() -> None:
+    truth = np.zeros((4, 5), dtype=bool)
+    truth[1, 1] = truth[3, 4] = True
+    assert sense_block((1, 1), truth) == [
+        ((0, 0), False), ((1, 0), False), ((2, 0), False),
+        ((0, 1), False), ((1, 1), True), ((2, 1), False),
+        ((0, 2), False), ((1, 2), False), ((2, 2), False)]
+    assert sense_block((4, 3), truth) == [((3, 2), False), ((4, 2), False),
+                                          ((3, 3), False), ((4, 3), True)]
+
+
+def test_path_danger_of_short_paths() -> None:
+    d = np.full((4, 5), 0.25)
+    assert path_danger(d, []) == (0.0, 1.0)
+    assert path_danger(d, [(0, 0)]) == (0.0, 1.0)  # nothing entered
+    assert path_danger(d, [(0, 0), (1, 1)]) == (0.25, 0.75)
+
+
+def test_kernel_from_threat_keeps_each_ring_weight() -> None:
+    k = Kernel.from_threat(Threat(n_hostile=1, k_o=0.9, k_n1=0.3, k_n2=0.1))
+    assert (k.k_o, k.k_n1, k.k_n2) == (0.9, 0.3, 0.1)
+    assert sorted({w for _, _, w in k.offsets()}) == [0.1, 0.3, 0.9]
+    assert len(Kernel(k_n2=0.0).offsets()) == 5  # a zero ring adds no offsets
