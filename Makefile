@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 TEST_STAMP := $(VENV)/.installed-test
 
-.PHONY: demo test bench lint venv clean
+.PHONY: demo test bench lint venv clean mutate
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -25,8 +25,8 @@ demo: $(STAMP)
 	$(BIN)/mavplan demo
 
 lint: $(TEST_STAMP)
-	$(BIN)/ruff check mission_planner mavlink_bridge sitl mavplan tests benchmarks
-	$(BIN)/mypy mission_planner mavlink_bridge sitl mavplan
+	$(BIN)/ruff check mission_planner mavlink_bridge sitl mavplan tests benchmarks tools
+	$(BIN)/mypy mission_planner mavlink_bridge sitl mavplan tools
 
 test: $(TEST_STAMP)
 	$(MAKE) lint
@@ -35,5 +35,11 @@ test: $(TEST_STAMP)
 bench: $(TEST_STAMP)
 	$(BIN)/python -m benchmarks
 
+# Mutation testing (slow, not part of `make test`): MODULES=... to pick (e.g. `listed`,
+# `habitat sweep`); docs/testing.md has the scores.
+MODULES ?=
+mutate: $(TEST_STAMP)
+	nice -n 15 $(BIN)/python tools/mutate.py $(MODULES) --json .mutation/scores.json
+
 clean:
-	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache .mutation mutants

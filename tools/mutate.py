@@ -1,0 +1,167 @@
+"""Mutation testing (`make mutate`): how many one-line changes of the product the tests catch.
+
+Each module is mutated with mutmut in its own scratch copy of the repository (so the work
+tree is never touched), and each mutant is run against that module's own test files only,
+which keeps a run feasible on a small machine. Prints the score per module and writes the
+surviving mutants' diffs beside the copies. docs/testing.md records the results.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tarfile
+import tempfile
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+# module -> the tests each of its mutants runs (those that exist in the copy)
+TESTS: dict[str, list[str]] = {
+    # test_metrics.py checks the danger maps and beliefs against the plain reference model
+    # without running a search (no numba compilation in the scratch copy)
+    "mission_planner/habitat.py": ["tests/mission_planner/test_habitat.py",
+                                   "tests/mission_planner/test_metrics.py"],
+    "mission_planner/metrics.py": ["tests/mission_planner/test_metrics.py",
+                                   "tests/mission_planner/test_simulate.py"],
+    "mission_planner/simulate.py": ["tests/mission_planner/test_simulate.py",
+                                    "tests/mission_planner/test_model_reference.py"],
+    "mission_planner/sweep.py": ["tests/mission_planner/test_sweep.py"],
+    "mavlink_bridge/mission_client.py": ["tests/mavlink_bridge/test_mission_client.py"],
+}
+LISTED = ("habitat", "sweep", "simulate", "metrics", "mission_builder", "wpl_file",
+          "plan_file", "mission_check")
+
+# mutmut's exit codes per mutant
+SURVIVED = {0}
+NO_TESTS = {5, 33}
+TIMEOUT = {24, -24, 36, 152, 255}
+
+
+def module_path(name: str) -> str:
+    if name.endswith(".py"):
+        return name
+    if name == "mission_client":
+        return "mavlink_bridge/mission_client.py"
+    return f"mission_planner/{name}.py"
+
+
+def all_modules() -> list[str]:
+    mods = sorted(str(p.relative_to(REPO)) for p in (REPO / "mission_planner").glob("*.py")
+                  if p.name != "__init__.py")
+    return [*mods, "mavlink_bridge/mission_client.py"]
+
+
+def tests_for(module: str, root: Path) -> list[str]:
+    stem = Path(module).stem
+    pkg = Path(module).parts[0]
+    default = [f"tests/{pkg}/test_{stem}.py"]
+    return [t for t in dict.fromkeys(TESTS.get(module, default) + default)
+            if (root / t).exists()]
+
+
+def make_copy(dest: Path, rev: str | None) -> None:
+    """The repository's files (tracked and new, or those of `rev`) copied into dest."""
+    if dest.exists():
+        shutil.rmtree(dest)
+    dest.mkdir(parents=True)
+    if rev is not None:
+        with tempfile.TemporaryFile() as tmp:
+            subprocess.run(["git", "archive", rev], cwd=REPO, stdout=tmp, check=True)
+            tmp.seek(0)
+            with tarfile.open(fileobj=tmp) as tar:
+                tar.extractall(dest, filter="data")
+        return
+    files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=REPO,
+                           check=True, capture_output=True, text=True).stdout.split()
+    for f in files:
+        src = REPO / f
+        if src.is_file():
+            (dest / f).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src, dest / f)
+
+
+def configure(root: Path, module: str, tests: list[str]) -> None:
+    with (root / "pyproject.toml").open("a", encoding="utf-8") as fh:
+        fh.write("\n[tool.mutmut]\n")
+        fh.write(f"source_paths = [{json.dumps(module)}]\n")
+        fh.write(f"pytest_add_cli_args_test_selection = {json.dumps(tests)}\n")
+        fh.write('also_copy = ["mission_planner", "mavlink_bridge", "sitl", "mavplan", '
+                 '"tests"]\n')
+        # mutmut times each mutant out itself; numba's first compilation in a fresh copy
+        # may take longer than the suite's per-test limit on a loaded machine
+        fh.write('pytest_add_cli_args = ["--timeout=0", "-q"]\n')
+
+
+def score(root: Path, module: str) -> dict[str, object]:
+    meta = json.loads((root / "mutants" / f"{module}.meta").read_text("utf-8"))
+    codes: dict[str, int | None] = meta["exit_code_by_key"]
+    survived = sorted(k for k, c in codes.items() if c in SURVIVED)
+    no_tests = sorted(k for k, c in codes.items() if c in NO_TESTS)
+    unchecked = [k for k, c in codes.items() if c is None]
+    timeout = [k for k, c in codes.items() if c in TIMEOUT]
+    total = len(codes) - len(unchecked)
+    killed = total - len(survived) - len(no_tests)
+    return {"module": module, "total": total, "killed": killed, "timeout": len(timeout),
+            "survived": survived, "no_tests": no_tests,
+            "score": round(100.0 * killed / total, 1) if total else 100.0}
+
+
+def run_module(module: str, work: Path, rev: str | None, mutmut: str) -> dict[str, object]:
+    root = work / Path(module).stem
+    make_copy(root, rev)
+    tests = tests_for(module, root)
+    if not tests:
+        raise SystemExit(f"mutate: no test file for {module}")
+    configure(root, module, tests)
+    print(f"mutate: {module} against {' '.join(tests)}", file=sys.stderr, flush=True)
+    log = (root / "mutmut.log").open("w", encoding="utf-8")
+    rc = subprocess.run([mutmut, "run", "--max-children", "1"], cwd=root, stdout=log,
+                        stderr=subprocess.STDOUT, env={**os.environ, "PYTHONHASHSEED": "0"})
+    log.close()
+    if rc.returncode != 0:
+        tail = (root / "mutmut.log").read_text("utf-8", "replace")[-2000:]
+        raise SystemExit(f"mutate: mutmut failed on {module} (exit {rc.returncode}):\n{tail}")
+    result = score(root, module)
+    with (root / "survivors.diff").open("w", encoding="utf-8") as fh:
+        for name in [*result["survived"], *result["no_tests"]]:  # type: ignore[misc]
+            shown = subprocess.run([mutmut, "show", name], cwd=root, capture_output=True,
+                                   text=True)
+            fh.write(f"# {name}\n{shown.stdout}\n")
+    return result
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="tools/mutate.py", description=__doc__)
+    p.add_argument("modules", nargs="*",
+                   help="module names or paths (default: all of mission_planner/ and "
+                        "mavlink_bridge/mission_client.py); 'listed' for the eight of "
+                        "docs/testing.md")
+    p.add_argument("--work", type=Path, default=REPO / ".mutation",
+                   help="scratch folder for the copies (default .mutation/)")
+    p.add_argument("--rev", default=None,
+                   help="mutate the files of this git revision instead of the work tree")
+    p.add_argument("--json", type=Path, default=None, help="also write the scores here")
+    args = p.parse_args(argv)
+    names: list[str] = []
+    for n in args.modules or all_modules():
+        names += list(LISTED) if n == "listed" else [n]
+    mutmut = shutil.which("mutmut", path=str(Path(sys.executable).parent)) or "mutmut"
+    results = []
+    for name in names:
+        r = run_module(module_path(name), args.work, args.rev, mutmut)
+        results.append(r)
+        print(f"{r['module']}: {r['killed']}/{r['total']} killed ({r['score']}%), "
+              f"{len(r['survived'])} survived, {len(r['no_tests'])} not covered",  # type: ignore[arg-type]
+              flush=True)
+    if args.json is not None:
+        args.json.write_text(json.dumps(results, indent=2) + "\n", "utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
