@@ -146,3 +146,27 @@ def test_bad_input_is_refused() -> None:
         build_mission(s, 1, [], "px4")
     with pytest.raises(ValueError):
         build_mission(s, 1, PATH, "inav")
+
+
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_every_item_field(autopilot: str) -> None:
+    """Params, flags and coordinates of each item, as MAV_CMD defines them (mavlink.io):
+    no hold time, acceptance radius s / 4, no pass radius, yaw NaN (unchanged)."""
+    sc = make_scenario()
+    b = build_mission(sc, 1, PATH, autopilot)
+    items = b.items[1:] if autopilot == "ardupilot" else b.items
+    takeoff, speed, *wps, land = items
+    nan = "nan"
+
+    def fields(it: Any) -> tuple:
+        return tuple(nan if isinstance(v, float) and math.isnan(v) else v
+                     for v in (it.param1, it.param2, it.param3, it.param4, it.autocontinue,
+                               it.mission_type))
+
+    assert fields(takeoff) == (0.0, 0.0, 0.0, nan, 1, 0)
+    assert fields(speed) == (1.0, 12.5, -1.0, 0.0, 1, 0) and (speed.x, speed.y, speed.z) == (
+        0, 0, 0.0)
+    assert all(fields(w) == (0.0, 10.0, 0.0, nan, 1, 0) for w in wps)
+    assert fields(land) == (0.0, 0.0, 0.0, nan, 1, 0) and land.z == 0.0
+    assert [it.current for it in b.items] == [1] + [0] * (len(b.items) - 1)
+    assert [it.seq for it in b.items] == list(range(len(b.items)))
