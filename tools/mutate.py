@@ -85,6 +85,20 @@ def make_copy(dest: Path, rev: str | None) -> None:
             shutil.copy2(src, dest / f)
 
 
+def reuse_numba_cache(dest: Path) -> None:
+    """Copy numba's on-disk cache of unchanged sources, so a copy need not recompile."""
+    for cached in REPO.glob("*/__pycache__/*.nb[ic]"):
+        src = cached.parent.parent / (cached.name.split(".")[0] + ".py")
+        mirror = dest / src.relative_to(REPO)
+        if not (src.is_file() and mirror.is_file()
+                and mirror.read_bytes() == src.read_bytes()):
+            continue
+        st = src.stat()
+        os.utime(mirror, ns=(st.st_atime_ns, st.st_mtime_ns))  # the stamp numba checks
+        (mirror.parent / "__pycache__").mkdir(exist_ok=True)
+        shutil.copy2(cached, mirror.parent / "__pycache__" / cached.name)
+
+
 def configure(root: Path, module: str, tests: list[str]) -> None:
     with (root / "pyproject.toml").open("a", encoding="utf-8") as fh:
         fh.write("\n[tool.mutmut]\n")
@@ -114,6 +128,7 @@ def score(root: Path, module: str) -> dict[str, object]:
 def run_module(module: str, work: Path, rev: str | None, mutmut: str) -> dict[str, object]:
     root = work / Path(module).stem
     make_copy(root, rev)
+    reuse_numba_cache(root)
     tests = tests_for(module, root)
     if not tests:
         raise SystemExit(f"mutate: no test file for {module}")
