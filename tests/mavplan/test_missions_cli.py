@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -87,9 +88,9 @@ def test_check_short_row_is_a_defect_of_its_item(tmp_path: Path,
     assert out.out.splitlines()[0].startswith("item 1 (line 3): expected 12 tab-separated")
 
 
-def test_check_survey_plan_is_refused(shared_dir: Path,
+def test_check_survey_plan_is_refused(shared_file: Any,
                                       capsys: pytest.CaptureFixture[str]) -> None:
-    path = shared_dir / "data" / "qgc" / "qgroundcontrol_sample_with_survey.plan"
+    path = shared_file("data/qgc/qgroundcontrol_sample_with_survey.plan")
     assert main(["check", str(path)]) == 2
     out = capsys.readouterr().out
     assert "ComplexItem 'survey'" in out and "Traceback" not in out
