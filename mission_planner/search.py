@@ -320,15 +320,26 @@ def _tree_state(nx: int, ny: int) -> FloatMap:  # pragma: no cover - jit
 @numba.njit(cache=True, nogil=True)
 def _tree_kernel(nx: int, ny: int, flat: FloatMap, step: float, goal: int, targets: IntArray,
                  width: float, nslots: int, mode: int, cheap: float, pool_chunks: int,
-                 heap_cap: int) -> tuple[FloatMap, ByteArray, int, int]:  # pragma: no cover
+                 heap_cap: int, sec_flat: FloatMap, sec_fac: float,
+                 blocked: npt.NDArray[np.uint8]) -> tuple[FloatMap, ByteArray, int, int]:  # pragma: no cover
     # A cell is settled when its length is stored negated (-0.0 for the goal, which no
     # relaxation can improve anyway). An entry of a bucket is stale exactly when its cell is
     # settled: improvements only move a cell to an earlier bucket, drained before. Indices
     # are cast to uint64 in the hot loops: numba then skips its negative-index wraparound.
+    # The second key is the length plus sec_fac * sec_flat[entered cell] (sec_fac = 0: the
+    # length alone). Blocked cells look like the border: settled, never entered.
     pw = nx + 2
     nc = _pad(flat, nx, ny)
+    snc = _pad(sec_flat, nx, ny) if sec_fac != 0.0 else nc
     dl = _tree_state(nx, ny)
     p = pw * (ny + 2)
+    if len(blocked) > 0:
+        for y in range(ny):
+            for x in range(nx):
+                if blocked[y * nx + x]:
+                    c = (y + 1) * pw + x + 1
+                    dl[2 * c] = -1.0
+                    dl[2 * c + 1] = -1.0
     succ = np.full(p, -1, dtype=np.int8)
     dlt = _deltas(pw)
     sd = np.empty(8)
@@ -422,6 +433,7 @@ def _tree_kernel(nx: int, ny: int, flat: FloatMap, step: float, goal: int, targe
                         stop = True
                         break
                 base = dl[np.uint64(2 * cur)] + nc[np.uint64(cur)]  # edge m -> cur enters cur
+                sbase = lc + sec_fac * snc[np.uint64(cur)]
                 for k in range(8):
                     # no test for settled neighbours: their dist is at most dist[cur] < cand
                     # and their length is negative, so neither branch below can fire
@@ -432,7 +444,7 @@ def _tree_kernel(nx: int, ny: int, flat: FloatMap, step: float, goal: int, targe
                     d0 = dl[i0]
                     if cand > d0:
                         continue
-                    clen = lc + _DD[k]
+                    clen = sbase + _DD[k]
                     l0 = dl[i1]
                     if cand < d0 or clen < l0:
                         dl[i0] = cand
@@ -493,13 +505,14 @@ def _tree_kernel(nx: int, ny: int, flat: FloatMap, step: float, goal: int, targe
                     stop = True
                     break
             base = dl[2 * cur] + nc[cur]
+            sbase = lc + sec_fac * snc[cur]
             for k in range(8):
                 m = cur + dlt[k]
                 cand = base + sd[k]
                 d0 = dl[2 * m]
                 if cand > d0:
                     continue
-                clen = lc + _DD[k]
+                clen = sbase + _DD[k]
                 l0 = dl[2 * m + 1]
                 if cand < d0 or clen < l0:
                     dl[2 * m] = cand
@@ -667,26 +680,82 @@ def bucket_plan(ncost: FloatMap, step: float, method: str | None = None) -> Buck
     return BucketPlan(width, _pow2(int(hi / width) + 3), mode, cheap)
 
 
+@dataclass(frozen=True)
+class Region:
+    """A window of the grid (x0, y0 its south-west cell) and the cells allowed in it.
+
+    A goal tree over a region searches only the allowed cells: the others are never
+    entered, as if they were off the grid (docs/model.md, "Search only where a path can be").
+    """
+
+    x0: int
+    y0: int
+    allowed: npt.NDArray[np.bool_]  # (h, w)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        h, w = self.allowed.shape
+        return int(h), int(w)
+
+
+_NO_BLOCK = np.zeros(0, dtype=np.uint8)
+
+
+def path_length(xy: IntArray) -> float:
+    """Length in cell units of an (n, 2) array path (1 per straight, sqrt 2 per diagonal)."""
+    if len(xy) < 2:
+        return 0.0
+    d = np.abs(np.diff(xy, axis=0))
+    diag = int(np.count_nonzero(d[:, 0] & d[:, 1]))
+    return (len(xy) - 1 - diag) + diag * SQRT2
+
+
 class GoalTree:
     """Least-cost paths to one goal from every settled cell (reverse Dijkstra).
 
-    `starts=None` settles the whole grid. `method` forces a queue discipline (see
-    `bucket_plan`); every method gives the same paths. `dist` is an (ny, nx) view
-    (inf where not reached; final only where settled).
+    `starts=None` settles the whole grid (or region). `method` forces a queue discipline
+    (see `bucket_plan`); every method gives the same paths. `sec` (same shape as ncost)
+    adds `sec[n]` to the second key (the length) of every edge entering n: with it the
+    ties on cost go to the least length + sec (at w = 0: the least danger among the
+    shortest paths). `region` restricts the search to the allowed cells of a window.
+    `dist` is an (h, w) view of the window (inf where not reached; final only where settled).
     """
 
     def __init__(self, ncost: FloatMap, step: float, goal: Cell,
-                 starts: list[Cell] | None = None, method: str | None = None) -> None:
-        ny, nx = ncost.shape
-        self.nx = nx
+                 starts: list[Cell] | None = None, method: str | None = None,
+                 sec: FloatMap | None = None, region: Region | None = None) -> None:
+        full_ny, full_nx = ncost.shape
+        _check(ncost.shape, goal)
         self.goal = goal
-        self._g = _check(ncost.shape, goal)
+        x0 = y0 = 0
+        blocked = _NO_BLOCK
+        if region is not None:
+            x0, y0 = region.x0, region.y0
+            h, w = region.shape
+            ncost = ncost[y0:y0 + h, x0:x0 + w]
+            if sec is not None:
+                sec = sec[y0:y0 + h, x0:x0 + w]
+            if not region.allowed.all():
+                blocked = np.ascontiguousarray(~region.allowed, dtype=np.uint8).ravel()
+        ny, nx = ncost.shape
+        self.nx, self.x0, self.y0 = nx, x0, y0
+        local = (goal[0] - x0, goal[1] - y0)
+        if not (0 <= local[0] < nx and 0 <= local[1] < ny):
+            raise ValueError(f"goal {goal} outside the search region")
+        self._g = local[1] * nx + local[0]
         if starts is None:
             targets = np.arange(nx * ny, dtype=np.int64)
         else:
-            targets = np.array([_check(ncost.shape, c) for c in starts] or [self._g],
-                               dtype=np.int64)
+            idx = []
+            for c in starts:
+                _check((full_ny, full_nx), c)
+                lc = (c[0] - x0, c[1] - y0)
+                if not (0 <= lc[0] < nx and 0 <= lc[1] < ny):
+                    raise ValueError(f"start {c} outside the search region")
+                idx.append(lc[1] * nx + lc[0])
+            targets = np.array(idx or [self._g], dtype=np.int64)
         flat = _flat(ncost)
+        sec_flat = flat if sec is None else _flat(sec)
         plan = bucket_plan(flat, float(step), method)
         self.method = plan.method
         # room: untouched pages of np.empty cost nothing, so be generous (overflow = rerun)
@@ -696,36 +765,62 @@ class GoalTree:
         while True:
             self._dl, self._succ, settled, status = _tree_kernel(
                 nx, ny, flat, float(step), self._g, targets, plan.width, plan.nslots,
-                plan.mode, plan.cheap, pool, heap_cap)
+                plan.mode, plan.cheap, pool, heap_cap, sec_flat,
+                0.0 if sec is None else 1.0, blocked)
             if status == _OK:
                 break
             pool, heap_cap = 4 * pool, 4 * heap_cap  # rare: rerun with more room
             log.debug("goal tree queue overflow on %d x %d: rerun", nx, ny)
         self.settled = int(settled)
+        self._secondary = sec is not None
         self.dist: FloatMap = self._dl.reshape(ny + 2, nx + 2, 2)[1:-1, 1:-1, 0]
 
-    def is_settled(self, cell: Cell) -> bool:
-        x, y = cell
+    def _local(self, cell: Cell) -> tuple[int, int] | None:
+        x, y = cell[0] - self.x0, cell[1] - self.y0
         if not (0 <= x < self.nx and 0 <= y < self.dist.shape[0]):
+            return None
+        return x, y
+
+    def is_settled(self, cell: Cell) -> bool:
+        loc = self._local(cell)
+        if loc is None:
             return False
+        x, y = loc
         return bool(self._dl[2 * ((y + 1) * (self.nx + 2) + x + 1) + 1] < 0.0
                     or cell == self.goal)
 
     def _walk_from(self, start: Cell) -> IntArray:
-        x, y = start
-        if not (0 <= x < self.nx and 0 <= y < self.dist.shape[0]):
+        loc = self._local(start)
+        if loc is None:
             raise ValueError(f"cell {start} outside the grid")
+        x, y = loc
         flat = _walk(self._dl, self._succ, self.nx, y * self.nx + x, self._g)
         if len(flat) == 0:
             raise ValueError(f"cell {start} was not settled by this goal tree")
+        if self.x0 or self.y0:
+            flat = flat.copy()
+            flat[0::2] += self.x0
+            flat[1::2] += self.y0
         return flat
 
+    def cost_at(self, start: Cell) -> float:
+        """The eq. 5 cost of the path from a settled cell."""
+        loc = self._local(start)
+        if loc is None:
+            raise ValueError(f"cell {start} outside the grid")
+        return float(self._dl[2 * ((loc[1] + 1) * (self.nx + 2) + loc[0] + 1)])
+
     def path_from(self, start: Cell) -> SearchResult:
-        it = iter(self._walk_from(start).tolist())
-        x, y = start
-        i = 2 * ((y + 1) * (self.nx + 2) + x + 1)
-        return SearchResult(list(zip(it, it, strict=True)), float(self._dl[i]),
-                            -float(self._dl[i + 1]) + 0.0, self.settled)
+        arr = self._walk_from(start)
+        it = iter(arr.tolist())
+        cost = self.cost_at(start)
+        if self._secondary:
+            length = path_length(arr.reshape(-1, 2))
+        else:
+            loc = self._local(start)
+            assert loc is not None
+            length = -float(self._dl[2 * ((loc[1] + 1) * (self.nx + 2) + loc[0] + 1) + 1]) + 0.0
+        return SearchResult(list(zip(it, it, strict=True)), cost, length, self.settled)
 
     def path_array(self, start: Cell) -> IntArray:
         """The path of `path_from` as an (n, 2) array of (x, y): for vectorised sums."""

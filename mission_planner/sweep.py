@@ -1,50 +1,39 @@
-"""Choosing a path: fixed w, or the sweep over w within a time bound (MODEL.md section 6).
+"""Choosing a path: fixed w, or a search within a time bound (MODEL.md section 6).
 
 A `PlanRequest` asks for a path from a cell to a goal, optionally within a length
-budget (cell units). Requests heading to the same goal share one goal-rooted search per
-weight, so a fleet replan costs one search per (goal, w), not per UAV.
+budget (cell units). Fixed-w requests heading to the same goal share one goal-rooted
+search. Bound mode has three searches (docs/model.md):
+- `sweep`: the paper's method and the baseline: w = 1, 1 - dw, ..., 0, one goal tree per
+  (goal, w) for the whole fleet, the least-danger (or shortest) path that fits;
+- `larac`: the Lagrangian search of `mission_planner.larac`, per request;
+- `exact`: the label search of `mission_planner.exact` (small grids).
+In bound mode the searches run over the budget ellipse (`ellipse.budget_region`), and the
+weights (sweep) or requests (larac, exact) in parallel threads: the kernels release the
+GIL, and each search is independent, so threads change no result.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from typing import TypeVar
 
-import numpy as np
-
+from mission_planner.ellipse import budget_region
+from mission_planner.exact import exact_path
 from mission_planner.habitat import FloatMap
+from mission_planner.larac import larac
+from mission_planner.plans import BUDGET_EPS, PathPlan, PlanChoice, PlanRequest, make_plan
 from mission_planner.scenario import Cell
-from mission_planner.search import GoalTree, node_costs, octile
+from mission_planner.search import GoalTree, Region, node_costs, octile
 
-BUDGET_EPS = 1e-9
+__all__ = ["BUDGET_EPS", "SEARCHES", "PathPlan", "PlanChoice", "PlanRequest", "Planner",
+           "budget_for", "l_min", "select", "sweep_weights"]
 
+SEARCHES = ("sweep", "larac", "exact")
 
-@dataclass(frozen=True)
-class PathPlan:
-    """One least-cost path and what it measures (MODEL.md section 5)."""
-
-    w: float
-    path: list[Cell]
-    length: float
-    danger_sum: float
-    cost: float
-    safety: float
-
-
-@dataclass(frozen=True)
-class PlanRequest:
-    start: Cell
-    goal: Cell
-    budget: float | None = None  # max length in cell units (bound mode), None = fixed w
-
-
-@dataclass(frozen=True)
-class PlanChoice:
-    """The chosen path; in bound mode also every path that fit the budget."""
-
-    chosen: PathPlan
-    budget: float | None
-    candidates: list[PathPlan] = field(default_factory=list)
+T = TypeVar("T")
+R = TypeVar("R")
 
 
 def sweep_weights(w_step: float) -> list[float]:
@@ -66,56 +55,143 @@ def budget_for(bound: float, l_min: float, flown: float) -> float:
     return bound * l_min - flown
 
 
-class Planner:
-    """Least-cost paths for many requests over one danger map."""
+def default_workers() -> int:
+    """Threads for independent searches: the cores, at most 4."""
+    return max(1, min(4, os.cpu_count() or 1))
 
-    def __init__(self, psi: float, cost_mode: str = "linear") -> None:
+
+def _pmap(fn: Callable[[T], R], items: Sequence[T], workers: int) -> list[R]:
+    """fn over items, in threads when there are several (results in input order)."""
+    if workers <= 1 or len(items) <= 1:
+        return [fn(x) for x in items]
+    with ThreadPoolExecutor(max_workers=min(workers, len(items))) as ex:
+        return list(ex.map(fn, items))
+
+
+class Planner:
+    """Paths for many requests over one danger map.
+
+    `prune` restricts bound-mode searches to the budget ellipse; `workers` is the number
+    of threads for independent searches (1: serial). Neither changes a result.
+    """
+
+    def __init__(self, psi: float, cost_mode: str = "linear", prune: bool = True,
+                 workers: int | None = None) -> None:
         if not psi > 0.0:
             raise ValueError("psi must be positive")
         self.psi = psi
         self.cost_mode = cost_mode
+        self.prune = prune
+        self.workers = default_workers() if workers is None else max(1, workers)
+
+    def _plans(self, danger: FloatMap, w: float, goal: Cell, starts: list[Cell],
+               region: Region | None = None) -> dict[Cell, PathPlan]:
+        ncost = node_costs(danger, w, self.cost_mode)
+        risk_map = ncost if w == 1.0 else node_costs(danger, 1.0, self.cost_mode)
+        step = (1.0 - w) * self.psi
+        todo = sorted({s for s in starts if s != goal})
+        out = {goal: PathPlan(w, [goal], 0.0, 0.0, 0.0, 1.0, 0.0)}
+        if todo:
+            tree = GoalTree(ncost, step, goal, todo, region=region)
+            for s in todo:
+                res = tree.path_from(s)
+                out[s] = make_plan(danger, risk_map, w, tree.path_array(s), res.cost, res.length)
+        return out
 
     def paths_at(self, danger: FloatMap, w: float,
                  requests: Sequence[PlanRequest]) -> list[PathPlan]:
-        """The least-cost path of each request at one weight."""
-        ncost = node_costs(danger, w, self.cost_mode)
-        step = (1.0 - w) * self.psi
-        out: list[PathPlan | None] = [None] * len(requests)
-        by_goal: dict[Cell, list[int]] = {}
-        for i, r in enumerate(requests):
-            by_goal.setdefault(r.goal, []).append(i)
-        for goal, idx in by_goal.items():
-            starts = [requests[i].start for i in idx if requests[i].start != goal]
-            tree = GoalTree(ncost, step, goal, starts) if starts else None
-            for i in idx:
-                r = requests[i]
-                if r.start == goal or tree is None:
-                    out[i] = PathPlan(w, [goal], 0.0, 0.0, 0.0, 1.0)
-                    continue
-                res = tree.path_from(r.start)
-                xy = tree.path_array(r.start)[1:]   # the cells entered (start excluded)
-                p = danger[xy[:, 1], xy[:, 0]]
-                dsum, safety = float(p.sum()), float(np.prod(1.0 - p))
-                out[i] = PathPlan(w, res.path, res.length, dsum, res.cost, safety)
-        return [p for p in out if p is not None]
+        """The least-cost path of each request at one weight (whole grid)."""
+        by_goal: dict[Cell, list[Cell]] = {}
+        for r in requests:
+            by_goal.setdefault(r.goal, []).append(r.start)
+        plans = {g: self._plans(danger, w, g, starts) for g, starts in by_goal.items()}
+        return [plans[r.goal][r.start] for r in requests]
 
     def choose(self, danger: FloatMap, requests: Sequence[PlanRequest], *, w: float | None = None,
-               w_step: float = 0.1, criterion: str = "risk") -> list[PlanChoice]:
-        """Fixed w for requests without a budget; the sweep for those with one."""
+               w_step: float = 0.1, criterion: str = "risk",
+               search: str = "sweep") -> list[PlanChoice]:
+        """Fixed w for requests without a budget; `search` for those with one."""
+        if search not in SEARCHES:
+            raise ValueError(f"unknown search {search!r}")
+        if criterion not in ("risk", "distance"):
+            raise ValueError(f"unknown criterion {criterion!r}")
         fixed = [i for i, r in enumerate(requests) if r.budget is None]
-        swept = [i for i, r in enumerate(requests) if r.budget is not None]
+        bounded = [i for i, r in enumerate(requests) if r.budget is not None]
         result: list[PlanChoice | None] = [None] * len(requests)
         if fixed:
             plans = self.paths_at(danger, 1.0 if w is None else w, [requests[i] for i in fixed])
             for i, p in zip(fixed, plans, strict=True):
                 result[i] = PlanChoice(chosen=p, budget=None)
-        if swept:
-            sub = [requests[i] for i in swept]
-            per_w = [self.paths_at(danger, wv, sub) for wv in sweep_weights(w_step)]
-            for j, i in enumerate(swept):
-                options = [plans[j] for plans in per_w]
-                result[i] = select(options, requests[i].budget, criterion)
+        if bounded:
+            sub = [requests[i] for i in bounded]
+            if search == "sweep":
+                chosen = self._sweep(danger, sub, sweep_weights(w_step), criterion)
+            elif search == "larac":
+                chosen = _pmap(lambda r: larac(danger, r, self.psi, self.cost_mode, criterion,
+                                               self.prune), sub, self.workers)
+            else:
+                chosen = _pmap(lambda r: exact_path(danger, r, self.psi, self.cost_mode)
+                               if criterion == "risk" else
+                               larac(danger, r, self.psi, self.cost_mode, criterion),
+                               sub, self.workers)
+            for i, c in zip(bounded, chosen, strict=True):
+                result[i] = c
         return [r for r in result if r is not None]
+
+    def _sweep(self, danger: FloatMap, requests: Sequence[PlanRequest], ws: list[float],
+               criterion: str) -> list[PlanChoice]:
+        """The w sweep; one goal tree per (goal, w), over the union of the ellipses.
+
+        A path found inside the region is the whole grid's least-cost path when it does
+        not fit (the grid's path would fit and so lie inside), or when its cost is at most
+        step * budget (any path leaving the region is longer than the budget, so costs
+        more). A fitting path without that proof is searched again over the whole grid.
+        """
+        by_goal: dict[Cell, list[int]] = {}
+        for i, r in enumerate(requests):
+            by_goal.setdefault(r.goal, []).append(i)
+        regions: dict[Cell, Region | None] = {}
+        for goal, idx in by_goal.items():
+            trips = [(requests[i].start, float(requests[i].budget or 0.0)) for i in idx
+                     if requests[i].start != goal]
+            regions[goal] = budget_region(danger.shape, goal, trips) if self.prune else None
+        extra: list[int] = [0] * len(requests)
+
+        def one(task: tuple[Cell, float]) -> dict[int, PathPlan]:
+            goal, w = task
+            idx = by_goal[goal]
+            region = regions[goal]
+            got = self._plans(danger, w, goal, [requests[i].start for i in idx], region)
+            step = (1.0 - w) * self.psi
+            out: dict[int, PathPlan] = {}
+            redo: list[int] = []
+            for i in idx:
+                r = requests[i]
+                p = got[r.start]
+                out[i] = p
+                budget = float(r.budget or 0.0)
+                if (region is not None and r.start != goal and p.length <= budget + BUDGET_EPS
+                        and not p.cost <= step * budget):
+                    redo.append(i)
+            if redo:
+                full = self._plans(danger, w, goal, [requests[i].start for i in redo])
+                for i in redo:
+                    out[i] = full[requests[i].start]
+                    extra[i] += 1
+            return out
+
+        tasks = [(g, wv) for g in by_goal for wv in ws]
+        per_task = _pmap(one, tasks, self.workers)
+        per_w: dict[int, list[PathPlan]] = {i: [] for i in range(len(requests))}
+        for res in per_task:   # tasks are in w order within each goal
+            for i, p in res.items():
+                per_w[i].append(p)
+        out = []
+        for i, r in enumerate(requests):
+            c = select(per_w[i], r.budget, criterion)
+            out.append(PlanChoice(c.chosen, c.budget, c.candidates, "sweep",
+                                  len(ws) + extra[i], None))
+        return out
 
 
 def select(options: Sequence[PathPlan], budget: float | None, criterion: str) -> PlanChoice:

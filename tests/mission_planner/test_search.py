@@ -344,7 +344,8 @@ def test_kernel_reports_overflow_and_the_tree_retries() -> None:
     ncost = node_costs(rng.random((40, 40)), 0.5)
     plan = bucket_plan(ncost.ravel(), 0.05)
     *_, status = _tree_kernel(40, 40, ncost.ravel(), 0.05, 0, np.array([1599]), plan.width,
-                              plan.nslots, plan.mode, plan.cheap, 9, 16)
+                              plan.nslots, plan.mode, plan.cheap, 9, 16, ncost.ravel(), 0.0,
+                              np.zeros(0, dtype=np.uint8))
     assert status != 0
     res = GoalTree(ncost, 0.05, (0, 0), [(39, 39)]).path_from((39, 39))
     assert close(res.cost, ref_from(ncost, 0.05, (39, 39))[(0, 0)])
