@@ -17,6 +17,7 @@ import itertools
 
 import numpy as np
 
+from mission_planner.errors import InputError
 from mission_planner.habitat import FloatMap
 from mission_planner.larac import larac
 from mission_planner.plans import BUDGET_EPS, PathPlan, PlanChoice, PlanRequest, make_plan
@@ -33,7 +34,7 @@ _STEPS = ((1, 0, 1.0), (0, 1, 1.0), (-1, 0, 1.0), (0, -1, 1.0),
           (1, 1, SQRT2), (-1, 1, SQRT2), (-1, -1, SQRT2), (1, -1, SQRT2))
 
 
-class ExactSearchTooLarge(ValueError):
+class ExactSearchTooLarge(InputError):
     """The grid or the label count is beyond what the exact search is meant for."""
 
 
@@ -58,7 +59,7 @@ def exact_path(danger: FloatMap, request: PlanRequest, psi: float,
     """
     ny, nx = danger.shape
     if ny * nx > MAX_EXACT_CELLS:
-        raise ExactSearchTooLarge(f"the exact search is for grids of at most {MAX_EXACT_CELLS}"
+        raise ExactSearchTooLarge(f"search exact: for grids of at most {MAX_EXACT_CELLS}"
                                   f" cells; this one has {ny * nx} (use larac)")
     if request.budget is None:
         raise ValueError("the exact search needs a length budget")
@@ -115,7 +116,7 @@ def exact_path(danger: FloatMap, request: PlanRequest, psi: float,
             labs[:] = [o for o in labs if alive[o]]
             new = len(cells)
             if new >= MAX_LABELS:
-                raise ExactSearchTooLarge(f"the exact search passed {MAX_LABELS} labels "
+                raise ExactSearchTooLarge(f"search exact: passed {MAX_LABELS} labels "
                                           "(use larac)")
             cells.append(c)
             lens.append(ln)
@@ -137,7 +138,7 @@ def exact_path(danger: FloatMap, request: PlanRequest, psi: float,
     xy = np.asarray(path, dtype=np.int64)
     ncost = risk  # w = 1 cost of the path, for the record
     cost = float(ncost[xy[1:, 1], xy[1:, 0]].sum())
-    plan: PathPlan = make_plan(danger, risk, 1.0, xy, cost)
+    plan: PathPlan = make_plan(danger, cost_mode, 1.0, xy, cost)
     if plan.risk > upper.chosen.risk:  # equal up to rounding: keep LARAC's
         plan = upper.chosen
     return PlanChoice(plan, upper.budget, [plan], "exact", upper.searches + 2, plan.risk)

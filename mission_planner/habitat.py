@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import numpy.typing as npt
 
@@ -63,6 +64,31 @@ def danger_map(strength: FloatMap, kernel: Kernel) -> FloatMap:
     return 1.0 - survive
 
 
+@numba.njit(cache=True, nogil=True)
+def _belief_danger(state: npt.NDArray[np.int8], q: float, fs: float, dxs: npt.NDArray[np.int64],
+                   dys: npt.NDArray[np.int64], ks: npt.NDArray[np.float64],
+                   idx: npt.NDArray[np.int64], out: FloatMap) -> None:  # pragma: no cover
+    """`danger_map` of a belief at the flat cells `idx` of `out`: the same operations in
+    the same order, so the same numbers to the bit (a = p_O * fs, factors in offset order)."""
+    ny, nx = state.shape
+    a_unk = q * fs
+    a_occ = 1.0 * fs
+    a_emp = 0.0 * fs
+    flat = out.ravel()
+    for i in idx:
+        y = i // nx
+        x = i - y * nx
+        survive = 1.0
+        for o in range(len(ks)):
+            jx = x - dxs[o]
+            jy = y - dys[o]
+            if 0 <= jx < nx and 0 <= jy < ny:
+                st = state[jy, jx]
+                a = a_unk if st == -1 else (a_occ if st == 1 else a_emp)
+                survive *= 1.0 - ks[o] * a
+        flat[i] = 1.0 - survive
+
+
 def truth_strength(grid: Grid, threat: Threat) -> FloatMap:
     """a_j of the true agents (per-agent firing strengths)."""
     a = np.zeros((grid.ny, grid.nx), dtype=np.float64)
@@ -109,6 +135,11 @@ class Belief:
         self.n_occupied = 0
         self.version = 0
         self._danger: FloatMap | None = None
+        # cells whose danger is not the all-unknown value (near the border or an
+        # observation), kept up to date from the cells observed since (`_fresh`)
+        self._special: npt.NDArray[np.bool_] | None = None
+        self._special_idx: npt.NDArray[np.int64] | None = None
+        self._fresh: list[Cell] = []
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, with_intel: bool = True) -> Belief:
@@ -141,6 +172,8 @@ class Belief:
                 self.n_occupied += 1
             self.state[y, x] = target
             new.append(((x, y), bool(occupied)))
+            if self._special is not None:
+                self._fresh.append((x, y))
         if new:
             self.version += 1
             self._danger = None
@@ -165,13 +198,74 @@ class Belief:
         p[self.state == OCCUPIED] = 1.0
         return p
 
+    def _special_cells(self, reach: int) -> npt.NDArray[np.int64]:
+        ny, nx = self.state.shape
+        if self._special is None:
+            sp = np.zeros((ny, nx), dtype=bool)
+            sp[:reach, :] = sp[ny - reach:, :] = True
+            sp[:, :reach] = sp[:, nx - reach:] = True
+            ys, xs = np.nonzero(self.state != UNKNOWN)
+            self._special, self._fresh = sp, []
+            self._mark(xs, ys, reach)
+        elif self._fresh:
+            arr = np.asarray(self._fresh, dtype=np.int64)
+            self._fresh = []
+            self._mark(arr[:, 0], arr[:, 1], reach)
+        if self._special_idx is None:
+            self._special_idx = np.flatnonzero(self._special)
+        return self._special_idx
+
+    def _mark(self, xs: npt.NDArray[np.int64], ys: npt.NDArray[np.int64], reach: int) -> None:
+        assert self._special is not None
+        if len(xs) == 0:
+            return
+        ny, nx = self._special.shape
+        for dy in range(-reach, reach + 1):
+            for dx in range(-reach, reach + 1):
+                self._special[np.clip(ys + dy, 0, ny - 1), np.clip(xs + dx, 0, nx - 1)] = True
+        self._special_idx = None
+
     def danger(self) -> FloatMap:
-        """Eq. 3 with the assumed firing strength; cached until the belief changes."""
+        """Eq. 3 with the assumed firing strength; cached until the belief changes.
+
+        Every cell whose kernel reaches only unknown cells inside the grid has the same
+        danger (a function of the prior q alone): it is computed once, the other cells one
+        by one, in `danger_map`'s order of operations (the same numbers to the bit).
+        """
         if self._danger is None:
-            d = danger_map(self.occupancy() * self.threat.firing_strength, self.kernel)
+            off = self.kernel.offsets()
+            reach = max([max(abs(o[0]), abs(o[1])) for o in off] + [0])
+            fs = self.threat.firing_strength
+            a_unk = self.prior * fs
+            survive = 1.0
+            for _, _, k in off:
+                survive *= 1.0 - k * a_unk
+            ny, nx = self.state.shape
+            d = np.full((ny, nx), 1.0 - survive)
+            idx = self._special_cells(reach)
+            _belief_danger(self.state, self.prior, fs,
+                           np.array([o[0] for o in off], dtype=np.int64),
+                           np.array([o[1] for o in off], dtype=np.int64),
+                           np.array([o[2] for o in off], dtype=np.float64), idx, d)
             d.setflags(write=False)
             self._danger = d
         return self._danger
+
+    def danger_at(self, cell: Cell) -> float:
+        """P_s of one cell, equal to `danger()[y, x]` to the bit, without the whole map."""
+        x, y = cell
+        if self._danger is not None:
+            return float(self._danger[y, x])
+        fs = self.threat.firing_strength
+        a_unk = self.prior * fs
+        survive = 1.0
+        for dx, dy, k in self.kernel.offsets():
+            jx, jy = x - dx, y - dy
+            if 0 <= jx < self.grid.nx and 0 <= jy < self.grid.ny:
+                st = int(self.state[jy, jx])
+                a = a_unk if st == UNKNOWN else (1.0 * fs if st == OCCUPIED else 0.0 * fs)
+                survive *= 1.0 - k * a
+        return 1.0 - survive
 
     def observed_cells(self) -> list[tuple[Cell, bool]]:
         ys, xs = np.nonzero(self.state != UNKNOWN)

@@ -35,7 +35,6 @@ class _Searcher:
     """Goal-tree searches for one request over one danger map (and counts them)."""
 
     danger: FloatMap
-    risk_map: FloatMap
     psi: float
     cost_mode: str
     request: PlanRequest
@@ -45,12 +44,18 @@ class _Searcher:
     def at(self, w: float, tie_to_risk: bool = False) -> PathPlan:
         self.count += 1
         r = self.request
-        ncost = node_costs(self.danger, w, self.cost_mode)
+        win = self.danger
+        if self.region is not None:  # node costs of the window only
+            h, wd = self.region.shape
+            win = self.danger[self.region.y0:self.region.y0 + h,
+                              self.region.x0:self.region.x0 + wd]
+        ncost = node_costs(win, w, self.cost_mode)
+        sec = node_costs(win, 1.0, self.cost_mode) if tie_to_risk else None
         step = (1.0 - w) * self.psi
-        tree = GoalTree(ncost, step, r.goal, [r.start], region=self.region,
-                        sec=self.risk_map if tie_to_risk else None)
+        tree = GoalTree(ncost, step, r.goal, [r.start], region=self.region, sec=sec,
+                        windowed=True)
         res = tree.path_from(r.start)
-        return make_plan(self.danger, self.risk_map, w, tree.path_array(r.start), res.cost,
+        return make_plan(self.danger, self.cost_mode, w, tree.path_array(r.start), res.cost,
                          None if tie_to_risk else res.length)
 
 
@@ -84,13 +89,12 @@ def larac(danger: FloatMap, request: PlanRequest, psi: float, cost_mode: str = "
     if criterion not in ("risk", "distance"):
         raise ValueError(f"unknown criterion {criterion!r}")
     budget = request.budget
-    risk_map = node_costs(danger, 1.0, cost_mode)
     if request.start == request.goal:
         p = PathPlan(1.0, [request.goal], 0.0, 0.0, 0.0, 1.0, 0.0)
         return PlanChoice(p, budget, [p], "larac", 0, 0.0)
     region = (budget_region(danger.shape, request.goal, [(request.start, budget)])
               if prune else None)
-    s = _Searcher(danger, risk_map, psi, cost_mode, request, region)
+    s = _Searcher(danger, psi, cost_mode, request, region)
     shortest = s.at(0.0, tie_to_risk=True)
     if criterion == "distance" or not _fits(shortest, budget):
         # nothing shorter exists: the shortest path (least risk among them) is the answer

@@ -11,7 +11,7 @@ import numpy.typing as npt
 
 from mission_planner.habitat import FloatMap
 from mission_planner.scenario import Cell
-from mission_planner.search import path_length
+from mission_planner.search import node_costs, path_length
 
 __all__ = ["BUDGET_EPS", "PathPlan", "PlanChoice", "PlanRequest", "make_plan"]
 
@@ -68,13 +68,13 @@ class PlanChoice:
                 "lower_bound": self.lower_bound, "gap": self.gap}
 
 
-def make_plan(danger: FloatMap, risk_map: FloatMap, w: float, xy: npt.NDArray[np.int64],
+def make_plan(danger: FloatMap, cost_mode: str, w: float, xy: npt.NDArray[np.int64],
               cost: float, length: float | None = None) -> PathPlan:
     """A PathPlan from an (n, 2) path array (start first); `length` as the search summed
     it (else counted from the path)."""
     entered = xy[1:]
     p = danger[entered[:, 1], entered[:, 0]]
-    r = risk_map[entered[:, 1], entered[:, 0]]
-    path = [(int(x), int(y)) for x, y in xy.tolist()]
+    r = node_costs(p, 1.0, cost_mode)
+    path: list[Cell] = list(map(tuple, xy.tolist()))  # type: ignore[arg-type]
     return PathPlan(w, path, path_length(xy) if length is None else length, float(p.sum()), float(cost),
                     float(np.prod(1.0 - p)), float(r.sum()))

@@ -23,6 +23,7 @@ BUNDLED_PACKAGE = "mission_planner.scenarios"
 ENDINGS = ("land", "loiter", "rtl")
 CRITERIA = ("risk", "distance")
 COST_MODES = ("linear", "survival")
+SEARCHES = ("sweep", "larac", "exact")  # bound-mode searches (docs/model.md)
 
 
 @dataclass(frozen=True)
@@ -76,6 +77,7 @@ class PlannerConfig:
     criterion: str = "risk"
     psi: float | None = None  # None means "auto" (MODEL.md section 5)
     cost: str = "linear"
+    search: str = "larac"     # bound mode: sweep (the paper's), larac or exact
 
     @property
     def mode(self) -> str:
@@ -143,7 +145,7 @@ _SCHEMA: dict[str, set[str]] = {
     "grid": {"nx", "ny", "cell_size_m", "origin_lat", "origin_lon", "heading_deg"},
     "threat": {"n_hostile", "firing_strength", "k_o", "k_n1", "k_n2", "agents"},
     "intel": {"occupied", "empty"},
-    "planner": {"w", "bound", "w_step", "criterion", "psi", "cost"},
+    "planner": {"w", "bound", "w_step", "criterion", "psi", "cost", "search"},
     "fleet": {"altitude_m", "speed_mps", "uav", "ending", "max_leg_m"},
     "fleet.uav": {"id", "start", "goal", "speed_mps"},
     "geofence": {"enabled", "n1_ring", "inclusion", "action"},
@@ -322,6 +324,7 @@ def parse_scenario(data: dict[str, Any], src: str) -> Scenario:
         criterion=p.str_("criterion", default="risk", choices=CRITERIA),
         psi=psi,
         cost=p.str_("cost", default="linear", choices=COST_MODES),
+        search=p.str_("search", default="larac", choices=SEARCHES),
     )
 
     f = top.sub("fleet")

@@ -723,35 +723,35 @@ class GoalTree:
 
     def __init__(self, ncost: FloatMap, step: float, goal: Cell,
                  starts: list[Cell] | None = None, method: str | None = None,
-                 sec: FloatMap | None = None, region: Region | None = None) -> None:
-        full_ny, full_nx = ncost.shape
-        _check(ncost.shape, goal)
-        self.goal = goal
+                 sec: FloatMap | None = None, region: Region | None = None,
+                 windowed: bool = False) -> None:
+        # windowed: ncost and sec already hold only the region's window
         x0 = y0 = 0
         blocked = _NO_BLOCK
         if region is not None:
             x0, y0 = region.x0, region.y0
             h, w = region.shape
-            ncost = ncost[y0:y0 + h, x0:x0 + w]
-            if sec is not None:
-                sec = sec[y0:y0 + h, x0:x0 + w]
+            if not windowed:
+                ncost = ncost[y0:y0 + h, x0:x0 + w]
+                if sec is not None:
+                    sec = sec[y0:y0 + h, x0:x0 + w]
             if not region.allowed.all():
                 blocked = np.ascontiguousarray(~region.allowed, dtype=np.uint8).ravel()
         ny, nx = ncost.shape
+        self.goal = goal
         self.nx, self.x0, self.y0 = nx, x0, y0
         local = (goal[0] - x0, goal[1] - y0)
         if not (0 <= local[0] < nx and 0 <= local[1] < ny):
-            raise ValueError(f"goal {goal} outside the search region")
+            raise ValueError(f"cell {goal} outside the {nx} x {ny} search grid")
         self._g = local[1] * nx + local[0]
         if starts is None:
             targets = np.arange(nx * ny, dtype=np.int64)
         else:
             idx = []
             for c in starts:
-                _check((full_ny, full_nx), c)
                 lc = (c[0] - x0, c[1] - y0)
                 if not (0 <= lc[0] < nx and 0 <= lc[1] < ny):
-                    raise ValueError(f"start {c} outside the search region")
+                    raise ValueError(f"cell {c} outside the {nx} x {ny} search grid")
                 idx.append(lc[1] * nx + lc[0])
             targets = np.array(idx or [self._g], dtype=np.int64)
         flat = _flat(ncost)

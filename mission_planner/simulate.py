@@ -37,6 +37,7 @@ log = logging.getLogger(__name__)
 # Events this close (seconds) are one instant: the time of a UAV is its own sum of step
 # durations, and sums of the same steps in another order can differ in the last bits.
 SAME_INSTANT_S = 1e-9
+MAX_HELD_MAPS = 3  # danger maps kept alive by deferred searches (memory on big grids)
 
 
 @dataclass(frozen=True)
@@ -49,6 +50,7 @@ class RunConfig:
     criterion: str = "risk"
     psi: float | None = None
     cost: str = "linear"
+    search: str = "larac"
     lethal: bool = False
     seed: int = 0
 
@@ -60,7 +62,8 @@ class RunConfig:
     def from_scenario(cls, scenario: Scenario, **overrides: object) -> RunConfig:
         p = scenario.planner
         base = cls(w=None if p.bound is not None else p.fixed_w, bound=p.bound,
-                   w_step=p.w_step, criterion=p.criterion, psi=p.psi, cost=p.cost)
+                   w_step=p.w_step, criterion=p.criterion, psi=p.psi, cost=p.cost,
+                   search=p.search)
         fields_ = {k: v for k, v in overrides.items() if v is not None}
         return cls(**{**base.__dict__, **fields_})
 
@@ -104,6 +107,7 @@ class RunResult:
     def to_json(self) -> dict[str, object]:
         return {"w": self.config.w, "bound": self.config.bound, "psi": self.psi,
                 "criterion": self.config.criterion, "cost": self.config.cost,
+                "search": self.config.search,
                 "lethal": self.config.lethal, "seed": self.config.seed,
                 "uavs": [u.to_json() for u in self.uavs], "mean": self.mean()}
 
@@ -126,7 +130,9 @@ class _Uav:
     arrived: bool = False
     lost: bool = False
     replans: int = 0
+    searches: int = 0
     arrived_now: bool = False
+    pending: tuple[FloatMap, PlanRequest] | None = None  # a search deferred to the next centre
 
     @property
     def active(self) -> bool:
@@ -154,7 +160,8 @@ class MissionPlanner:
 
     def plan(self, danger: FloatMap, requests: list[PlanRequest]) -> list[PlanChoice]:
         return self.planner.choose(danger, requests, w=self.config.w,
-                                   w_step=self.config.w_step, criterion=self.config.criterion)
+                                   w_step=self.config.w_step, criterion=self.config.criterion,
+                                   search=self.config.search)
 
 
 def simulate(scenario: Scenario, config: RunConfig,
@@ -179,20 +186,44 @@ def simulate(scenario: Scenario, config: RunConfig,
         u.times.append(0.0)
 
     def replan(group: list[_Uav], now: float, count: bool = True) -> None:
-        reqs: list[PlanRequest] = []
-        heads: list[list[Cell]] = []
+        # A UAV between two centres acts on its new plan only at the next centre, and any
+        # later learning replaces that plan first: its search waits until it arrives
+        # (`settle`), on the danger map of this instant. Same flights, fewer searches.
+        danger = belief.danger()
+        due: list[tuple[_Uav, PlanRequest]] = []
         for u in group:
             if len(u.plan) > 1 and u.t_next - now > SAME_INSTANT_S:  # between two centres
                 origin, flown = u.plan[1], u.flown + step_length(u.plan[0], u.plan[1])
-                heads.append([u.plan[0]])
+                u.pending = (danger, mp.request(origin, u.spec.goal, u.l_min, flown))
             else:
-                origin, flown = u.plan[0], u.flown
-                heads.append([])
-            reqs.append(mp.request(origin, u.spec.goal, u.l_min, flown))
-        for u, head, choice in zip(group, heads, mp.plan(belief.danger(), reqs), strict=True):
-            u.plan = head + choice.chosen.path
+                u.pending = None
+                due.append((u, mp.request(u.plan[0], u.spec.goal, u.l_min, u.flown)))
             if count:
                 u.replans += 1
+        # each deferred search holds its danger map: past a few maps, search the oldest now
+        held = {id(u.pending[0]) for u in group if u.pending is not None}
+        if len(held) > MAX_HELD_MAPS:
+            settle([u for u in group if u.pending is not None and u.pending[0] is not danger])
+        if due:
+            for (u, _), choice in zip(due, mp.plan(danger, [r for _, r in due]), strict=True):
+                u.plan = choice.chosen.path
+                u.searches += choice.searches
+
+    def settle(group: list[_Uav]) -> None:
+        """Make the deferred searches of UAVs reaching a centre now (one per danger map)."""
+        waiting = [u for u in group if u.pending is not None]
+        by_map: dict[int, list[_Uav]] = {}
+        for u in waiting:
+            assert u.pending is not None
+            by_map.setdefault(id(u.pending[0]), []).append(u)
+        for us in by_map.values():
+            assert us[0].pending is not None
+            danger = us[0].pending[0]
+            reqs = [u.pending[1] for u in us if u.pending is not None]
+            for u, choice in zip(us, mp.plan(danger, reqs), strict=True):
+                u.plan = [u.plan[0], *choice.chosen.path]
+                u.searches += choice.searches
+                u.pending = None
 
     replan(uavs, 0.0, count=False)
     initial = {u.spec.id: list(u.plan) for u in uavs}
@@ -217,6 +248,7 @@ def simulate(scenario: Scenario, config: RunConfig,
             break
         now = min(u.t_next for u in active)
         learned = False
+        settle([u for u in active if u.t_next - now <= SAME_INSTANT_S])
         for u in active:
             if u.t_next - now > SAME_INSTANT_S:
                 continue
@@ -227,7 +259,7 @@ def simulate(scenario: Scenario, config: RunConfig,
             cell = u.pos
             u.entered.append(cell)
             u.times.append(u.t_next)
-            u.prior.append(float(belief.danger()[cell[1], cell[0]]))
+            u.prior.append(belief.danger_at(cell))
             if config.lethal and rng.random() < p_truth[cell[1], cell[0]]:
                 u.lost = True
                 u.sensed.append(())

@@ -86,16 +86,20 @@ class Planner:
 
     def _plans(self, danger: FloatMap, w: float, goal: Cell, starts: list[Cell],
                region: Region | None = None) -> dict[Cell, PathPlan]:
-        ncost = node_costs(danger, w, self.cost_mode)
-        risk_map = ncost if w == 1.0 else node_costs(danger, 1.0, self.cost_mode)
+        win = danger
+        if region is not None:  # node costs of the window only
+            h, wd = region.shape
+            win = danger[region.y0:region.y0 + h, region.x0:region.x0 + wd]
         step = (1.0 - w) * self.psi
         todo = sorted({s for s in starts if s != goal})
         out = {goal: PathPlan(w, [goal], 0.0, 0.0, 0.0, 1.0, 0.0)}
         if todo:
-            tree = GoalTree(ncost, step, goal, todo, region=region)
+            tree = GoalTree(node_costs(win, w, self.cost_mode), step, goal, todo,
+                            region=region, windowed=True)
             for s in todo:
                 res = tree.path_from(s)
-                out[s] = make_plan(danger, risk_map, w, tree.path_array(s), res.cost, res.length)
+                out[s] = make_plan(danger, self.cost_mode, w, tree.path_array(s), res.cost,
+                                   res.length)
         return out
 
     def paths_at(self, danger: FloatMap, w: float,

@@ -14,7 +14,7 @@ from typing import Any
 from mavplan.report import table, table2
 from mission_planner.errors import InputError
 from mission_planner.habitat import Belief
-from mission_planner.scenario import Scenario, bundled_names, load_scenario
+from mission_planner.scenario import SEARCHES, Scenario, bundled_names, load_scenario
 from mission_planner.simulate import MissionPlanner, RunConfig, hindsight_paths, simulate
 from mission_planner.sweep import l_min
 
@@ -71,6 +71,10 @@ def _planner_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cost", choices=("linear", "survival"),
                    help="edge cost mode (MODEL.md section 5; default linear)")
     p.add_argument("--w-step", type=float, dest="w_step", help="sweep step (default 0.1)")
+    p.add_argument("--search", metavar="{sweep,larac,exact}",
+                   help="bound mode: the paper's w sweep, LARAC (Lagrangian, with a lower "
+                        "bound) or the exact label search for small grids (default: "
+                        "scenario, larac)")
 
 
 def check_flags(args: argparse.Namespace) -> None:
@@ -87,6 +91,8 @@ def check_flags(args: argparse.Namespace) -> None:
         raise InputError(f"--psi: must be > 0, got {args.psi:g}")
     if args.w_step is not None and not 0 < args.w_step <= 1:
         raise InputError(f"--w-step: must be within (0, 1], got {args.w_step:g}")
+    if args.search is not None and args.search not in SEARCHES:
+        raise InputError(f"--search: must be one of {', '.join(SEARCHES)}, got {args.search!r}")
 
 
 def cmd_scenarios(args: argparse.Namespace) -> int:
@@ -104,7 +110,7 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
 def _config(scenario: Scenario, args: argparse.Namespace, w: float | None,
             bound: float | None) -> RunConfig:
     over: dict[str, Any] = {"criterion": args.criterion, "psi": args.psi, "cost": args.cost,
-                            "w_step": args.w_step}
+                            "w_step": args.w_step, "search": args.search}
     base = RunConfig.from_scenario(scenario, **over)
     if w is not None:
         return RunConfig(**{**base.__dict__, "w": w, "bound": None})
@@ -126,6 +132,7 @@ def plan_document(scenario: Scenario, config: RunConfig) -> dict[str, Any]:
     if config.bound is not None:
         doc["bound"] = config.bound
         doc["criterion"] = config.criterion
+        doc["search"] = config.search
     for u, c in zip(uavs, choices, strict=True):
         p = c.chosen
         entry: dict[str, Any] = {
@@ -136,6 +143,9 @@ def plan_document(scenario: Scenario, config: RunConfig) -> dict[str, Any]:
             entry["bound"] = config.bound
             entry["budget"] = c.budget
             entry["candidates"] = [cand.w for cand in c.candidates]
+            summary = c.summary()
+            entry.update({k: summary[k] for k in ("search", "searches", "risk", "lower_bound",
+                                                  "gap")})
         doc["uavs"].append(entry)
     return doc
 
@@ -184,6 +194,40 @@ def _write_out(scenario: Scenario, doc: dict[str, Any], out: Path, autopilot: st
             shutil.move(str(f), out / f.name)
 
 
+class _Progress:
+    """Progress of a simulation on stderr, once it has run for PROGRESS_AFTER_S: a line
+    rewritten in place on a terminal, else one line every PROGRESS_EVERY_S."""
+
+    PROGRESS_AFTER_S = 3.0
+    PROGRESS_EVERY_S = 5.0
+
+    def __init__(self, label: str, interactive: bool) -> None:
+        self.label = label
+        self.interactive = interactive
+        self.t0 = time.monotonic()
+        self.last = self.t0
+        self.shown = False
+
+    def __call__(self, t: float, done: int, total: int) -> None:
+        now = time.monotonic()
+        if now - self.t0 < self.PROGRESS_AFTER_S:
+            return
+        every = 0.2 if self.interactive else self.PROGRESS_EVERY_S
+        if self.shown and now - self.last < every:
+            return
+        self.last, self.shown = now, True
+        line = (f"{self.label}: simulated {t:.1f} s, {done}/{total} UAVs done, "
+                f"{now - self.t0:.0f} s elapsed")
+        print(f"\r{line}" if self.interactive else line, end="" if self.interactive else "\n",
+              file=sys.stderr, flush=True)
+
+    def close(self, duration_s: float) -> None:
+        if self.shown:
+            end = f"{self.label}: done in {duration_s:.1f} s"
+            print(f"\r{end}" + " " * 20 if self.interactive else end, file=sys.stderr,
+                  flush=True)
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
     check_flags(args)
     scenario = load_scenario(args.scenario)
@@ -194,21 +238,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     configs = [RunConfig(**{**c.__dict__, "lethal": args.lethal, "seed": args.seed})
                for c in configs]
     runs = []
-    interactive = sys.stderr.isatty() and not args.json
+    interactive = sys.stderr.isatty()
     for cfg in configs:
-        last = [0.0]
-
-        def progress(t: float, done: int, total: int, label: str = cfg.label,
-                     last: list[float] = last) -> None:
-            now = time.monotonic()
-            if interactive and now - last[0] > 0.2:
-                last[0] = now
-                print(f"\r{label}: t={t:7.1f} s, {done}/{total} UAVs done", end="",
-                      file=sys.stderr, flush=True)
-
-        result = simulate(scenario, cfg, progress=progress)
-        if interactive:
-            print("\r" + " " * 60 + "\r", end="", file=sys.stderr, flush=True)
+        meter = _Progress(cfg.label, interactive)
+        result = simulate(scenario, cfg, progress=meter)
+        meter.close(result.duration_s)
         runs.append(result)
         if args.figures is not None:
             tag = cfg.label.replace(" ", "").replace("=", "")
