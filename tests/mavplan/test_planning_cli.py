@@ -94,6 +94,7 @@ def test_simulate_table_and_figures(tmp_path: Path, capsys: pytest.CaptureFixtur
     (BAD_BASE.replace("GOAL", "[9, 7]") + "[planner]\nw = 2.0\n", "planner.w"),
     (BAD_BASE.replace("GOAL", "[9, 7]") + "[planner]\nbound = 0.5\n", "planner.bound"),
     (BAD_BASE.replace("GOAL", "[9, 7"), "malformed TOML"),
+    (BAD_BASE.replace("GOAL", "[9, 7]") + "[planner]\nsearch = \"fast\"\n", "planner.search"),
 ])
 def test_bad_scenario_exit_2_one_line(tmp_path: Path, text: str, field: str) -> None:
     f = tmp_path / "bad.toml"
@@ -107,7 +108,8 @@ def test_bad_scenario_exit_2_one_line(tmp_path: Path, text: str, field: str) -> 
 
 
 @pytest.mark.parametrize(("flags", "needle"), [
-    (["--w", "1.5"], "--w"), (["--bound", "0.8"], "--bound"), (["--psi", "-1"], "--psi")])
+    (["--w", "1.5"], "--w"), (["--bound", "0.8"], "--bound"), (["--psi", "-1"], "--psi"),
+    (["--search", "dijkstra"], "--search")])
 def test_bad_flags_exit_2(flags: list[str], needle: str,
                           capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["simulate", "small", *flags]) == 2
@@ -124,3 +126,44 @@ def test_plan_out_writes_missions(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert {f"uav{i}.waypoints" for i in range(1, 11)} <= names
     assert "uav1.fence.waypoints" in names        # the intel knows one occupied cell
     assert not any(p.name.startswith(".mavplan-") for p in tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("command", ["plan", "replan"])
+def test_bad_search_flag_exit_2_one_line(command: str,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    assert main([command, "small", "--search", "astar"]) == 2
+    err = capsys.readouterr().err
+    assert "--search" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("search", ["sweep", "larac", "exact"])
+def test_plan_json_reports_the_search(search: str, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["plan", "small", "--bound", "1.3", "--search", search, "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["search"] == search
+    for u in doc["uavs"]:
+        assert u["search"] == search and u["searches"] >= 1
+        assert u["length"] <= u["budget"] + 1e-9
+        if search == "sweep":
+            assert u["lower_bound"] is None and u["gap"] is None
+        else:
+            assert u["lower_bound"] <= u["risk"] + 1e-12 and u["gap"] >= 0.0
+        if search == "exact":
+            assert u["gap"] == 0.0
+
+
+def test_larac_is_never_riskier_than_the_sweep_on_paper(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    docs = {}
+    for search in ("sweep", "larac"):
+        assert main(["plan", "paper", "--bound", "1.2", "--search", search, "--json"]) == 0
+        docs[search] = json.loads(capsys.readouterr().out)
+    for s, la in zip(docs["sweep"]["uavs"], docs["larac"]["uavs"], strict=True):
+        assert la["danger_sum"] <= s["danger_sum"] + 1e-9
+
+
+def test_exact_on_a_large_grid_is_refused_in_one_line(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["plan", "large", "--search", "exact"]) == 2
+    err = capsys.readouterr().err
+    assert "search exact" in err and len(err.strip().splitlines()) == 1

@@ -134,3 +134,22 @@ def test_path_danger_excludes_start() -> None:
     r, s = path_danger(d, [(0, 0), (1, 0), (2, 0)])
     assert r == pytest.approx(0.3)
     assert s == pytest.approx(0.9 * 0.8)
+
+
+def test_belief_danger_equals_danger_map_to_the_bit_as_observations_come() -> None:
+    from mission_planner.habitat import Belief, danger_map, sense_block, truth_occupancy
+    from mission_planner.scenario import load_scenario
+
+    sc = load_scenario("paper")
+    truth = truth_occupancy(sc.grid, sc.threat)
+    belief = Belief.from_scenario(sc)
+    rng = np.random.default_rng(3)
+    for _ in range(25):
+        x, y = int(rng.integers(0, sc.grid.nx)), int(rng.integers(0, sc.grid.ny))
+        belief.observe(sense_block((x, y), truth))
+        probe = [(int(a), int(b)) for a, b in zip(rng.integers(0, sc.grid.nx, 5),
+                                                  rng.integers(0, sc.grid.ny, 5), strict=True)]
+        point = [belief.danger_at(c) for c in probe]   # before the map is cached
+        ref = danger_map(belief.occupancy() * sc.threat.firing_strength, belief.kernel)
+        assert np.array_equal(belief.danger(), ref)
+        assert point == [float(ref[c[1], c[0]]) for c in probe]

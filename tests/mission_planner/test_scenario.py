@@ -43,6 +43,7 @@ def test_defaults() -> None:
     sc = parse_scenario(BASE, "t.toml")
     assert sc.threat.firing_strength == 0.5 and sc.threat.k_n1 == 0.5
     assert sc.planner.mode == "bound" and sc.planner.psi is None
+    assert sc.planner.search == "larac"
     assert sc.fleet.uavs[0].speed_mps == 10.0 and sc.fleet.ending == "land"
 
 
@@ -53,6 +54,9 @@ def test_defaults() -> None:
     ("planner.w", 1.5, "planner.w"),
     ("planner.bound", 0.9, "planner.bound"),
     ("planner.criterion", "speed", "planner.criterion"),
+    ("planner.search", "dijkstra", "planner.search"),
+    ("planner.search", 3, "planner.search"),
+    ("planner.search", "exact", None),
     ("grid.nx", "ten", "grid.nx"),
     ("fleet.uav", [{"id": 1, "start": [0, 0], "goal": [9, 9]}], "fleet.uav[0].goal"),
     ("fleet.uav", [{"id": 1, "start": [0, 0], "goal": [1, 1]},
