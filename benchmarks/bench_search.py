@@ -36,8 +36,8 @@ from mission_planner.search import SQRT2, astar, node_costs, octile, warm_up
 from mission_planner.sweep import PathPlan, Planner, PlanRequest, select, sweep_weights
 
 SIZES = (64, 256, 1024)
-REPEATS = {64: 30, 256: 15, 1024: 4}
-BASELINE_REPEATS = {64: 10, 256: 5, 1024: 2}
+REPEATS = {64: 10, 256: 5, 1024: 3}
+BASELINE_REPEATS = {64: 5, 256: 3, 1024: 2}
 FLOWN = 0.3  # fraction of each UAV's straight line already flown (and sensed)
 SCATTERED = 0.01  # 3 x 3 blocks sensed elsewhere, as a fraction of the cell count
 BOUND = 1.2
@@ -110,10 +110,11 @@ def fresh_danger(belief: Belief) -> np.ndarray:
     return danger_map(belief.occupancy() * belief.threat.firing_strength, belief.kernel)
 
 
-def replan_ours(case: Case) -> list[PathPlan]:
+def replan_ours(case: Case, search: str = "sweep", workers: int | None = None) -> list[PathPlan]:
     danger = fresh_danger(case.belief)
-    planner = Planner(case.psi)
-    return [c.chosen for c in planner.choose(danger, case.requests, w_step=W_STEP)]
+    planner = Planner(case.psi, workers=workers)
+    return [c.chosen for c in planner.choose(danger, case.requests, w_step=W_STEP,
+                                             search=search)]
 
 
 class ScipySweep:
@@ -187,16 +188,20 @@ def _timed(fn, repeats: int) -> float:
 
 
 def bench_replans() -> None:
+    """Fleet replan: the sweep (ellipse, threads) and LARAC against the scipy sweep."""
     for n in SIZES:
         case = make_case(n)
-        ours = _timed(lambda: replan_ours(case), REPEATS[n])  # noqa: B023
         base = ScipySweep(n, n)
         theirs = _timed(lambda: replan_scipy(case, base), BASELINE_REPEATS[n])  # noqa: B023
-        a, b = replan_ours(case), replan_scipy(case, base)
-        agree = max(abs(x.danger_sum - y.danger_sum) for x, y in zip(a, b, strict=True))
-        print(f"replan {case.name:>24}: ours {ours * 1e3:8.1f} ms   scipy {theirs * 1e3:8.1f} ms"
-              f"   ratio {theirs / ours:5.1f}x   (10 UAVs, {len(sweep_weights(W_STEP))} w;"
-              f" chosen danger sums: max difference {agree:.2g})", flush=True)
+        b = replan_scipy(case, base)
+        for search in ("sweep", "larac"):
+            ours = _timed(lambda: replan_ours(case, search), REPEATS[n])  # noqa: B023
+            a = replan_ours(case, search)
+            diff = [x.danger_sum - y.danger_sum for x, y in zip(a, b, strict=True)]
+            print(f"replan {case.name:>24} {search:>5}: ours {ours * 1e3:8.1f} ms   scipy sweep"
+                  f" {theirs * 1e3:8.1f} ms   ratio {theirs / ours:5.1f}x   (10 UAVs, bound"
+                  f" {BOUND}; chosen danger minus scipy's: min {min(diff):.3g},"
+                  f" max {max(diff):.3g})", flush=True)
 
 
 def bench_astar() -> None:

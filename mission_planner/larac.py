@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from mission_planner.ellipse import budget_region
 from mission_planner.habitat import FloatMap
 from mission_planner.plans import BUDGET_EPS, PathPlan, PlanChoice, PlanRequest, make_plan
-from mission_planner.search import GoalTree, Region, node_costs
+from mission_planner.search import GoalTree, Region, node_costs, octile
 
 __all__ = ["MAX_SEARCHES", "larac"]
 
@@ -41,18 +41,19 @@ class _Searcher:
     region: Region | None
     count: int = 0
 
-    def at(self, w: float, tie_to_risk: bool = False) -> PathPlan:
+    def at(self, w: float, tie_to_risk: bool = False,
+           region: Region | None = None) -> PathPlan:
         self.count += 1
         r = self.request
+        region = region or self.region
         win = self.danger
-        if self.region is not None:  # node costs of the window only
-            h, wd = self.region.shape
-            win = self.danger[self.region.y0:self.region.y0 + h,
-                              self.region.x0:self.region.x0 + wd]
+        if region is not None:  # node costs of the window only
+            h, wd = region.shape
+            win = self.danger[region.y0:region.y0 + h, region.x0:region.x0 + wd]
         ncost = node_costs(win, w, self.cost_mode)
         sec = node_costs(win, 1.0, self.cost_mode) if tie_to_risk else None
         step = (1.0 - w) * self.psi
-        tree = GoalTree(ncost, step, r.goal, [r.start], region=self.region, sec=sec,
+        tree = GoalTree(ncost, step, r.goal, [r.start], region=region, sec=sec,
                         windowed=True)
         res = tree.path_from(r.start)
         return make_plan(self.danger, self.cost_mode, w, tree.path_array(r.start), res.cost,
@@ -95,7 +96,11 @@ def larac(danger: FloatMap, request: PlanRequest, psi: float, cost_mode: str = "
     region = (budget_region(danger.shape, request.goal, [(request.start, budget)])
               if prune else None)
     s = _Searcher(danger, psi, cost_mode, request, region)
-    shortest = s.at(0.0, tie_to_risk=True)
+    # every shortest path lies where octile(s, c) + octile(c, g) is the octile distance
+    lane = (budget_region(danger.shape, request.goal,
+                          [(request.start, octile(request.start, request.goal))])
+            if prune else None)
+    shortest = s.at(0.0, tie_to_risk=True, region=lane)
     if criterion == "distance" or not _fits(shortest, budget):
         # nothing shorter exists: the shortest path (least risk among them) is the answer
         lb = shortest.risk if _fits(shortest, budget) and criterion == "risk" else None
