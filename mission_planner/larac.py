@@ -55,9 +55,8 @@ class _Searcher:
         step = (1.0 - w) * self.psi
         tree = GoalTree(ncost, step, r.goal, [r.start], region=region, sec=sec,
                         windowed=True)
-        res = tree.path_from(r.start)
-        return make_plan(self.danger, self.cost_mode, w, tree.path_array(r.start), res.cost,
-                         None if tie_to_risk else res.length)
+        xy, cost, length = tree.walk(r.start)
+        return make_plan(self.danger, self.cost_mode, w, xy, cost, length)
 
 
 def _fits(p: PathPlan, budget: float) -> bool:

@@ -75,6 +75,7 @@ def make_plan(danger: FloatMap, cost_mode: str, w: float, xy: npt.NDArray[np.int
     entered = xy[1:]
     p = danger[entered[:, 1], entered[:, 0]]
     r = node_costs(p, 1.0, cost_mode)
-    path: list[Cell] = list(map(tuple, xy.tolist()))  # type: ignore[arg-type]
-    return PathPlan(w, path, path_length(xy) if length is None else length, float(p.sum()), float(cost),
+    path: list[Cell] = list(map(tuple, xy.tolist()))
+    return PathPlan(w, path, path_length(xy) if length is None else length, float(p.sum()),
+                    float(cost),
                     float(np.prod(1.0 - p)), float(r.sum()))

@@ -321,7 +321,8 @@ def _tree_state(nx: int, ny: int) -> FloatMap:  # pragma: no cover - jit
 def _tree_kernel(nx: int, ny: int, flat: FloatMap, step: float, goal: int, targets: IntArray,
                  width: float, nslots: int, mode: int, cheap: float, pool_chunks: int,
                  heap_cap: int, sec_flat: FloatMap, sec_fac: float,
-                 blocked: npt.NDArray[np.uint8]) -> tuple[FloatMap, ByteArray, int, int]:  # pragma: no cover
+                 blocked: npt.NDArray[np.uint8]
+                 ) -> tuple[FloatMap, ByteArray, int, int]:  # pragma: no cover - jit
     # A cell is settled when its length is stored negated (-0.0 for the goal, which no
     # relaxation can improve anyway). An entry of a bucket is stale exactly when its cell is
     # settled: improvements only move a cell to an earlier bucket, drained before. Indices
@@ -810,17 +811,23 @@ class GoalTree:
             raise ValueError(f"cell {start} outside the grid")
         return float(self._dl[2 * ((loc[1] + 1) * (self.nx + 2) + loc[0] + 1)])
 
+    def _length_of(self, start: Cell, arr: IntArray) -> float:
+        if self._secondary:
+            return path_length(arr.reshape(-1, 2))
+        loc = self._local(start)
+        assert loc is not None
+        return -float(self._dl[2 * ((loc[1] + 1) * (self.nx + 2) + loc[0] + 1) + 1]) + 0.0
+
     def path_from(self, start: Cell) -> SearchResult:
         arr = self._walk_from(start)
         it = iter(arr.tolist())
-        cost = self.cost_at(start)
-        if self._secondary:
-            length = path_length(arr.reshape(-1, 2))
-        else:
-            loc = self._local(start)
-            assert loc is not None
-            length = -float(self._dl[2 * ((loc[1] + 1) * (self.nx + 2) + loc[0] + 1) + 1]) + 0.0
-        return SearchResult(list(zip(it, it, strict=True)), cost, length, self.settled)
+        return SearchResult(list(zip(it, it, strict=True)), self.cost_at(start),
+                            self._length_of(start, arr), self.settled)
+
+    def walk(self, start: Cell) -> tuple[IntArray, float, float]:
+        """(path as an (n, 2) array, cost, length) from a settled cell: one walk."""
+        arr = self._walk_from(start)
+        return arr.reshape(-1, 2), self.cost_at(start), self._length_of(start, arr)
 
     def path_array(self, start: Cell) -> IntArray:
         """The path of `path_from` as an (n, 2) array of (x, y): for vectorised sums."""

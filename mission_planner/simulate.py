@@ -100,6 +100,7 @@ class RunResult:
     events: int
     visits: dict[int, list[tuple[float, Cell, tuple[tuple[Cell, bool], ...]]]] = field(
         default_factory=dict)
+    searches: int = 0  # goal-tree searches made by all the replans of the run
 
     def mean(self) -> dict[str, float]:
         return fleet_mean(self.uavs)
@@ -107,7 +108,7 @@ class RunResult:
     def to_json(self) -> dict[str, object]:
         return {"w": self.config.w, "bound": self.config.bound, "psi": self.psi,
                 "criterion": self.config.criterion, "cost": self.config.cost,
-                "search": self.config.search,
+                "search": self.config.search, "searches": self.searches,
                 "lethal": self.config.lethal, "seed": self.config.seed,
                 "uavs": [u.to_json() for u in self.uavs], "mean": self.mean()}
 
@@ -290,7 +291,7 @@ def simulate(scenario: Scenario, config: RunConfig,
     visits = {u.spec.id: list(zip(u.times, u.entered, u.sensed, strict=True)) for u in uavs}
     return RunResult(config=config, psi=mp.psi, uavs=results, final_belief=belief,
                      initial_paths=initial, duration_s=time.perf_counter() - t_wall,
-                     events=events, visits=visits)
+                     events=events, visits=visits, searches=sum(u.searches for u in uavs))
 
 
 def hindsight_paths(scenario: Scenario, config: RunConfig,

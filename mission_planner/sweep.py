@@ -97,9 +97,8 @@ class Planner:
             tree = GoalTree(node_costs(win, w, self.cost_mode), step, goal, todo,
                             region=region, windowed=True)
             for s in todo:
-                res = tree.path_from(s)
-                out[s] = make_plan(danger, self.cost_mode, w, tree.path_array(s), res.cost,
-                                   res.length)
+                xy, cost, length = tree.walk(s)
+                out[s] = make_plan(danger, self.cost_mode, w, xy, cost, length)
         return out
 
     def paths_at(self, danger: FloatMap, w: float,
@@ -146,10 +145,13 @@ class Planner:
                criterion: str) -> list[PlanChoice]:
         """The w sweep; one goal tree per (goal, w), over the union of the ellipses.
 
-        A path found inside the region is the whole grid's least-cost path when it does
-        not fit (the grid's path would fit and so lie inside), or when its cost is at most
-        step * budget (any path leaving the region is longer than the budget, so costs
-        more). A fitting path without that proof is searched again over the whole grid.
+        w = 1 is searched over the whole grid: its cost at a start is the least risk R1 of
+        any path from there. A path found inside the region at w < 1 is then the whole
+        grid's least-cost path when it does not fit (the whole grid's path, if it fitted,
+        would lie inside and be found), or when its cost is at most
+        step * budget + w * R1 (a path leaving the region is longer than the budget and
+        no less risky than R1, so it costs more). A fitting path without that proof is
+        searched again over the whole grid.
         """
         by_goal: dict[Cell, list[int]] = {}
         for i, r in enumerate(requests):
@@ -160,11 +162,12 @@ class Planner:
                      if requests[i].start != goal]
             regions[goal] = budget_region(danger.shape, goal, trips) if self.prune else None
         extra: list[int] = [0] * len(requests)
+        least_risk: dict[int, float] = {}
 
         def one(task: tuple[Cell, float]) -> dict[int, PathPlan]:
             goal, w = task
             idx = by_goal[goal]
-            region = regions[goal]
+            region = regions[goal] if w != 1.0 else None
             got = self._plans(danger, w, goal, [requests[i].start for i in idx], region)
             step = (1.0 - w) * self.psi
             out: dict[int, PathPlan] = {}
@@ -175,7 +178,7 @@ class Planner:
                 out[i] = p
                 budget = float(r.budget or 0.0)
                 if (region is not None and r.start != goal and p.length <= budget + BUDGET_EPS
-                        and not p.cost <= step * budget):
+                        and not p.cost <= step * budget + w * least_risk[i]):
                     redo.append(i)
             if redo:
                 full = self._plans(danger, w, goal, [requests[i].start for i in redo])
@@ -184,8 +187,17 @@ class Planner:
                     extra[i] += 1
             return out
 
-        tasks = [(g, wv) for g in by_goal for wv in ws]
-        per_task = _pmap(one, tasks, self.workers)
+        firsts = [(g, ws[0]) for g in by_goal]
+        rest = [(g, wv) for g in by_goal for wv in ws[1:]]
+        head = _pmap(one, firsts, self.workers)
+        for res in head:
+            for i, p in res.items():
+                least_risk[i] = p.cost if p.w == 1.0 else 0.0
+        tail = _pmap(one, rest, self.workers)
+        per_task = []
+        for k in range(len(by_goal)):
+            per_task.append(head[k])
+            per_task.extend(tail[k * (len(ws) - 1):(k + 1) * (len(ws) - 1)])
         per_w: dict[int, list[PathPlan]] = {i: [] for i in range(len(requests))}
         for res in per_task:   # tasks are in w order within each goal
             for i, p in res.items():

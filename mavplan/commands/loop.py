@@ -36,7 +36,7 @@ def register(sub: Any) -> None:
                    help="durable observation log per agent (fsync'd); restart resumes from it")
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--w", type=float, help="fixed weight in [0, 1]")
-    mode.add_argument("--bound", type=float, help="time bound B >= 1 (w sweep)")
+    mode.add_argument("--bound", type=float, help="time bound B >= 1 (see --search)")
     _planner_flags(p)
     p.add_argument("--lockstep", action="store_true",
                    help="acknowledge every SITL lockstep step (run the SITL with --lockstep)")
@@ -57,7 +57,7 @@ def register(sub: Any) -> None:
         "demo", help="fly the whole loop on loopback and print the paper's Table 2",
         description="Start the SITL and the replan daemon as separate processes on loopback, "
                     "fly the fleet of SCENARIO (default paper) over real UDP MAVLink once per "
-                    "configuration (w = 1, 0.5, 0 and the bound 1.2 sweep by default), then "
+                    "configuration (w = 1, 0.5, 0 and bound 1.2 by default), then "
                     "print Table 2 and write figures, every uploaded mission (.plan), a "
                     ".tlog per vehicle and report.json into --out.")
     p.add_argument("scenario", metavar="SCENARIO", nargs="?", default="paper",

@@ -34,7 +34,7 @@ def register(sub: Any) -> None:
     mode.add_argument("--w", type=float, help="fixed weight in [0, 1] (1: least danger, "
                                               "0: shortest)")
     mode.add_argument("--bound", type=float,
-                      help="time bound B >= 1: sweep w and keep paths of length <= B * L_min")
+                      help="time bound B >= 1: paths of length <= B * L_min, found by --search")
     _planner_flags(p)
     p.add_argument("--json", action="store_true", help="print the plan as JSON")
     p.add_argument("--out", type=Path, metavar="DIR",
@@ -48,12 +48,12 @@ def register(sub: Any) -> None:
         "simulate", help="fly the mission in process and print the paper's Table 2",
         description="Run the whole mission in process (MODEL.md sections 7-8): UAVs sense, "
                     "share and replan. Several --w give one row each; --bound adds a row "
-                    "with the w sweep. Without either, the scenario's [planner] decides.")
+                    "searched by --search. Without either, the scenario's [planner] decides.")
     p.add_argument("scenario", metavar="SCENARIO", help="bundled name or path to a .toml file")
     p.add_argument("--w", type=float, action="append", default=[],
                    help="fixed weight in [0, 1]; repeat for several rows")
     p.add_argument("--bound", type=float, action="append", default=[],
-                   help="time bound B >= 1 (w sweep); repeatable")
+                   help="time bound B >= 1 (searched by --search); repeatable")
     _planner_flags(p)
     p.add_argument("--seed", type=int, default=0, help="random seed (lethal mode)")
     p.add_argument("--lethal", action="store_true",
