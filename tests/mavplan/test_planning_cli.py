@@ -167,3 +167,16 @@ def test_exact_on_a_large_grid_is_refused_in_one_line(
     assert main(["plan", "large", "--search", "exact"]) == 2
     err = capsys.readouterr().err
     assert "search exact" in err and len(err.strip().splitlines()) == 1
+
+
+def test_simulate_shows_progress_on_stderr_once_it_runs_long(
+        monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    from mavplan.commands import planning
+
+    monkeypatch.setattr(planning._Progress, "PROGRESS_AFTER_S", 0.0)
+    monkeypatch.setattr(planning._Progress, "PROGRESS_EVERY_S", 0.0)
+    assert main(["simulate", "small", "--json"]) == 0
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert any("UAVs done" in line for line in lines) and "done in" in lines[-1]
+    assert json.loads(captured.out)["runs"][0]["search"] == "larac"
