@@ -20,7 +20,7 @@ BUDGET_EPS = 1e-9
 
 @dataclass(frozen=True)
 class PathPlan:
-    """One path and what it measures (MODEL.md section 5). `risk` is the danger term of the
+    """One path and what it measures (docs/model.md, section 5). `risk` is the danger term of the
     cost mode summed over the cells entered: the danger sum (linear) or -ln(safety)
     (survival); the bound mode's LARAC and exact searches minimise it."""
 
