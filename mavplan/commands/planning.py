@@ -27,7 +27,7 @@ from mission_planner.map_features import (
     plan_features,
 )
 from mission_planner.plan_file import read_plan
-from mission_planner.scenario import Scenario, bundled_names, load_scenario
+from mission_planner.scenario import SEARCHES, Scenario, bundled_names, load_scenario
 
 if TYPE_CHECKING:
     from mission_planner.simulate import RunConfig
@@ -48,7 +48,7 @@ def register(sub: Any) -> None:
     mode.add_argument("--w", type=float, help="fixed weight in [0, 1] (1: least danger, "
                                               "0: shortest)")
     mode.add_argument("--bound", type=float,
-                      help="time bound B >= 1: sweep w and keep paths of length <= B * L_min")
+                      help="time bound B >= 1: paths of length <= B * L_min, found by --search")
     _planner_flags(p)
     p.add_argument("--json", action="store_true", help="print the plan as JSON")
     p.add_argument("--out", type=Path, metavar="DIR",
@@ -68,12 +68,12 @@ def register(sub: Any) -> None:
         "simulate", help="fly the mission in process and print the paper's Table 2",
         description="Run the whole mission in process (MODEL.md sections 7-8): UAVs sense, "
                     "share and replan. Several --w give one row each; --bound adds a row "
-                    "with the w sweep. Without either, the scenario's [planner] decides.")
+                    "searched by --search. Without either, the scenario's [planner] decides.")
     p.add_argument("scenario", metavar="SCENARIO", help="bundled name or path to a .toml file")
     p.add_argument("--w", type=float, action="append", default=[],
                    help="fixed weight in [0, 1]; repeat for several rows")
     p.add_argument("--bound", type=float, action="append", default=[],
-                   help="time bound B >= 1 (w sweep); repeatable")
+                   help="time bound B >= 1 (searched by --search); repeatable")
     _planner_flags(p)
     p.add_argument("--seed", type=int, default=0, help="random seed (lethal mode)")
     p.add_argument("--lethal", action="store_true",
@@ -91,6 +91,10 @@ def _planner_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cost", choices=("linear", "survival"),
                    help="edge cost mode (MODEL.md section 5; default linear)")
     p.add_argument("--w-step", type=float, dest="w_step", help="sweep step (default 0.1)")
+    p.add_argument("--search", metavar="{sweep,larac,exact}",
+                   help="bound mode: the paper's w sweep, LARAC (Lagrangian, with a lower "
+                        "bound) or the exact label search for small grids (default: "
+                        "scenario, larac)")
 
 
 def check_flags(args: argparse.Namespace) -> None:
@@ -107,6 +111,8 @@ def check_flags(args: argparse.Namespace) -> None:
         raise InputError(f"--psi: must be > 0, got {args.psi:g}")
     if args.w_step is not None and not 0 < args.w_step <= 1:
         raise InputError(f"--w-step: must be within (0, 1], got {args.w_step:g}")
+    if args.search is not None and args.search not in SEARCHES:
+        raise InputError(f"--search: must be one of {', '.join(SEARCHES)}, got {args.search!r}")
 
 
 def cmd_scenarios(args: argparse.Namespace) -> int:
@@ -126,7 +132,7 @@ def _config(scenario: Scenario, args: argparse.Namespace, w: float | None,
     from mission_planner.simulate import RunConfig
 
     over: dict[str, Any] = {"criterion": args.criterion, "psi": args.psi, "cost": args.cost,
-                            "w_step": args.w_step}
+                            "w_step": args.w_step, "search": args.search}
     base = RunConfig.from_scenario(scenario, **over)
     if w is not None:
         return RunConfig(**{**base.__dict__, "w": w, "bound": None})
@@ -152,6 +158,7 @@ def plan_document(scenario: Scenario, config: RunConfig) -> dict[str, Any]:
     if config.bound is not None:
         doc["bound"] = config.bound
         doc["criterion"] = config.criterion
+        doc["search"] = config.search
     for u, c in zip(uavs, choices, strict=True):
         p = c.chosen
         entry: dict[str, Any] = {
@@ -162,6 +169,9 @@ def plan_document(scenario: Scenario, config: RunConfig) -> dict[str, Any]:
             entry["bound"] = config.bound
             entry["budget"] = c.budget
             entry["candidates"] = [cand.w for cand in c.candidates]
+            summary = c.summary()
+            entry.update({k: summary[k] for k in ("search", "searches", "risk", "lower_bound",
+                                                  "gap")})
         doc["uavs"].append(entry)
     return doc
 
@@ -230,6 +240,38 @@ def _map_features(scenario: Scenario, doc: dict[str, Any], plans_dir: Path, beli
                        read_plan(plans_dir / f"uav{u['id']}.plan"),
                        {k: u[k] for k in stats}) for u in doc["uavs"]]
     return plan_features(scenario, routes, belief.danger() if danger else None)
+class _Progress:
+    """Progress of a simulation on stderr, once it has run for PROGRESS_AFTER_S: a line
+    rewritten in place on a terminal, else one line every PROGRESS_EVERY_S."""
+
+    PROGRESS_AFTER_S = 3.0
+    PROGRESS_EVERY_S = 5.0
+
+    def __init__(self, label: str, interactive: bool) -> None:
+        self.label = label
+        self.interactive = interactive
+        self.t0 = time.monotonic()
+        self.last = self.t0
+        self.shown = False
+
+    def __call__(self, t: float, done: int, total: int) -> None:
+        now = time.monotonic()
+        if now - self.t0 < self.PROGRESS_AFTER_S:
+            return
+        every = 0.2 if self.interactive else self.PROGRESS_EVERY_S
+        if self.shown and now - self.last < every:
+            return
+        self.last, self.shown = now, True
+        line = (f"{self.label}: simulated {t:.1f} s, {done}/{total} UAVs done, "
+                f"{now - self.t0:.0f} s elapsed")
+        print(f"\r{line}" if self.interactive else line, end="" if self.interactive else "\n",
+              file=sys.stderr, flush=True)
+
+    def close(self, duration_s: float) -> None:
+        if self.shown:
+            end = f"{self.label}: done in {duration_s:.1f} s"
+            print(f"\r{end}" + " " * 20 if self.interactive else end, file=sys.stderr,
+                  flush=True)
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -246,21 +288,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     configs = [RunConfig(**{**c.__dict__, "lethal": args.lethal, "seed": args.seed})
                for c in configs]
     runs = []
-    interactive = sys.stderr.isatty() and not args.json
+    interactive = sys.stderr.isatty()
     for cfg in configs:
-        last = [0.0]
-
-        def progress(t: float, done: int, total: int, label: str = cfg.label,
-                     last: list[float] = last) -> None:
-            now = time.monotonic()
-            if interactive and now - last[0] > 0.2:
-                last[0] = now
-                print(f"\r{label}: t={t:7.1f} s, {done}/{total} UAVs done", end="",
-                      file=sys.stderr, flush=True)
-
-        result = simulate(scenario, cfg, progress=progress)
-        if interactive:
-            print("\r" + " " * 60 + "\r", end="", file=sys.stderr, flush=True)
+        meter = _Progress(cfg.label, interactive)
+        result = simulate(scenario, cfg, progress=meter)
+        meter.close(result.duration_s)
         runs.append(result)
         if args.figures is not None:
             tag = cfg.label.replace(" ", "").replace("=", "")
