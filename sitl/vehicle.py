@@ -8,7 +8,7 @@ commands UNSUPPORTED); the mission protocol (sitl/mission_server.py); MISSION_CU
 rally_points_id; MISSION_ITEM_REACHED on each item (repeated 10 times at 1 Hz, as PX4);
 telemetry GLOBAL_POSITION_INT, ATTITUDE, SYS_STATUS, EXTENDED_SYS_STATE, HOME_POSITION at
 PX4's onboard-link default rates in simulated time (SET_MESSAGE_INTERVAL changes them);
-sensor reports as TUNNEL observation messages (sitl/sensors.py); a few PX4 parameters
+sensor reports as TUNNEL observation messages (mission_planner/sensing.py); a few PX4 parameters
 (sitl/params.py); lockstep STEP messages when the fleet runs in lockstep (sitl/fleet.py).
 
 Sockets are not here: the fleet feeds received datagrams to `receive()` and sends what
@@ -47,6 +47,7 @@ from mavlink_bridge.observations import (
 from mission_planner.geodesy import georef_for
 from mission_planner.mission_items import MissionItem
 from mission_planner.scenario import Scenario, UavSpec
+from mission_planner.sensing import CellSensor, Reading
 from sitl.flight_models import IdealModel, ModelParams, make_model
 from sitl.mission_server import FENCE, MISSION, RALLY, MissionServer, Plan
 from sitl.navigator import (
@@ -58,7 +59,7 @@ from sitl.navigator import (
     Navigator,
 )
 from sitl.params import GF_ACTIONS, INT32, REAL32, Param, ParamServer
-from sitl.sensors import CellTracker, SensorModel
+from sitl.sensors import Shooter
 from sitl.wire import (
     FrameEncoder,
     FrameSigner,
@@ -176,10 +177,8 @@ class Vehicle:
                                     statustext=self.statustext)
         self.params = ParamServer(sysid, self.compid, self._param_list(), self.send_msg,
                                   self._param_changed)
-        self.sensor = SensorModel(scenario, sysid, opts.seed, opts.lethal)
-        # within 5 cm of a centre is "over it": waypoints are degE7-rounded (~1 cm)
-        self.tracker = CellTracker(scenario.grid.nx, scenario.grid.ny,
-                                   at_centre=0.05 / scenario.grid.cell_size_m)
+        self.sensor = CellSensor(scenario, sysid, opts.seed)
+        self.shooter = Shooter(scenario, sysid, opts.seed, opts.lethal)
         self.obs_rx = ObservationReceiver(grid_size=(scenario.grid.nx, scenario.grid.ny))
         self.obs_seq = 0
         self.observations: list[Observation] = []
@@ -342,7 +341,7 @@ class Vehicle:
     def lockstep_state(self, at_centre: bool) -> tuple[int, tuple[int, int], tuple[int, int]]:
         """(state, last cell centre reached, next centre) for a lockstep STEP."""
         nav = self.nav
-        last = self.tracker.last or self.uav.start
+        last = self.sensor.last or self.uav.start
         if not self.alive:
             return ls.STATE_LOST, self.shot_at or last, (-1, -1)
         if nav.goal_reached or (nav.complete and nav.items):
@@ -650,37 +649,35 @@ class Vehicle:
         self.t = t + dt
 
     def _sense(self, now: float) -> bool:
-        """Feed the position to the cell tracker; True if a cell was reported."""
+        """Feed the position to the sensor; True if a cell was reported."""
         nav = self.nav
         if not self.alive:
             return False
         before = self.obs_seq
         if not (nav.armed and nav.started and not nav.goal_reached):
-            for ev in self.tracker.flush():  # e.g. the goal, sensed just before it was reached
-                self._report(ev.cell, ev.time_s)
+            self._report_all(self.sensor.stop())  # e.g. the goal, sensed just before it
             return self.obs_seq != before
         s = self.scenario.grid.cell_size_m
         st = nav.st
-        for ev in self.tracker.update(st.x / s, st.y / s, now, st.vx / s, st.vy / s):
-            self._report(ev.cell, ev.time_s)
+        self._report_all(self.sensor.sample(now, st.x / s, st.y / s, st.vx / s, st.vy / s))
         return self.obs_seq != before
 
     def _sense_goal(self, seq: int, now: float) -> None:
         """The goal waypoint was reached (within its acceptance radius, which a quad or a
         plane may keep farther than a quarter cell): the goal cell is sensed then at the
-        latest, as MODEL.md section 7 has a UAV sense at its goal."""
-        for ev in self.tracker.flush():
-            self._report(ev.cell, ev.time_s)
+        latest, as a UAV senses at its goal (docs/model.md)."""
         n = self.nav.items[seq]
         s = self.scenario.grid.cell_size_m
-        goal = (math.floor(n.x / s), math.floor(n.y / s))
-        if self.alive and self.tracker.last != goal and self.scenario.grid.contains(goal):
-            self.tracker.last = goal
-            self._report(goal, now)
+        self._report_all(self.sensor.goal((math.floor(n.x / s), math.floor(n.y / s)), now))
 
-    def _report(self, cell: tuple[int, int], t: float) -> None:
-        cells = tuple(self.sensor.read(cell))
-        obs = Observation(self.sysid, self.obs_seq, int(round(t * 1000)) & 0xFFFFFFFF, cells)
+    def _report_all(self, readings: list[Reading]) -> None:
+        for r in readings:
+            if self.alive:
+                self._report(r)
+
+    def _report(self, r: Reading) -> None:
+        cell, t = r.cell, r.time_s
+        obs = Observation(self.sysid, self.obs_seq, int(round(t * 1000)) & 0xFFFFFFFF, r.cells)
         self.obs_seq += 1
         self.observations.append(obs)
         self.stats.sensed_cells.append(cell)
@@ -689,7 +686,7 @@ class Vehicle:
         self.send_msg(M.MAVLink_tunnel_message(0, 0, PAYLOAD_TYPE_OBSERVATION, len(payload),
                                                tunnel_payload(payload)))
         self.stats.observations_sent += 1
-        if cell != self.uav.start and self.sensor.shot_down(cell):
+        if cell != self.uav.start and self.shooter.shot_down(cell):
             self.alive = False
             self.shot_at = cell
             self._cur, self._cur_len, self._dgrams = [], 0, []
