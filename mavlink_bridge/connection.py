@@ -34,6 +34,8 @@ DEFAULT_GCS_SYSTEM = 245   # MAVSDK's GCS default (MAVLINK.md 4.1)
 DEFAULT_GCS_COMPONENT = 190  # MAV_COMP_ID_MISSIONPLANNER
 
 _URL = re.compile(r"^(udpin|udpout|udp|tcp|tcpin):([A-Za-z0-9_.\-]+|\[[0-9a-fA-F:]+\]):(\d{1,5})$")
+_SERIAL = re.compile(r"^(/dev/[A-Za-z0-9_./\-]+|COM\d+)(?:,(\d{3,7}))?$")
+DEFAULT_BAUD = 57600
 
 
 class Transport(Protocol):
@@ -49,12 +51,17 @@ class Transport(Protocol):
 
 
 def parse_url(url: str) -> tuple[str, str, int]:
-    """(scheme, host, port) of udpin:/udpout:/udp:/tcp:/tcpin: HOST:PORT; InputError if not."""
+    """(scheme, host, port) of udpin:/udpout:/udp:/tcp:/tcpin: HOST:PORT, or ("serial",
+    device, baud) of a serial device (/dev/ttyACM0, /dev/ttyUSB0,57600, COM3,115200);
+    InputError if neither."""
     m = _URL.match(url.strip())
-    if not m or not 0 < int(m.group(3)) < 65536:
-        raise InputError(f"--connect {url!r}: expected udpin:HOST:PORT, udpout:HOST:PORT or "
-                         "tcp:HOST:PORT")
-    return m.group(1), m.group(2), int(m.group(3))
+    if m and 0 < int(m.group(3)) < 65536:
+        return m.group(1), m.group(2), int(m.group(3))
+    m = _SERIAL.match(url.strip())
+    if m:
+        return "serial", m.group(1), int(m.group(2) or DEFAULT_BAUD)
+    raise InputError(f"--connect {url!r}: expected udpin:HOST:PORT, udpout:HOST:PORT, "
+                     "tcp:HOST:PORT or a serial device such as /dev/ttyACM0,57600")
 
 
 class MavutilTransport:
@@ -67,9 +74,14 @@ class MavutilTransport:
         self.url = url
         self.datagram = scheme in ("udpin", "udpout", "udp")
         try:
-            self.conn: Any = mavutil.mavlink_connection(
-                f"{scheme}:{host}:{port}", source_system=source_system,
-                source_component=source_component, retries=1)
+            if scheme == "serial":
+                self.conn: Any = mavutil.mavlink_connection(
+                    host, baud=port, source_system=source_system,
+                    source_component=source_component)
+            else:
+                self.conn = mavutil.mavlink_connection(
+                    f"{scheme}:{host}:{port}", source_system=source_system,
+                    source_component=source_component, retries=1)
         except OSError as exc:
             raise InputError(f"--connect {url}: {exc.strerror or exc}") from exc
         if clients and hasattr(self.conn, "clients"):

@@ -25,6 +25,7 @@ VERSION = 1
 KIND_STEP = 1
 KIND_ACK = 2
 KIND_DIGEST = 3
+KIND_DIGEST_FINISHED = 4   # same layout: the sender's vehicle is done or lost
 
 STATE_FLYING = 0     # between two cell centres
 STATE_AT_CENTRE = 1  # exactly at `cell`'s centre at this step
@@ -68,6 +69,7 @@ class Digest:
 
     sender: int
     held: tuple[tuple[int, int, int], ...]   # (observer, contiguous prefix, held count)
+    finished: bool = False                   # the sender's vehicle is done or lost
 
 
 def encode_step(s: Step) -> bytes:
@@ -87,7 +89,8 @@ def encode_digests(d: Digest) -> list[bytes]:
               for i in range(0, len(entries), DIGEST_MAX_ENTRIES)] or [[]]
     for chunk in chunks:
         body = b"".join(_DIGEST_ENTRY.pack(o, n, c) for o, n, c in chunk)
-        out.append(_DIGEST_HEAD.pack(VERSION, KIND_DIGEST, d.sender, len(chunk)) + body)
+        kind = KIND_DIGEST_FINISHED if d.finished else KIND_DIGEST
+        out.append(_DIGEST_HEAD.pack(VERSION, kind, d.sender, len(chunk)) + body)
     return out
 
 
@@ -103,14 +106,14 @@ def decode(payload: bytes) -> Step | Ack | Digest:
             return Step(step, t, state, (cx, cy), (nx, ny), total, sysid)
         if kind == KIND_ACK and len(data) == _ACK.size:
             return Ack(_ACK.unpack(data)[2])
-        if kind == KIND_DIGEST and len(data) >= _DIGEST_HEAD.size:
+        if kind in (KIND_DIGEST, KIND_DIGEST_FINISHED) and len(data) >= _DIGEST_HEAD.size:
             _, _, sender, n = _DIGEST_HEAD.unpack_from(data, 0)
             if len(data) != _DIGEST_HEAD.size + n * _DIGEST_ENTRY.size:
                 raise LockstepDecodeError("digest length does not match its entry count")
             held = tuple(_DIGEST_ENTRY.unpack_from(data, _DIGEST_HEAD.size
                                                    + i * _DIGEST_ENTRY.size)
                          for i in range(n))
-            return Digest(sender, held)
+            return Digest(sender, held, kind == KIND_DIGEST_FINISHED)
     except struct.error as exc:
         raise LockstepDecodeError(str(exc)) from None
     raise LockstepDecodeError(f"unknown kind {kind} or wrong length {len(data)}")

@@ -4,14 +4,19 @@ from __future__ import annotations
 
 import argparse
 import faulthandler
+import ipaddress
 import signal
+import socket
 import sys
 import threading
 from pathlib import Path
 from typing import Any
 
+from mavlink_bridge.connection import parse_url
 from mavlink_bridge.link import add_link_arguments, link_config_from_args
 from mavplan.commands.planning import _config, _planner_flags, check_flags
+from mavplan.daemon.autopilots import AUTOPILOT_CHOICES
+from mavplan.daemon.sensors import SENSOR_CHOICES
 from mission_planner.errors import InputError
 from mission_planner.scenario import load_scenario
 
@@ -19,17 +24,43 @@ from mission_planner.scenario import load_scenario
 def register(sub: Any) -> None:
     p = sub.add_parser(
         "replan", help="the mission-loop daemon: one planning agent per UAV",
-        description="Run one planning agent per UAV of SCENARIO. Agent i connects to its "
-                    "vehicle on udpin:127.0.0.1:(connect-base + i) (PX4's API port), uploads "
-                    "the first mission, arms and starts it, shares every observation with the "
-                    "other agents over MAVLink (swarm ports swarm-port + i) and replans and "
-                    "re-uploads while the vehicle flies. Stops on Ctrl-C / SIGTERM, or with "
-                    "--exit-when-done once every vehicle arrived or was lost.")
+        description="Run one planning agent per UAV of SCENARIO (or only those of --uav). "
+                    "Agent i connects to its vehicle (--vehicle, by default "
+                    "udpin:127.0.0.1:(connect-base + i), PX4's API port), waits until it is "
+                    "ready to arm, uploads the first mission, arms and starts it the way its "
+                    "autopilot (PX4 or ArduPilot) expects, shares every observation with the "
+                    "other agents over MAVLink (swarm ports swarm-port + i, or --swarm-bind "
+                    "and --peer) and replans and re-uploads while the vehicle flies. Stops on "
+                    "Ctrl-C / SIGTERM, or with --exit-when-done once every vehicle arrived, "
+                    "was lost or failed to start. Exit code 1 if a vehicle failed to start.")
     p.add_argument("scenario", metavar="SCENARIO", help="bundled name or path to a .toml file")
     p.add_argument("--connect-base", type=int, default=14540, metavar="PORT",
                    help="agent i listens on 127.0.0.1:PORT+i for vehicle i (default 14540)")
     p.add_argument("--swarm-port", type=int, default=15540, metavar="P",
                    help="agent i binds 127.0.0.1:P+i for the swarm link (default 15540)")
+    p.add_argument("--vehicle", action="append", default=[], metavar="ID=URL",
+                   help="UAV ID's vehicle is at URL, any pymavlink connection string "
+                        "(udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, /dev/ttyACM0,57600);"
+                        " repeatable; default udpin:127.0.0.1:(connect-base + i)")
+    p.add_argument("--uav", action="append", type=str, default=[], metavar="ID",
+                   help="run only the agent of UAV ID (repeatable): one process per "
+                        "companion computer; the others run elsewhere")
+    p.add_argument("--swarm-bind", metavar="HOST:PORT",
+                   help="bind the (first) local agent's swarm socket here (default "
+                        "127.0.0.1:(swarm-port + i)); an address off loopback needs --key")
+    p.add_argument("--peer", action="append", default=[], metavar="ID=HOST:PORT",
+                   help="the agent of UAV ID listens at HOST:PORT (repeatable); with any "
+                        "--peer the swarm is this process's agents plus exactly these")
+    p.add_argument("--autopilot", choices=AUTOPILOT_CHOICES, default="auto",
+                   help="how to drive the vehicles: px4, ardupilot, or auto (default: per "
+                        "vehicle, from its HEARTBEAT)")
+    p.add_argument("--sensor", choices=SENSOR_CHOICES, default="auto",
+                   help="where observations come from: the vehicle's own reports, emulated "
+                        "from its positions and the scenario's ground truth, or auto "
+                        "(default: emulated if the vehicle sends no reports after arming)")
+    p.add_argument("--ready-timeout", type=float, default=60.0, metavar="S",
+                   help="give up on a vehicle not ready to arm (or silent) after S seconds "
+                        "(default 60); the others fly on")
     p.add_argument("--key", type=Path, metavar="FILE",
                    help="sign every link with the 32-byte secret in FILE (MAVLink 2 signing)")
     p.add_argument("--state", type=Path, metavar="DIR",
@@ -97,13 +128,24 @@ def cmd_replan(args: argparse.Namespace) -> int:
         if not 1024 <= port <= 65535 - len(scenario.fleet.uavs):
             raise InputError(f"{flag} {port}: must leave room for {len(scenario.fleet.uavs)} "
                              "ports within 1024..65535")
+    vehicles = {uid: url for uid, url in (_vehicle_spec(v) for v in args.vehicle)}
+    uavs = [_uav_id("--uav", u) for u in args.uav]
+    peers = dict(_peer_spec(p) for p in args.peer)
+    bind = None if args.swarm_bind is None else _host_port("--swarm-bind", args.swarm_bind)
+    if bind is not None and not _loopback(bind[0]) and signing is None:
+        raise InputError(f"--swarm-bind {args.swarm_bind}: a swarm address off loopback "
+                         "needs --key (observations that steer the fleet are signed)")
+    if not args.ready_timeout > 0:
+        raise InputError(f"--ready-timeout {args.ready_timeout}: must be > 0 seconds")
     daemon = FleetDaemon(DaemonOptions(
         scenario=scenario, run=config, connect_base=args.connect_base,
         swarm_port=args.swarm_port, lockstep=args.lockstep, signing=signing,
         swarm_link=None if link.perfect else link, state_dir=args.state,
-        missions_dir=args.missions_dir, tlog_dir=args.tlog_dir))
+        missions_dir=args.missions_dir, tlog_dir=args.tlog_dir, autopilot=args.autopilot,
+        sensor=args.sensor, seed=args.seed, ready_timeout=args.ready_timeout,
+        vehicles=vehicles, uavs=uavs, swarm_bind=bind, peers=peers))
     for a in daemon.agents:
-        print(f"uav {a.uav_id}: vehicle {a.opts.vehicle_url} (sysid {a.sysid}), swarm "
+        print(f"uav {a.uav_id}: vehicle {a.opts.vehicle_url}, swarm "
               f"{a.opts.swarm_bind[0]}:{a.opts.swarm_bind[1]}", flush=True)
     stop = threading.Event()
     faulthandler.register(signal.SIGUSR1, all_threads=True)  # `kill -USR1 PID`: thread dump
@@ -128,7 +170,61 @@ def cmd_replan(args: argparse.Namespace) -> int:
         print(daemon.status_line(), flush=True)
         if args.report is not None:
             write_json_atomic(args.report, daemon.report())
-    return 0
+    failed = [a.report.error for a in daemon.agents if a.report.error]
+    for err in failed:
+        print(f"error: {err}", file=sys.stderr, flush=True)
+    return 1 if failed else 0
+
+
+def _uav_id(flag: str, text: str) -> int:
+    try:
+        uid = int(text)
+    except ValueError:
+        raise InputError(f"{flag} {text!r}: a UAV id is an integer") from None
+    if uid < 0:
+        raise InputError(f"{flag} {text!r}: a UAV id is >= 0")
+    return uid
+
+
+def _split_id(flag: str, spec: str, what: str) -> tuple[int, str]:
+    uid, sep, rest = spec.partition("=")
+    if not sep or not rest:
+        raise InputError(f"{flag} {spec!r}: expected ID={what}")
+    return _uav_id(flag, uid.strip()), rest.strip()
+
+
+def _vehicle_spec(spec: str) -> tuple[int, str]:
+    uid, url = _split_id("--vehicle", spec, "URL")
+    try:
+        parse_url(url)
+    except InputError:
+        raise InputError(f"--vehicle {spec!r}: expected ID=URL with URL udpin:HOST:PORT, "
+                         "udpout:HOST:PORT, tcp:HOST:PORT or a serial device such as "
+                         "/dev/ttyACM0,57600") from None
+    return uid, url
+
+
+def _host_port(flag: str, text: str) -> tuple[str, int]:
+    host, sep, port = text.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 1 <= int(port) <= 65535:
+        raise InputError(f"{flag} {text!r}: expected HOST:PORT with a port in 1..65535")
+    try:
+        socket.getaddrinfo(host, None, socket.AF_INET)
+    except OSError:
+        raise InputError(f"{flag} {text!r}: unknown host {host!r}") from None
+    return host, int(port)
+
+
+def _peer_spec(spec: str) -> tuple[int, tuple[str, int]]:
+    uid, addr = _split_id("--peer", spec, "HOST:PORT")
+    return uid, _host_port("--peer", addr)
+
+
+def _loopback(host: str) -> bool:
+    try:
+        return ipaddress.ip_address(socket.gethostbyname(host)).is_loopback
+    except (OSError, ValueError):
+        return False
 
 
 def cmd_demo(args: argparse.Namespace) -> int:

@@ -1,4 +1,8 @@
-"""`mavplan replan`: run one agent per UAV (one thread each) until stopped or done."""
+"""`mavplan replan`: run one agent per UAV (one thread each) until stopped or done.
+
+A process runs every UAV of the scenario, or only some (`--uav`): several processes, one
+per companion computer, then form one swarm over the addresses of `swarm_plan`.
+"""
 
 from __future__ import annotations
 
@@ -8,13 +12,14 @@ import os
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 from mavlink_bridge.link import LinkConfig
 from mavlink_bridge.signing import SigningConfig
 from mavplan.daemon.agent import Agent, AgentOptions
+from mission_planner.errors import InputError
 from mission_planner.scenario import Scenario
 from mission_planner.simulate import RunConfig
 
@@ -34,23 +39,84 @@ class DaemonOptions:
     state_dir: Path | None = None
     missions_dir: Path | None = None
     tlog_dir: Path | None = None
-    autopilot: str = "px4"
+    autopilot: str = "auto"
+    sensor: str = "auto"
+    seed: int = 0
+    ready_timeout: float = 60.0
+    vehicles: dict[int, str] = field(default_factory=dict)    # UAV id -> connection URL
+    uavs: list[int] = field(default_factory=list)              # run only these (all if empty)
+    swarm_bind: tuple[str, int] | None = None                  # first local agent's address
+    peers: dict[int, tuple[str, int]] = field(default_factory=dict)  # UAV id -> address
+
+
+@dataclass(frozen=True)
+class SwarmPlan:
+    """Where each local agent binds, and every swarm member's address by agent id."""
+
+    binds: dict[int, tuple[str, int]]      # scenario index -> bind address
+    members: dict[int, tuple[str, int]]    # agent id (index + 1) -> address to send to
+
+
+def swarm_plan(opts: DaemonOptions) -> SwarmPlan:
+    """The swarm's addresses.
+
+    Local agents bind `swarm_bind` (then its port + 1, ...) or, by default,
+    host:swarm_port + index. The other members are exactly the `peers` if any are given,
+    else every other UAV of the scenario at host:swarm_port + index (several processes on
+    one host).
+
+    Raises
+    ------
+    InputError
+        A UAV id of `uavs` or `peers` that the scenario does not have, or a peer that
+        runs in this process.
+    """
+    ids = [u.id for u in opts.scenario.fleet.uavs]
+    index = {uid: i for i, uid in enumerate(ids)}
+    for flag, chosen in (("--uav", opts.uavs), ("--peer", list(opts.peers)),
+                         ("--vehicle", list(opts.vehicles))):
+        for uid in chosen:
+            if uid not in index:
+                raise InputError(f"{flag} {uid}: the scenario has no UAV {uid} (it has "
+                                 f"{', '.join(map(str, ids))})")
+    local = [index[u] for u in opts.uavs] if opts.uavs else list(range(len(ids)))
+    binds: dict[int, tuple[str, int]] = {}
+    for j, i in enumerate(local):
+        if opts.swarm_bind is not None:
+            binds[i] = (opts.swarm_bind[0], opts.swarm_bind[1] + j)
+        else:
+            binds[i] = (opts.host, opts.swarm_port + i)
+    members: dict[int, tuple[str, int]] = {}
+    for i, (host, port) in binds.items():
+        members[i + 1] = ("127.0.0.1" if host in ("0.0.0.0", "") else host, port)
+    for uid, addr in opts.peers.items():
+        if index[uid] in binds:
+            raise InputError(f"--peer {uid}: UAV {uid} runs in this process (--uav)")
+        members[index[uid] + 1] = addr
+    if not opts.peers:
+        for i in range(len(ids)):
+            if i not in binds:
+                members[i + 1] = (opts.host, opts.swarm_port + i)
+    return SwarmPlan(binds, members)
 
 
 class FleetDaemon:
     def __init__(self, opts: DaemonOptions) -> None:
         self.opts = opts
-        n = len(opts.scenario.fleet.uavs)
-        swarm = [(opts.host, opts.swarm_port + i) for i in range(n)]
+        plan = swarm_plan(opts)
         self.agents: list[Agent] = []
-        for i in range(n):
+        uavs = opts.scenario.fleet.uavs
+        for i, bind in plan.binds.items():
             self.agents.append(Agent(AgentOptions(
                 scenario=opts.scenario, index=i, run=opts.run,
-                vehicle_url=f"udpin:{opts.host}:{opts.connect_base + i}",
-                swarm_bind=swarm[i], swarm_peers=[p for k, p in enumerate(swarm) if k != i],
+                vehicle_url=opts.vehicles.get(uavs[i].id,
+                                              f"udpin:{opts.host}:{opts.connect_base + i}"),
+                swarm_bind=bind,
+                swarm_peers={a: p for a, p in plan.members.items() if a != i + 1},
                 lockstep=opts.lockstep, signing=opts.signing, swarm_link=opts.swarm_link,
                 state_dir=opts.state_dir, missions_dir=opts.missions_dir,
-                tlog_dir=opts.tlog_dir, autopilot=opts.autopilot)))
+                tlog_dir=opts.tlog_dir, autopilot=opts.autopilot, sensor=opts.sensor,
+                seed=opts.seed, ready_timeout=opts.ready_timeout)))
         self.threads: list[threading.Thread] = []
         self.started = 0.0
 
@@ -82,7 +148,10 @@ class FleetDaemon:
         replans = sum(len(a.report.replans) for a in self.agents)
         steps = max((a.step.step for a in self.agents if a.step is not None), default=-1)
         t = max((a.step.time_s for a in self.agents if a.step is not None), default=0.0)
+        failed = sum(bool(a.report.error) for a in self.agents)
         s = f"{done}/{n} arrived, {lost} lost, {replans} replans"
+        if failed:
+            s += f", {failed} failed to start"
         if self.opts.lockstep:
             s += f", step {steps}, t={t:.1f} s"
         return s
@@ -93,7 +162,8 @@ class FleetDaemon:
         last = 0.0
         while not self.done:
             if all(a.finished or not t.is_alive() for a, t in zip(self.agents, self.threads,
-                                                                   strict=True)):
+                                                                   strict=True)) and all(
+                    a.peers_finished() for a in self.agents):
                 for a in self.agents:
                     a.fleet_done.set()   # final sync, then the agents leave
             if end is not None and time.monotonic() > end:
@@ -110,15 +180,16 @@ class FleetDaemon:
             r = a.report
             uavs.append({
                 "id": r.uav_id, "sysid": r.sysid, "done": r.done, "lost": r.lost,
+                "error": r.error, "autopilot": r.autopilot, "sensor": r.sensor,
                 "uploads": r.uploads, "upload_failures": r.upload_failures,
                 "replans": [asdict(x) for x in r.replans],
                 "visits": [{"t": v.time_s, "cell": list(v.cell),
                             "sensed": [[x, y, int(o)] for (x, y), o in v.sensed]}
                            for v in r.flight.visits],
                 "belief": r.belief_state,
-                "swarm": asdict(a.swarm.transport.stats),  # type: ignore[attr-defined]
+                "swarm": asdict(a.swarm.transport.stats),
                 "observations_held": a.store.total,
-                "receiver": {"vehicle": asdict(a.vehicle_rx.stats),
+                "receiver": {"vehicle": asdict(a.sensor.receiver_stats()),
                              "swarm": asdict(a.swarm_rx.stats)},
             })
         return {"scenario": self.opts.scenario.name, "lockstep": self.opts.lockstep,

@@ -1,4 +1,4 @@
-"""The swarm link: every agent's UDP socket on loopback, each message sent to every peer.
+"""The swarm link: every agent's UDP socket, each message sent to every peer (or one).
 
 Optionally through the fake link (mavlink_bridge.link.LinkModel, one per peer and
 direction): a message is then dropped, delayed, duplicated or reordered as configured,
@@ -14,7 +14,18 @@ import socket
 import time
 from dataclasses import dataclass
 
+from mavlink_bridge import lockstep as ls
+from mavlink_bridge.connection import MavConnection
 from mavlink_bridge.link import LinkConfig, LinkModel
+from mavlink_bridge.observations import (
+    KIND_SHARED,
+    PAYLOAD_TYPE_OBSERVATION,
+    Observation,
+    ObservationSender,
+    encode_observation,
+    tunnel_payload,
+)
+from mavlink_bridge.signing import SigningConfig
 
 
 @dataclass
@@ -44,7 +55,6 @@ class SwarmTransport:
                 p: LinkModel(LinkConfig(**{**link.__dict__, "seed": link.seed * 7919 + index
                                            * 131 + k}), direction=k)
                 for k, p in enumerate(self.peers)}
-        self.only: tuple[str, int] | None = None  # unicast to this peer while set
         self._pending: list[tuple[float, int, tuple[str, int], bytes]] = []
         self._counter = 0
 
@@ -63,10 +73,18 @@ class SwarmTransport:
             self._send(addr, data)
 
     def write(self, data: bytes) -> None:
+        """To every peer."""
+        self._write(self.peers, data)
+
+    def write_to(self, peer: tuple[str, int], data: bytes) -> None:
+        """To one peer only (a resend that only it lacks)."""
+        self._write([peer], data)
+
+    def _write(self, peers: list[tuple[str, int]], data: bytes) -> None:
         self.stats.sent_packets += 1
         self.stats.sent_bytes += len(data)
         now = self.now()
-        for p in ([self.only] if self.only is not None else self.peers):
+        for p in peers:
             if self._models is None:
                 self._send(p, data)
                 continue
@@ -108,3 +126,43 @@ class SwarmTransport:
             self.flush()
             time.sleep(0.005)
         self.sock.close()
+
+
+class SwarmLink:
+    """One agent's MAVLink endpoint on the swarm: broadcast, or unicast to a peer by id."""
+
+    def __init__(self, transport: SwarmTransport, peers: dict[int, tuple[str, int]],
+                 agent_id: int, component_id: int, signing: SigningConfig | None) -> None:
+        self.transport = transport
+        self.peers = dict(peers)
+        self.conn = MavConnection(transport, system_id=agent_id, component_id=component_id,
+                                  signing=signing)
+        self.sender = ObservationSender(self.conn.mav, observer=agent_id)
+
+    def share(self, obs: Observation) -> None:
+        """An observation to every peer, as the same (observer, seq)."""
+        self.sender.send_observation(
+            Observation(obs.observer, obs.seq, obs.time_ms, obs.cells, KIND_SHARED))
+
+    def resend(self, peer: int, observations: list[Observation]) -> None:
+        """Observations to one peer only (packed and signed as every other message)."""
+        addr = self.peers.get(peer)
+        if addr is None:
+            return
+        mav = self.conn.mav
+        for obs in observations:
+            payload = encode_observation(
+                Observation(obs.observer, obs.seq, obs.time_ms, obs.cells, KIND_SHARED))
+            msg = mav.tunnel_encode(0, 0, PAYLOAD_TYPE_OBSERVATION, len(payload),
+                                    tunnel_payload(payload))
+            buf = msg.pack(mav)
+            mav.seq = (mav.seq + 1) % 256
+            self.transport.write_to(addr, buf)
+
+    def send_digest(self, digest: ls.Digest) -> None:
+        for payload in ls.encode_digests(digest):
+            n, data = ls.tunnel_fields(payload)
+            self.conn.mav.tunnel_send(0, 0, ls.PAYLOAD_TYPE_DIGEST, n, data)
+
+    def close(self) -> None:
+        self.conn.close()

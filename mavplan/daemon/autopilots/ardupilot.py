@@ -1,0 +1,54 @@
+"""ArduPilot (ArduCopter; ArduPlane where the same steps apply), docs/autopilots.md.
+
+Missions hold a home placeholder at seq 0 and start with NAV_TAKEOFF (the flavour
+`mavplan plan --autopilot ardupilot` writes). Copter arms in GUIDED and starts the
+mission with MAV_CMD_MISSION_START; plane arms in AUTO and takes off at once. A mission
+uploaded while flying AUTO replaces the stored one in place; copter keeps its current
+item number and reloads that item, so the agent then makes the waypoint ahead current
+with MAV_CMD_DO_SET_MISSION_CURRENT (MISSION_SET_CURRENT on older firmware).
+"""
+
+from __future__ import annotations
+
+from mavlink_bridge.dialect import mavlink
+from mavplan.daemon.autopilots.base import AutopilotAdapter, StartError
+from mavplan.daemon.vehicle import VehicleLink, VehicleState
+
+# ArduPilot custom modes (ArduCopter/mode.h, ArduPlane/mode.h)
+COPTER_AUTO = 3
+COPTER_GUIDED = 4
+COPTER_RTL = 6
+COPTER_LAND = 9
+PLANE_AUTO = 10
+PLANE_RTL = 11
+
+
+class ArduPilotAdapter(AutopilotAdapter):
+    flavour = "ardupilot"
+
+    def __init__(self, plane: bool = False) -> None:
+        self.plane = plane
+
+    def start(self, link: VehicleLink, timeout: float) -> None:
+        custom = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if self.plane:
+            self._set_mode(link, custom, PLANE_AUTO)
+            self._arm(link, timeout)
+            return
+        self._set_mode(link, custom, COPTER_GUIDED)
+        self._arm(link, timeout)
+        result = link.command(mavlink.MAV_CMD_MISSION_START, 0.0, 0.0)
+        if result != mavlink.MAV_RESULT_ACCEPTED:
+            raise StartError("MAV_CMD_MISSION_START refused" + (
+                f" (result {result})" if result is not None else " (no answer)"))
+
+    def in_mission(self, st: VehicleState) -> bool:
+        return st.armed and st.custom_mode == (PLANE_AUTO if self.plane else COPTER_AUTO)
+
+    def arrived(self, st: VehicleState) -> bool:
+        """Also: a plane that switched to RTL at the end of its mission."""
+        return super().arrived(st) or (self.plane and st.was_armed
+                                       and st.custom_mode == PLANE_RTL)
+
+
+__all__ = ["ArduPilotAdapter"]
