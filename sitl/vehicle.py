@@ -1,6 +1,9 @@
-"""One simulated PX4-style vehicle: its MAVLink endpoint on top of the navigator and models.
+"""One simulated vehicle: its MAVLink endpoint on top of the navigator and models.
 
-What it speaks (MAVLINK.md sections 4 and 9): HEARTBEAT at 1 Hz with MAV_AUTOPILOT_PX4 and
+Its autopilot family (PX4 by default, ArduCopter with `VehicleOptions.autopilot`) is a
+personality (sitl/personality.py, sitl/ardupilot.py): HEARTBEAT fields and custom modes,
+mode and arming commands, the mission server's flavour, MISSION_CURRENT and parameters.
+What it speaks as PX4 (docs/sitl.md): HEARTBEAT at 1 Hz with MAV_AUTOPILOT_PX4 and
 PX4 custom modes; AUTOPILOT_VERSION with MISSION_INT | COMMAND_INT | MAVLINK2 | FENCE | RALLY
 capability bits; a COMMAND_ACK for every COMMAND_LONG / COMMAND_INT addressed to it (unknown
 commands UNSUPPORTED); the mission protocol (sitl/mission_server.py); MISSION_CURRENT at
@@ -8,8 +11,9 @@ commands UNSUPPORTED); the mission protocol (sitl/mission_server.py); MISSION_CU
 rally_points_id; MISSION_ITEM_REACHED on each item (repeated 10 times at 1 Hz, as PX4);
 telemetry GLOBAL_POSITION_INT, ATTITUDE, SYS_STATUS, EXTENDED_SYS_STATE, HOME_POSITION at
 PX4's onboard-link default rates in simulated time (SET_MESSAGE_INTERVAL changes them);
-sensor reports as TUNNEL observation messages (mission_planner/sensing.py); a few PX4 parameters
-(sitl/params.py); lockstep STEP messages when the fleet runs in lockstep (sitl/fleet.py).
+sensor reports as TUNNEL observation messages (mission_planner/sensing.py; none with
+`VehicleOptions.sensor` off); a few parameters (sitl/params.py); lockstep STEP messages
+when the fleet runs in lockstep (sitl/fleet.py).
 
 Sockets are not here: the fleet feeds received datagrams to `receive()` and sends what
 `take_datagrams()` returns (several MAVLink frames per datagram, as PX4 packs its UDP
@@ -49,7 +53,7 @@ from mission_planner.mission_items import MissionItem
 from mission_planner.scenario import Scenario, UavSpec
 from mission_planner.sensing import CellSensor, Reading
 from sitl.flight_models import IdealModel, ModelParams, make_model
-from sitl.mission_server import FENCE, MISSION, RALLY, MissionServer, Plan
+from sitl.mission_server import MISSION, Plan
 from sitl.navigator import (
     MAIN_AUTO,
     SUB_LAND,
@@ -58,7 +62,17 @@ from sitl.navigator import (
     SUB_RTL,
     Navigator,
 )
-from sitl.params import GF_ACTIONS, INT32, REAL32, Param, ParamServer
+from sitl.params import ParamServer
+from sitl.personality import (
+    R_ACCEPTED,
+    R_DENIED,
+    R_UNSUPPORTED,
+    Handler,
+    as_int,
+    land_command,
+    make_personality,
+    rtl_command,
+)
 from sitl.sensors import Shooter
 from sitl.wire import (
     FrameEncoder,
@@ -77,15 +91,6 @@ _GPI = M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
 _ATT = M.MAVLINK_MSG_ID_ATTITUDE
 _mcrf4xx = fastcrc.crc16.mcrf4xx
 
-# MAV_RESULT
-R_ACCEPTED, R_TEMP_REJECTED, R_DENIED, R_UNSUPPORTED, R_FAILED = 0, 1, 2, 3, 4
-
-# MISSION_FLOAT | PARAM_FLOAT | MISSION_INT | COMMAND_INT | PARAM_ENCODE_BYTEWISE | MAVLINK2 |
-# MISSION_FENCE | MISSION_RALLY (MAVLINK.md sections 3, 9)
-CAPABILITIES = 1 | 2 | 4 | 8 | 16 | 8192 | 16384 | 32768
-FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255  # 1.15.0 official
-FORCE_MAGIC = 21196
-
 # PX4 onboard-link default stream rates, Hz (MAVLINK.md section 4.3)
 DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 50.0,
@@ -94,8 +99,6 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0,
     M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
 }
-# gyro, accel, mag, baro, GPS, AHRS, and the pre-arm check bit MAVSDK reads as "armable"
-SENSORS_BITS = 1 | 2 | 4 | 8 | 32 | 0x200000 | 0x10000000
 
 
 @dataclass
@@ -131,14 +134,18 @@ class VehicleOptions:
     model_params: ModelParams | None = None
     signing_key: bytes | None = field(default=None, repr=False)  # 32 bytes: sign and check
     signing_link_id: int = 0
+    autopilot: str = "px4"      # the personality: "px4" or "ardupilot"
+    sensor: bool = True         # send sensor reports (TUNNEL observations)
+    ready_after_s: float = 5.0  # ArduPilot: simulated seconds from boot to GPS / EKF ready
 
     def __post_init__(self) -> None:
         if self.signing_key is not None and len(self.signing_key) != 32:
             raise ValueError("signing_key must be 32 bytes")
+        make_personality(self.autopilot)  # ValueError on an unknown name
 
 
 class Vehicle:
-    """A PX4-like vehicle for UAV `uav` of `scenario` with MAVLink system id `sysid`."""
+    """A simulated vehicle for UAV `uav` of `scenario` with MAVLink system id `sysid`."""
 
     def __init__(self, scenario: Scenario, uav: UavSpec, sysid: int,
                  options: VehicleOptions | None = None) -> None:
@@ -168,15 +175,14 @@ class Vehicle:
         self.nav = Navigator(model, self.georef,
                              self.home_xy, uav.speed_mps, home_amsl=opts.home_amsl,
                              fence_action=scenario.geofence.action,
-                             on_reached=self._on_reached, on_current=self._on_current,
+                             on_reached=self._on_reached, on_current=self.current_changed,
                              on_text=self.statustext)
-        self.server = MissionServer(sysid, self.compid, self.send_msg, retry_s=opts.retry_s,
-                                    timeout_s=opts.timeout_s, on_plan=self._on_plan,
-                                    get_current=lambda: self.nav.current,
-                                    on_set_current=self._set_current_from_gcs,
-                                    statustext=self.statustext)
-        self.params = ParamServer(sysid, self.compid, self._param_list(), self.send_msg,
-                                  self._param_changed)
+        self.ap = make_personality(opts.autopilot)
+        self.ap.attach(self)
+        self.server = self.ap.make_server(self)
+        self.params = ParamServer(sysid, self.compid, self.ap.params(), self.send_msg,
+                                  self.ap.param_changed)
+        self._commands: dict[int, Handler] = {**self._COMMANDS, **self.ap.commands()}
         self.sensor = CellSensor(scenario, sysid, opts.seed)
         self.shooter = Shooter(scenario, sysid, opts.seed, opts.lethal)
         self.obs_rx = ObservationReceiver(grid_size=(scenario.grid.nx, scenario.grid.ny))
@@ -185,7 +191,8 @@ class Vehicle:
         self.t = 0.0
         # streams: msgid -> interval (s, simulated; <= 0 disabled), next due time
         self.intervals: dict[int, float] = {}
-        for mid, hz in DEFAULT_RATES_HZ.items():
+        self.default_rates = {**DEFAULT_RATES_HZ, **self.ap.extra_streams}
+        for mid, hz in self.default_rates.items():
             self.intervals[mid] = self._capped(1.0 / hz) if opts.telemetry else -1.0
         self._due: dict[int, float] = dict.fromkeys(self.intervals, 0.0)
         self._iv_gpi = self.intervals[_GPI]
@@ -294,8 +301,7 @@ class Vehicle:
             self.obs_rx.handle_message(msg)
             self.stats.tunnel_malformed += self.obs_rx.stats.malformed - before
         elif mid == M.MAVLINK_MSG_ID_SET_MODE and msg.target_system == self.sysid:
-            main, sub = (msg.custom_mode >> 16) & 0xFF, (msg.custom_mode >> 24) & 0xFF
-            self.nav.set_mode(main, sub)
+            self.ap.set_mode_message(msg)
 
     def _lockstep_in(self, msg: Any) -> None:
         if msg.target_system not in (self.sysid, 0):
@@ -308,34 +314,6 @@ class Vehicle:
             return
         if isinstance(m, ls.Ack) and self.on_lockstep_ack is not None:
             self.on_lockstep_ack(m.step)
-
-    # ------------------------------------------------------------------ parameters
-    def _param_list(self) -> list[Param]:
-        nav = self.nav
-        gf = GF_ACTIONS.get(nav.fence_action, 2)
-        return [
-            Param("MAV_SYS_ID", INT32, self.sysid, self.sysid, self.sysid),
-            Param("MAV_TYPE", INT32, self.mav_type, self.mav_type, self.mav_type),
-            Param("MIS_TAKEOFF_ALT", REAL32, nav.takeoff_alt_default, 0.0, 10000.0),
-            Param("NAV_ACC_RAD", REAL32, nav.model.p.acc_radius, 0.05, 200.0),
-            Param("GF_ACTION", INT32, gf, 0, 5),
-            Param("COM_DISARM_LAND", REAL32, nav.disarm_after_land_s, -1.0, 20.0),
-            Param("MPC_XY_CRUISE", REAL32, nav.cruise, 0.1, 300.0),
-        ]
-
-    def _param_changed(self, name: str, value: float) -> None:
-        nav = self.nav
-        if name == "MIS_TAKEOFF_ALT":
-            nav.takeoff_alt_default = value
-        elif name == "NAV_ACC_RAD":
-            nav.model.p = replace(nav.model.p, acc_radius=value)
-        elif name == "GF_ACTION":  # 1 warning / 4 terminate: no flight action here
-            nav.fence_action = {0: "none", 1: "none", 2: "hold", 3: "rtl", 4: "land",
-                                5: "land"}[int(value)]
-        elif name == "COM_DISARM_LAND":
-            nav.disarm_after_land_s = value
-        elif name == "MPC_XY_CRUISE":
-            nav.cruise = value
 
     # ------------------------------------------------------------------ lockstep
     def lockstep_state(self, at_centre: bool) -> tuple[int, tuple[int, int], tuple[int, int]]:
@@ -398,7 +376,7 @@ class Vehicle:
         else:
             p += [msg.x / 1e7, msg.y / 1e7, msg.z]
         cmd = int(msg.command)
-        handler = self._COMMANDS.get(cmd)
+        handler = self._commands.get(cmd)
         followups: list[Any] = []
         if handler is None:
             result = R_UNSUPPORTED
@@ -414,7 +392,7 @@ class Vehicle:
                 self.send_msg(f)
 
     def _cmd_request_message(self, p: list[float], out: list[Any]) -> int:
-        mid = _as_int(p[0], 0, 0xFFFFFF)
+        mid = as_int(p[0], 0, 0xFFFFFF)
         if mid is None:
             return R_DENIED
         m = self.message_for(mid)
@@ -428,7 +406,7 @@ class Vehicle:
         return R_ACCEPTED
 
     def _cmd_set_interval(self, p: list[float], out: list[Any]) -> int:
-        mid_ = _as_int(p[0], 0, 0xFFFF)
+        mid_ = as_int(p[0], 0, 0xFFFF)
         if mid_ is None or not math.isfinite(p[1]):
             return R_DENIED
         mid, us = mid_, p[1]
@@ -437,7 +415,7 @@ class Vehicle:
         if us < 0:
             self.intervals[mid] = -1.0
         elif us == 0:
-            self.intervals[mid] = self._capped(1.0 / DEFAULT_RATES_HZ[mid])
+            self.intervals[mid] = self._capped(1.0 / self.default_rates[mid])
         else:
             self.intervals[mid] = self._capped(us / 1e6)
         self._due[mid] = self.t
@@ -446,7 +424,7 @@ class Vehicle:
         return R_ACCEPTED
 
     def _cmd_get_interval(self, p: list[float], out: list[Any]) -> int:
-        mid_ = _as_int(p[0], 0, 0xFFFF)
+        mid_ = as_int(p[0], 0, 0xFFFF)
         if mid_ is None:
             return R_DENIED
         mid = mid_
@@ -454,52 +432,6 @@ class Vehicle:
         us = 0 if iv is None else (-1 if iv <= 0 else min(int(iv * 1e6), 2**31 - 1))
         out.append(M.MAVLink_message_interval_message(mid, us))
         return R_ACCEPTED
-
-    def _cmd_arm(self, p: list[float], out: list[Any]) -> int:
-        force = p[1] == FORCE_MAGIC
-        if p[0] not in (0.0, 1.0):
-            return R_DENIED
-        return R_ACCEPTED if self.nav.arm(p[0] == 1.0, force) else R_DENIED
-
-    def _cmd_takeoff(self, p: list[float], out: list[Any]) -> int:
-        alt = p[6] if math.isfinite(p[6]) and 0 < p[6] <= 10000 else math.nan
-        return R_ACCEPTED if self.nav.takeoff(alt) else R_TEMP_REJECTED
-
-    def _cmd_land(self, p: list[float], out: list[Any]) -> int:
-        self.nav.set_mode(MAIN_AUTO, SUB_LAND)
-        return R_ACCEPTED
-
-    def _cmd_rtl(self, p: list[float], out: list[Any]) -> int:
-        self.nav.set_mode(MAIN_AUTO, SUB_RTL)
-        return R_ACCEPTED
-
-    def _cmd_set_mode(self, p: list[float], out: list[Any]) -> int:
-        base, main, sub = (_as_int(v, 0, 255) for v in p[:3])
-        if base is None or main is None or sub is None:
-            return R_DENIED
-        if not base & 1:
-            return R_UNSUPPORTED  # only custom modes, as PX4
-        ok = self.nav.set_mode(main, sub)
-        if ok:
-            self._on_current(self.nav.current)
-        return R_ACCEPTED if ok else R_DENIED
-
-    def _cmd_mission_start(self, p: list[float], out: list[Any]) -> int:
-        if not self.nav.items:
-            return R_DENIED
-        first = _as_int(p[0], 0, 0xFFFF) or 0
-        if 0 < first < len(self.nav.items):
-            self.nav.set_current(first)
-        return R_ACCEPTED if self.nav.set_mode(MAIN_AUTO, SUB_MISSION) else R_DENIED
-
-    def _cmd_set_current(self, p: list[float], out: list[Any]) -> int:
-        seq_ = _as_int(p[0], -1, 0xFFFF)
-        seq = -1 if seq_ is None else seq_
-        if seq == -1:
-            seq = self.nav.current
-        if not self.nav.items:
-            return R_DENIED
-        return R_ACCEPTED if self.nav.set_current(seq) else R_DENIED
 
     def _cmd_change_speed(self, p: list[float], out: list[Any]) -> int:
         if p[1] == -2:
@@ -529,18 +461,13 @@ class Vehicle:
         self.nav.hold_at(float(u) * s, float(v) * s, z)
         return R_ACCEPTED
 
-    _COMMANDS = {
+    _COMMANDS: dict[int, Handler] = {
         512: _cmd_request_message,          # MAV_CMD_REQUEST_MESSAGE
         520: _cmd_autopilot_caps,           # MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
         511: _cmd_set_interval,             # MAV_CMD_SET_MESSAGE_INTERVAL
         510: _cmd_get_interval,             # MAV_CMD_GET_MESSAGE_INTERVAL
-        400: _cmd_arm,                      # MAV_CMD_COMPONENT_ARM_DISARM
-        22: _cmd_takeoff,                   # MAV_CMD_NAV_TAKEOFF
-        21: _cmd_land,                      # MAV_CMD_NAV_LAND
-        20: _cmd_rtl,                       # MAV_CMD_NAV_RETURN_TO_LAUNCH
-        176: _cmd_set_mode,                 # MAV_CMD_DO_SET_MODE
-        300: _cmd_mission_start,            # MAV_CMD_MISSION_START
-        224: _cmd_set_current,              # MAV_CMD_DO_SET_MISSION_CURRENT
+        21: land_command,                   # MAV_CMD_NAV_LAND
+        20: rtl_command,                    # MAV_CMD_NAV_RETURN_TO_LAUNCH
         178: _cmd_change_speed,             # MAV_CMD_DO_CHANGE_SPEED
         193: _cmd_pause_continue,           # MAV_CMD_DO_PAUSE_CONTINUE
         192: _cmd_reposition,               # MAV_CMD_DO_REPOSITION
@@ -548,22 +475,13 @@ class Vehicle:
 
     # ------------------------------------------------------------------ messages
     def autopilot_version(self) -> Any:
-        return M.MAVLink_autopilot_version_message(
-            CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, list(b"mavplan\0"), [0] * 8, [0] * 8,
-            0, 0, self.sysid, [0] * 18)
+        return self.ap.autopilot_version()
 
     def heartbeat_values(self) -> tuple[int, ...]:
-        nav = self.nav
-        base = 1 | 4 | 8 | 16 | (128 if nav.armed else 0)
-        status = 4 if nav.armed else 3
-        return (nav.custom_mode(), self.mav_type, 12, base, status, 3)
+        return self.ap.heartbeat_values()
 
     def mission_current(self) -> Any:
-        nav, plans = self.nav, self.server.plans
-        total = plans[MISSION].count or 0xFFFF
-        return M.MAVLink_mission_current_message(
-            nav.current if nav.items else 0, total, nav.mission_state(), nav.mission_mode_flag(),
-            plans[MISSION].crc, plans[FENCE].crc, plans[RALLY].crc)
+        return self.ap.mission_current()
 
     def home_position(self) -> Any:
         lat, lon = self.home_latlon
@@ -588,7 +506,7 @@ class Vehicle:
         if mid in (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, M.MAVLINK_MSG_ID_ATTITUDE):
             lat, lon = self.latlon()
             return lambda: self._emit_hot(mid == _GPI, mid == _ATT, lat, lon, self.t)
-        if mid == M.MAVLINK_MSG_ID_SYS_STATUS:
+        if mid == M.MAVLINK_MSG_ID_SYS_STATUS or mid in self.ap.extra_streams:
             return lambda: self._emit_all(self._telemetry_frames(mid, 0.0, 0.0))
         return None
 
@@ -609,32 +527,28 @@ class Vehicle:
         plan = Plan(mission_type, tuple(items), plan_crc32(items))
         current = next((k for k, it in enumerate(items) if it.current), 0)
         self.server.plans[mission_type] = plan
-        self._on_plan(plan, current)
+        self.on_plan(plan, current)
         return plan
 
     def arm_and_start(self) -> bool:
-        """Arm and switch to AUTO.MISSION (what a GCS does with two commands)."""
-        return self.nav.arm(True) and self.nav.set_mode(MAIN_AUTO, SUB_MISSION)
+        """Arm and start the mission (what a GCS does with two commands)."""
+        return self.ap.arm_and_start()
 
     # ------------------------------------------------------------------ callbacks
-    def _on_plan(self, plan: Plan, current: int) -> None:
-        if plan.mission_type == MISSION:
-            self.nav.set_mission(plan.items, current)
-        elif plan.mission_type == FENCE:
-            self.nav.set_fence(plan.items)
+    def on_plan(self, plan: Plan, current: int) -> None:
+        self.ap.install_plan(plan, current)
 
-    def _set_current_from_gcs(self, seq: int) -> bool:
-        return self.nav.set_current(seq)
-
-    def _on_current(self, seq: int) -> None:
+    def current_changed(self, seq: int) -> None:
         self._mc_due = self.t  # MISSION_CURRENT goes out at once on a change
         self._next_due = min(self._next_due, self.t - 1e-9)
 
     def _on_reached(self, seq: int, now: float) -> None:
         if seq == self.nav.last_waypoint_seq and self.nav.started:
             self._sense_goal(seq, now)
+        if not self.ap.reports_reached(seq):
+            return
         self.send_msg(M.MAVLink_mission_item_reached_message(seq))
-        self._reached_seq, self._reached_left = seq, 10
+        self._reached_seq, self._reached_left = seq, self.ap.reached_repeats
         self._reached_due = self.t + 1.0
         self._next_due = min(self._next_due, self._reached_due - 1e-9)
 
@@ -682,10 +596,11 @@ class Vehicle:
         self.observations.append(obs)
         self.stats.sensed_cells.append(cell)
         self.last_report_time = t
-        payload = encode_observation(obs)
-        self.send_msg(M.MAVLink_tunnel_message(0, 0, PAYLOAD_TYPE_OBSERVATION, len(payload),
-                                               tunnel_payload(payload)))
-        self.stats.observations_sent += 1
+        if self.opts.sensor:
+            payload = encode_observation(obs)
+            self.send_msg(M.MAVLink_tunnel_message(0, 0, PAYLOAD_TYPE_OBSERVATION, len(payload),
+                                                   tunnel_payload(payload)))
+            self.stats.observations_sent += 1
         if cell != self.uav.start and self.shooter.shot_down(cell):
             self.alive = False
             self.shot_at = cell
@@ -845,15 +760,14 @@ class Vehicle:
             return [self.enc.pack_values(M.MAVLink_attitude_message, tb, st.roll, 0.0, yaw,
                                          0.0, 0.0, st.yaw_rate)]
         if mid == M.MAVLINK_MSG_ID_SYS_STATUS:
-            return [self.enc.pack_values(
-                M.MAVLink_sys_status_message, SENSORS_BITS, SENSORS_BITS, SENSORS_BITS, 200,
-                16200, -1, 0, 0, 0, 0, 0, 0, 100, 0, 0, 0)]
+            return [self.enc.pack_msg(self.ap.sys_status())]
         if mid == M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
             return [self.enc.pack_values(M.MAVLink_extended_sys_state_message, 0,
                                          nav.landed_state())]
         if mid == M.MAVLINK_MSG_ID_HOME_POSITION:
             return [self.enc.pack_msg(self.home_position())]
-        return []
+        m = self.ap.stream_message(mid)
+        return [] if m is None else [self.enc.pack_msg(m)]
 
     def status(self) -> str:
         nav = self.nav
@@ -874,13 +788,6 @@ _GPI_X = bytes((M.MAVLink_global_position_int_message.crc_extra,))
 _GPI_PACK = M.MAVLink_global_position_int_message.unpacker.pack
 _ATT_X = bytes((M.MAVLink_attitude_message.crc_extra,))
 _ATT_PACK = M.MAVLink_attitude_message.unpacker.pack
-
-
-def _as_int(v: float, lo: int, hi: int) -> int | None:
-    """A command parameter as an integer in [lo, hi], or None (NaN, inf, out of range)."""
-    if not math.isfinite(v) or v != int(v) or not lo <= v <= hi:
-        return None
-    return int(v)
 
 
 def _i16(v: float) -> int:
