@@ -184,6 +184,9 @@ class MissionClient:
     stats: TransferStats = field(default_factory=TransferStats)
     autopilot: int | None = None
     """MAV_AUTOPILOT of the target, from its HEARTBEATs (3 = ArduPilot: seq 0 is home)."""
+    stored_form: Callable[[list[MissionItem]], list[MissionItem]] | None = None
+    """What the vehicle keeps of a plan (mission_planner.autopilot_storage): a check by
+    download compares that, not the items as sent."""
 
     @property
     def is_ardupilot(self) -> bool:
@@ -328,7 +331,8 @@ class MissionClient:
         except MissionError as exc:
             log.info("check download failed: %s", exc)
             return None
-        return not compare_plans(plan, got, skip_home=self.is_ardupilot and mtype == 0)
+        expected = self.stored_form(plan) if self.stored_form is not None else plan
+        return not compare_plans(expected, got, skip_home=self.is_ardupilot and mtype == 0)
 
     # ---------------------------------------------------------------- download
 

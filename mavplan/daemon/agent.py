@@ -23,7 +23,7 @@ from typing import Any
 from mavlink_bridge import lockstep as ls
 from mavlink_bridge.dialect import mavlink
 from mavlink_bridge.link import LinkConfig
-from mavlink_bridge.mission_client import MissionError
+from mavlink_bridge.mission_client import MissionError, compare_plans
 from mavlink_bridge.observations import PAYLOAD_TYPE_OBSERVATION, Observation, ObservationReceiver
 from mavlink_bridge.signing import SigningConfig
 from mavplan.daemon.autopilots import AutopilotAdapter, StartError, adapter_for
@@ -33,6 +33,7 @@ from mavplan.daemon.swarm import SwarmLink, SwarmTransport
 from mavplan.daemon.sync import SwarmSync
 from mavplan.daemon.tracker import PlanTracker, waypoint_ahead
 from mavplan.daemon.vehicle import VehicleLink
+from mission_planner.autopilot_storage import stored_plan
 from mission_planner.geodesy import georef_for
 from mission_planner.habitat import Belief
 from mission_planner.metrics import Flight, Visit, block_centre
@@ -455,6 +456,8 @@ class Agent:
             self._pump(0.05)
         self.adapter = adapter_for(self.opts.autopilot, self.vehicle.state)
         self.report.autopilot = self.adapter.flavour
+        flavour = self.adapter.flavour
+        self.vehicle.client.stored_form = lambda items: stored_plan(items, flavour)
         self.report.sysid = self.vehicle.sysid
         position_us = (round(POSITION_INTERVAL_S * 1e6) if self.sensor.wants_positions
                        else POSITION_INTERVAL_US)
@@ -474,7 +477,8 @@ class Agent:
         except StartError as exc:
             self._fail(str(exc))
             return False
-        while not self.stop_event.is_set() and not self.replan("initial", first=True):
+        while not self.stop_event.is_set() and not (self.replan("initial", first=True)
+                                                     and self._read_back()):
             self.log.error("initial upload failed; retrying")
             self._pump_for(0.5)
         try:
@@ -483,6 +487,24 @@ class Agent:
             self._fail(str(exc))
             return False
         return True
+
+    def _read_back(self) -> bool:
+        """Before flying, where the autopilot asks for it (a failed ArduPilot upload can
+        leave a partly overwritten mission): the vehicle holds the mission's stored form."""
+        assert self.adapter is not None
+        if not self.adapter.verify_before_flight:
+            return True
+        try:
+            got = self.vehicle.client.download()
+        except MissionError as exc:
+            self.log.warning("read-back of the first mission failed: %s", exc)
+            return False
+        diffs = compare_plans(stored_plan(self.mission_items, self.adapter.flavour), got,
+                              skip_home=True)
+        if diffs:
+            self.log.warning("the vehicle holds another mission than the one uploaded: %s",
+                             "; ".join(diffs[:3]))
+        return not diffs
 
     def _run(self) -> None:
         if not self._connect():

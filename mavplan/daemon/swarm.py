@@ -26,6 +26,7 @@ from mavlink_bridge.observations import (
     tunnel_payload,
 )
 from mavlink_bridge.signing import SigningConfig
+from mission_planner.errors import InputError
 
 
 @dataclass
@@ -45,7 +46,11 @@ class SwarmTransport:
                  link: LinkConfig | None = None, index: int = 0) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
-        self.sock.bind(bind)
+        try:
+            self.sock.bind(bind)
+        except OSError as exc:
+            self.sock.close()
+            raise InputError(f"--swarm-bind {bind[0]}:{bind[1]}: {exc.strerror or exc}") from None
         self.sock.setblocking(False)
         self.peers = list(peers)
         self.stats = SwarmStats()

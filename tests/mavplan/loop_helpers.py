@@ -39,8 +39,9 @@ class Loop:
         self.procs.append(p)
         return p
 
-    def start_daemon(self, *extra: str, report: str = "report.json") -> subprocess.Popen[Any]:
-        log = open(self.tmp / "replan.log", "a")  # noqa: SIM115
+    def start_daemon(self, *extra: str, report: str = "report.json",
+                     log_name: str = "replan.log") -> subprocess.Popen[Any]:
+        log = open(self.tmp / log_name, "a")  # noqa: SIM115
         p = subprocess.Popen(PY + ["-v", "replan", self.scenario, "--connect-base",
                                    str(self.base - 40), "--swarm-port", str(self.swarm),
                                    "--report", str(self.tmp / report), *extra],
@@ -58,8 +59,7 @@ class Loop:
 
     def logs(self) -> str:
         out = []
-        for name in ("sitl.log", "replan.log"):
-            f = self.tmp / name
+        for f in [self.tmp / "sitl.log"] + sorted(self.tmp.glob("replan*.log")):
             if f.exists():
-                out.append(f"--- {name}\n" + f.read_text()[-4000:])
+                out.append(f"--- {f.name}\n" + f.read_text()[-4000:])
         return "\n".join(out)

@@ -25,6 +25,7 @@ PLANE_RTL = 11
 
 class ArduPilotAdapter(AutopilotAdapter):
     flavour = "ardupilot"
+    verify_before_flight = True   # a failed upload can leave a truncated, mixed mission
 
     def __init__(self, plane: bool = False) -> None:
         self.plane = plane

@@ -26,6 +26,8 @@ class AutopilotAdapter(ABC):
 
     flavour: str = ""
     """Mission flavour for build_mission (`mavplan plan --autopilot`)."""
+    verify_before_flight: bool = False
+    """Download the first mission and compare its stored form before arming."""
 
     # ------------------------------------------------------------------ readiness
 

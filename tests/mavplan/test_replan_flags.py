@@ -1,0 +1,43 @@
+"""Bad values of `mavplan replan`'s vehicle and swarm flags: one line naming the flag, exit 2,
+before any socket is opened."""
+
+from __future__ import annotations
+
+import pytest
+
+from mavplan.cli import main
+
+BAD = [
+    (["--vehicle", "1"], "--vehicle"),
+    (["--vehicle", "x=udpin:127.0.0.1:14540"], "--vehicle"),
+    (["--vehicle", "1=bogus:127.0.0.1"], "--vehicle"),
+    (["--vehicle", "9=udpin:127.0.0.1:14540"], "--vehicle"),       # no UAV 9 in small
+    (["--peer", "2=127.0.0.1"], "--peer"),
+    (["--peer", "2=127.0.0.1:99999"], "--peer"),
+    (["--peer", "two=127.0.0.1:15541"], "--peer"),
+    (["--peer", "9=127.0.0.1:15541"], "--peer"),
+    (["--uav", "1", "--peer", "1=127.0.0.1:15541"], "--peer"),     # runs here
+    (["--uav", "x"], "--uav"),
+    (["--uav", "7"], "--uav"),
+    (["--swarm-bind", "127.0.0.1"], "--swarm-bind"),
+    (["--swarm-bind", "127.0.0.1:0"], "--swarm-bind"),
+    (["--swarm-bind", "no-such-host.invalid:15540"], "--swarm-bind"),
+    (["--swarm-bind", "0.0.0.0:15540"], "--key"),                  # off loopback, unsigned
+    (["--ready-timeout", "0"], "--ready-timeout"),
+]
+
+
+@pytest.mark.parametrize(("flags", "named"), BAD)
+def test_bad_value_is_one_line_exit_2(flags: list[str], named: str,
+                                      capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["replan", "small", *flags]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and named in err, err
+
+
+@pytest.mark.parametrize("flag", ["--autopilot", "--sensor"])
+def test_unknown_choice_exits_2(flag: str, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["replan", "small", flag, "betaflight"])
+    assert exc.value.code == 2
+    assert flag in capsys.readouterr().err
