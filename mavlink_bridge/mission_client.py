@@ -36,6 +36,7 @@ from typing import Any
 
 from mavlink_bridge.connection import MavConnection
 from mavlink_bridge.dialect import mavlink
+from mission_planner.autopilot_storage import ArdupilotRejection, autopilot_name, stored_item
 from mission_planner.mission_items import (
     FRAME_GLOBAL,
     FRAME_GLOBAL_INT,
@@ -328,7 +329,8 @@ class MissionClient:
         except MissionError as exc:
             log.info("check download failed: %s", exc)
             return None
-        return not compare_plans(plan, got, skip_home=self.is_ardupilot and mtype == 0)
+        return not compare_plans(plan, got, skip_home=self.is_ardupilot and mtype == 0,
+                                 autopilot=autopilot_name(self.autopilot))
 
     # ---------------------------------------------------------------- download
 
@@ -531,13 +533,19 @@ def _item_from_msg(msg: Any, mtype: int) -> MissionItem:
 
 def compare_plans(sent: Sequence[MissionItem], got: Sequence[MissionItem],
                   skip_home: bool = False, rel_tol: float = 1e-6,
-                  abs_tol: float = 1e-3) -> list[str]:
+                  abs_tol: float = 1e-3, autopilot: str | None = None) -> list[str]:
     """Differences between an uploaded and a downloaded plan ([] = same).
 
     `current` is not compared (on download it marks the vehicle's current item). Floats
-    are compared with a tolerance (ArduPilot rounds stored values, MAVLINK.md 1.6), NaN
-    equals NaN. `skip_home` ignores seq 0 (ArduPilot overwrites it with home, section 10).
+    are compared with a tolerance (ArduPilot rounds stored values, docs/missions.md), NaN
+    equals NaN. `skip_home` ignores seq 0 (ArduPilot overwrites it with home). With
+    `autopilot` ("px4" / "ardupilot", as the vehicle's HEARTBEAT tells) both sides are
+    compared in that autopilot's stored form (mission_planner/autopilot_storage.py): what
+    it keeps of each item, not what was sent.
     """
+    if autopilot is not None:
+        sent = [_stored(it, autopilot) for it in sent]
+        got = [_stored(it, autopilot) for it in got]
     diffs: list[str] = []
     if len(sent) != len(got):
         diffs.append(f"{len(sent)} items sent, {len(got)} on the vehicle")
@@ -555,3 +563,10 @@ def compare_plans(sent: Sequence[MissionItem], got: Sequence[MissionItem],
             if not same:
                 diffs.append(f"item {a.seq} {name}: sent {fa:g}, vehicle has {fb:g}")
     return diffs
+
+
+def _stored(item: MissionItem, autopilot: str) -> MissionItem:
+    try:
+        return stored_item(item, autopilot)
+    except ArdupilotRejection:
+        return item  # the vehicle refused it: compared as is, so the difference shows

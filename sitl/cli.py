@@ -30,6 +30,7 @@ from sitl.fleet import (
     FleetOptions,
 )
 from sitl.flight_models import MODELS
+from sitl.personality import AUTOPILOT_NAMES
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -69,6 +70,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="stop after S simulated seconds (default: run until interrupted)")
     p.add_argument("--status-every", type=float, default=5.0, metavar="S",
                    help="seconds between status lines when stdout is not a terminal")
+    p.add_argument("--autopilot", default="px4", metavar="LIST",
+                   help="autopilot the vehicles behave as: px4 (default) or ardupilot "
+                        "(ArduCopter: its HEARTBEAT, modes, mission protocol and storage, "
+                        "pre-arm checks; docs/sitl.md); a comma-separated list gives one "
+                        "per vehicle, e.g. px4,ardupilot,px4")
+    p.add_argument("--no-sensor", action="store_true",
+                   help="the vehicles send no sensor reports (TUNNEL observations); "
+                        "everything else is unchanged")
     p.add_argument("--key", type=Path, default=None, metavar="FILE",
                    help="MAVLink 2 signing with the 32-byte secret in FILE (32 raw bytes or "
                         "64 hex characters): every vehicle signs all it sends and rejects "
@@ -76,7 +85,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_link_arguments(p)
 
 
-def options_from_args(args: argparse.Namespace) -> FleetOptions:
+def parse_autopilots(text: str, n: int) -> tuple[str, ...]:
+    """--autopilot: one name for all vehicles or one per vehicle (InputError otherwise)."""
+    names = tuple(a.strip() for a in text.split(","))
+    for a in names:
+        if a not in AUTOPILOT_NAMES:
+            raise InputError(f"--autopilot {text}: {a!r} is not an autopilot (choose from "
+                             f"{', '.join(AUTOPILOT_NAMES)})")
+    if len(names) not in (1, n):
+        raise InputError(f"--autopilot {text}: {len(names)} entries for {n} vehicles (give "
+                         "one for all, or one per vehicle)")
+    return names
+
+
+def options_from_args(args: argparse.Namespace, n: int = 1) -> FleetOptions:
     if not (math.isfinite(args.speedup) and args.speedup > 0):
         raise InputError(f"--speedup {args.speedup}: must be > 0")
     if not 0 < args.dt <= 1.0:
@@ -98,7 +120,9 @@ def options_from_args(args: argparse.Namespace) -> FleetOptions:
                         gcs_base_port=args.gcs_base_port if args.gcs_link else None,
                         gcs_remote=(HOST, args.gcs_port),
                         link=None if link.perfect else link,
-                        signing_key=None if args.key is None else load_key(args.key))
+                        signing_key=None if args.key is None else load_key(args.key),
+                        autopilot=parse_autopilots(args.autopilot, n),
+                        sensor=not args.no_sensor)
 
 
 def _check_ports(args: argparse.Namespace, n: int) -> None:
@@ -117,7 +141,7 @@ def _check_ports(args: argparse.Namespace, n: int) -> None:
 
 def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
-    opts = options_from_args(args)
+    opts = options_from_args(args, len(scenario.fleet.uavs))
     _check_ports(args, len(scenario.fleet.uavs))
     try:
         fleet = Fleet(scenario, opts)
@@ -138,7 +162,7 @@ def run(args: argparse.Namespace) -> int:
                    f"{opts.gcs_remote[0]}:{opts.gcs_remote[1]}" if fleet.gcs_ports else "")
             print(f"vehicle {sysid} (uav {v.uav.id}, start {list(v.uav.start)}): "
                   f"udp {opts.host}:{port} -> {remote[0]}:{remote[1]} sysid {sysid} compid 1 "
-                  f"model {opts.model}{gcs}", file=out)
+                  f"model {opts.model} autopilot {v.ap.name}{gcs}", file=out)
         pace = "lockstep" if opts.lockstep else f"speedup {opts.speedup:g}"
         signed = ", signed" if opts.signing_key is not None else ""
         print(f"{len(fleet.vehicles)} vehicles, {pace}, seed {opts.seed}{signed}; "
@@ -175,8 +199,9 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-DESCRIPTION = ("Run one simulated PX4-style vehicle per UAV of SCENARIO in one process, "
-               "speaking MAVLink 2 over UDP on PX4 SITL's ports.")
+DESCRIPTION = ("Run one simulated vehicle per UAV of SCENARIO in one process, speaking "
+               "MAVLink 2 over UDP on PX4 SITL's ports, as PX4 (default) or ArduCopter "
+               "(--autopilot).")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -193,7 +218,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def register_into(sub: Any) -> None:
-    p = sub.add_parser("sitl", help="run simulated PX4-style vehicles for a scenario",
+    p = sub.add_parser("sitl", help="run simulated PX4 or ArduCopter vehicles for a scenario",
                        description=DESCRIPTION)
     add_arguments(p)
     p.set_defaults(func=run)

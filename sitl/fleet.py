@@ -22,6 +22,10 @@ gcs_base_port + i (PX4: 18570 + i) that sends to QGroundControl's 14550; it carr
 stream as the API link (GCS software ignores messages addressed to others) and accepts
 commands and plan transfers too (one transfer at a time across both, as PX4).
 
+Each vehicle has an autopilot personality (`autopilot`, one entry for all or one per
+vehicle: PX4 by default, or ArduCopter, sitl/ardupilot.py); with `sensor` off no vehicle
+sends sensor reports (for clients that sense on their own).
+
 With `signing_key` (MAVLINK.md section 6) every vehicle signs everything it sends, on both
 links, and drops unsigned, badly signed and replayed packets (counted in
 `vehicle.stats.signing`); see sitl/wire.py.
@@ -39,13 +43,14 @@ import socket
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from mavlink_bridge import lockstep as ls
 from mavlink_bridge.link import LinkConfig, LinkModel
 from mission_planner.geodesy import georef_for
 from mission_planner.scenario import Scenario
 from sitl.flight_models import MODELS, ModelParams
+from sitl.personality import AUTOPILOT_NAMES
 from sitl.vehicle import Vehicle, VehicleOptions
 
 log = logging.getLogger(__name__)
@@ -86,6 +91,9 @@ class FleetOptions:
     flush_interval_s: float = 0.005  # wall time between periodic sends (replies go at once)
     signing_key: bytes | None = field(default=None, repr=False)  # MAVLink 2 signing, 32 B
     signing_link_id: int = 0  # the link id every vehicle signs with
+    autopilot: tuple[str, ...] = ("px4",)  # per vehicle ("px4" / "ardupilot"), or one for all
+    sensor: bool = True  # vehicles send their sensor reports (TUNNEL observations)
+    ready_after_s: float = 5.0  # ArduPilot: simulated seconds from boot to pre-arm ready
 
     def __post_init__(self) -> None:
         if self.signing_key is not None and len(self.signing_key) != 32:
@@ -100,6 +108,19 @@ class FleetOptions:
             raise ValueError(f"dt {self.dt}: must be in (0, 1] s")
         if self.protocol_clock not in ("wall", "sim"):
             raise ValueError("protocol_clock must be 'wall' or 'sim'")
+        bad = [a for a in self.autopilot if a not in AUTOPILOT_NAMES]
+        if bad or not self.autopilot:
+            raise ValueError(f"autopilot {bad[0] if bad else ''!r}: choose from "
+                             f"{', '.join(AUTOPILOT_NAMES)}")
+
+    def autopilot_of(self, i: int, n: int) -> str:
+        """The autopilot of vehicle i (0-based) of n: one entry for all, or one each."""
+        if len(self.autopilot) == 1:
+            return self.autopilot[0]
+        if len(self.autopilot) != n:
+            raise ValueError(f"autopilot: {len(self.autopilot)} entries for {n} vehicles "
+                             "(give one for all, or one per vehicle)")
+        return self.autopilot[i]
 
 
 @dataclass
@@ -131,8 +152,11 @@ class Fleet:
                                heartbeat_interval_s=hb, retry_s=opts.retry_s,
                                timeout_s=opts.timeout_s, model_params=opts.model_params,
                                signing_key=opts.signing_key,
-                               signing_link_id=opts.signing_link_id)
-        self.vehicles = [Vehicle(scenario, u, i + 1, vopts)
+                               signing_link_id=opts.signing_link_id, sensor=opts.sensor,
+                               ready_after_s=opts.ready_after_s)
+        nv = len(scenario.fleet.uavs)
+        self.vehicles = [Vehicle(scenario, u, i + 1,
+                                 replace(vopts, autopilot=opts.autopilot_of(i, nv)))
                          for i, u in enumerate(scenario.fleet.uavs)]
         self.georef = georef_for(scenario.grid)
         n = len(self.vehicles)

@@ -126,6 +126,7 @@ class Navigator:
         self.takeoff_alt_default = TAKEOFF_ALT_DEFAULT  # MIS_TAKEOFF_ALT
         self.disarm_after_land_s = DISARM_AFTER_LAND_S  # COM_DISARM_LAND
         self.carry = 0.0  # simulated seconds of the last step not flown yet (lockstep)
+        self._cached: tuple[int, NavItem] | None = None  # (index, item the cache hides)
         self._on_reached = on_reached
         self._on_current = on_current
         self._on_text = on_text
@@ -151,6 +152,7 @@ class Navigator:
     # ------------------------------------------------------------------ plans
     def set_mission(self, items: Sequence[MissionItem], current: int) -> None:
         """A new active mission (atomic swap); PX4 keeps the mode, resets progress."""
+        self._cached = None
         self.items = self._nav_items(items)
         self._wp_key = None
         self.current = min(max(current, 0), max(len(self.items) - 1, 0))
@@ -164,6 +166,31 @@ class Navigator:
             self.started = True
         if self._on_current is not None:
             self._on_current(self.current)
+
+    def replace_mission(self, items: Sequence[MissionItem], keep_running: bool) -> None:
+        """New items under a running mission, as ArduPilot's AP_Mission: the index and the
+        progress carry over and, with `keep_running`, the item being flown stays cached
+        (its target is kept) until it completes or the current item is set."""
+        old = self.items[self.current] if (keep_running and self.current < len(self.items)
+                                           ) else None
+        self._cached = None
+        self.items = self._nav_items(items)
+        self._wp_key = None
+        self.current = min(self.current, max(len(self.items) - 1, 0))
+        self.last_waypoint_seq = max((k for k, n in enumerate(self.items)
+                                      if n.item.command == 16), default=-1)
+        self.goal_reached = self.goal_reached and self.complete
+        if old is not None and self.current < len(self.items):
+            self._cached = (self.current, self.items[self.current])
+            self.items[self.current] = old
+
+    def _uncache(self) -> None:
+        if self._cached is not None:
+            k, real = self._cached
+            self._cached = None
+            if k < len(self.items):
+                self.items[k] = real
+                self._wp_key = None
 
     def set_fence(self, items: Sequence[MissionItem]) -> None:
         shapes: list[FenceShape] = []
@@ -191,6 +218,7 @@ class Navigator:
     def set_current(self, seq: int) -> bool:
         if not 0 <= seq < len(self.items):
             return False
+        self._uncache()
         self.current = seq
         self.complete = False
         self._hold_until = None
@@ -427,6 +455,7 @@ class Navigator:
 
     def _advance(self, now: float) -> None:
         n = self.items[self.current]
+        self._uncache()
         self._rtl_phase = 0
         if self.current == self.last_waypoint_seq:
             self.goal_reached = True

@@ -110,6 +110,9 @@ class Personality:
     def reports_reached(self, seq: int) -> bool:
         return True
 
+    def tick(self, t: float) -> None:
+        """Once per physics step, at simulated time t."""
+
     def arm_and_start(self) -> bool:
         raise NotImplementedError
 

@@ -561,6 +561,7 @@ class Vehicle:
             self.server.tick(proto_now)
         self.nav.step(t, dt, self._sense)
         self.t = t + dt
+        self.ap.tick(self.t)
 
     def _sense(self, now: float) -> bool:
         """Feed the position to the sensor; True if a cell was reported."""

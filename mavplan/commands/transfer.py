@@ -32,6 +32,7 @@ from mavlink_bridge.mission_client import (
 )
 from mavlink_bridge.signing import SigningConfig, load_key
 from mavplan.commands.missions import file_kind, load_mission_file
+from mission_planner.autopilot_storage import autopilot_name
 from mission_planner.errors import InputError
 from mission_planner.mission_items import (
     MISSION_TYPE_FENCE,
@@ -62,7 +63,9 @@ def register(sub: Any) -> None:
     up.add_argument("file", metavar="FILE", help=".plan (QGroundControl) or .waypoints file")
     _common(up)
     up.add_argument("--verify", action="store_true",
-                    help="download again and compare with what was sent")
+                    help="download again and compare with what was sent, in the form the "
+                         "vehicle's autopilot (from its HEARTBEAT) stores: ArduPilot keeps "
+                         "only some parameters of each command, PX4 re-formats some")
     up.set_defaults(func=cmd_upload)
 
     down = sub.add_parser("download", help="download a vehicle's mission to a file",
@@ -203,8 +206,11 @@ def cmd_upload(args: argparse.Namespace) -> int:
             if args.verify:
                 got = _run(client, f"{TYPE_LABEL[mtype]} download",
                            f"verify {TYPE_LABEL[mtype]}", client.download, mtype)
+                # in the stored form of the vehicle's autopilot (its HEARTBEAT): ArduCopter
+                # keeps only some params of each command, PX4 re-formats frames and yaw
                 diffs = compare_plans(items, got, skip_home=client.is_ardupilot
-                                      and mtype == MISSION_TYPE_MISSION)
+                                      and mtype == MISSION_TYPE_MISSION,
+                                      autopilot=autopilot_name(client.autopilot))
                 if diffs:
                     raise TransferError(f"--verify: {TYPE_LABEL[mtype]} on system "
                                         f"{client.target_system} differs: {diffs[0]}"
