@@ -320,7 +320,7 @@ def stored_plan(items: Sequence[MissionItem], autopilot: str,
         if (autopilot == "ardupilot" and it.seq == 0
                 and it.mission_type == MISSION_TYPE_MISSION):
             out.append(_ardupilot_home(home, 0) if home is not None
-                       else replace(stored_item(it, autopilot), param1=0.0))
+                       else stored_item(it, autopilot))
         else:
             out.append(stored_item(it, autopilot))
     return out
