@@ -33,7 +33,6 @@ from mavplan.daemon.swarm import SwarmLink, SwarmTransport
 from mavplan.daemon.sync import SwarmSync
 from mavplan.daemon.tracker import PlanTracker, waypoint_ahead
 from mavplan.daemon.vehicle import VehicleLink
-from mission_planner.autopilot_storage import stored_plan
 from mission_planner.geodesy import georef_for
 from mission_planner.habitat import Belief
 from mission_planner.metrics import Flight, Visit, block_centre
@@ -456,8 +455,6 @@ class Agent:
             self._pump(0.05)
         self.adapter = adapter_for(self.opts.autopilot, self.vehicle.state)
         self.report.autopilot = self.adapter.flavour
-        flavour = self.adapter.flavour
-        self.vehicle.client.stored_form = lambda items: stored_plan(items, flavour)
         self.report.sysid = self.vehicle.sysid
         position_us = (round(POSITION_INTERVAL_S * 1e6) if self.sensor.wants_positions
                        else POSITION_INTERVAL_US)
@@ -499,8 +496,8 @@ class Agent:
         except MissionError as exc:
             self.log.warning("read-back of the first mission failed: %s", exc)
             return False
-        diffs = compare_plans(stored_plan(self.mission_items, self.adapter.flavour), got,
-                              skip_home=True)
+        diffs = compare_plans(self.mission_items, got, skip_home=True,
+                              autopilot=self.adapter.flavour)
         if diffs:
             self.log.warning("the vehicle holds another mission than the one uploaded: %s",
                              "; ".join(diffs[:3]))
