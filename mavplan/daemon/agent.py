@@ -16,6 +16,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -130,8 +131,9 @@ class Agent:
         self.step: ls.Step | None = None
         self.step_acked = -1
         self._step_wait_since: float | None = None
-        self._latency_estimate = 0.1   # s, smoothed replan + upload time
+        self._latencies: deque[float] = deque([0.1], maxlen=5)  # s, replan + upload
         self.adapter: AutopilotAdapter | None = None
+        self.started = False
 
         self.statelog: StateLog | None = None
         self.resumed = False
@@ -189,9 +191,11 @@ class Agent:
 
     @property
     def flying(self) -> bool:
-        """Flying its mission now (in lockstep: the SITL steps say where it is)."""
+        """Flying its mission now: from the accepted start (a HEARTBEAT showing the mode
+        may come a second later) until it disarms or arrives."""
         st = self.vehicle.state
-        return self.adapter.in_mission(st) if self.adapter is not None else st.armed
+        return (self.started and not (st.was_armed and not st.armed)
+                and not self.report.done and not self.report.lost)
 
     def _on_vehicle(self, msg: Any) -> None:
         kind = msg.get_type()
@@ -293,7 +297,9 @@ class Agent:
             o = self.tracker.origin_at_step(st.cell, st.next_cell if flying else None)
         else:
             cells_per_s = self.spec.speed_mps / self.opts.scenario.grid.cell_size_m
-            lead = self._latency_estimate * self.vehicle.time_rate.rate * cells_per_s
+            # the slowest recent replan: a vehicle that passes the origin before its new
+            # mission is up has to cut across to it
+            lead = max(self._latencies) * self.vehicle.time_rate.rate * cells_per_s
             o = self.tracker.origin_at(self._grid_position(), self.vehicle.state.armed, lead)
         return o.cell, o.flown, o.head
 
@@ -321,7 +327,7 @@ class Agent:
         rec = ReplanRecord(trigger, t0, (t1 - t0) * 1e3, (t2 - t1) * 1e3,
                            (t2 - since) * 1e3, choice.chosen.w, choice.budget, uploaded)
         if uploaded and not first:
-            self._latency_estimate += 0.3 * ((t2 - t0) - self._latency_estimate)
+            self._latencies.append(t2 - t0)
         if not first:
             self.report.replans.append(rec)
             self.report.flight.replans += 1
@@ -483,6 +489,7 @@ class Agent:
         except StartError as exc:
             self._fail(str(exc))
             return False
+        self.started = True
         return True
 
     def _read_back(self) -> bool:
@@ -516,6 +523,7 @@ class Agent:
                 self.log.warning("could not read back the mission: %s", exc)
             self.dirty = True
             self.dirty_trigger = "restart"
+            self.started = True
         elif not self._take_off():
             self._stay_in_swarm()
             return

@@ -190,14 +190,16 @@ def waypoint_ahead(path: Sequence[Cell], waypoints: Sequence[Cell], pos: GridPos
 
     Returns
     -------
-    0 when the position is unknown or off the path, else the waypoint after the path edge
-    the vehicle is on.
+    0 when the position is unknown, the waypoint after the path edge the vehicle is on,
+    or, off the path (it flew past the origin while the mission went up), the waypoint
+    nearest to it: it cuts across rather than turning back.
     """
     if len(waypoints) < 2 or pos is None:
         return 0
     best_j, best_d = nearest_edge(path, pos)
     if best_j is None or best_d > ON_PLAN_CELLS:
-        return 0
+        dist = [_centre_distance(c, pos) for c in waypoints]
+        return min(range(len(waypoints)), key=lambda k: (dist[k], -k))
     index = {c: i for i, c in enumerate(path)}
     for k, cell in enumerate(waypoints):
         if index.get(cell, -1) > best_j:

@@ -85,7 +85,7 @@ def test_waypoint_ahead_skips_waypoints_behind_the_vehicle() -> None:
     assert waypoint_ahead(PLAN, wps, (2.8, 0.8)) == 2   # past it
     assert waypoint_ahead(PLAN, wps, (0.7, 0.5)) == 1
     assert waypoint_ahead(PLAN, wps, None) == 0
-    assert waypoint_ahead(PLAN, wps, (0.5, 3.5)) == 0   # off the path: start over
+    assert waypoint_ahead(PLAN, wps, (2.0, 2.0)) == 1   # off the path: the nearest one
 
 
 def test_nearest_edge_of_a_single_cell_is_none() -> None:

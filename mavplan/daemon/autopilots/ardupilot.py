@@ -43,9 +43,6 @@ class ArduPilotAdapter(AutopilotAdapter):
             raise StartError("MAV_CMD_MISSION_START refused" + (
                 f" (result {result})" if result is not None else " (no answer)"))
 
-    def in_mission(self, st: VehicleState) -> bool:
-        return st.armed and st.custom_mode == (PLANE_AUTO if self.plane else COPTER_AUTO)
-
     def arrived(self, st: VehicleState) -> bool:
         """Also: a plane that switched to RTL at the end of its mission."""
         return super().arrived(st) or (self.plane and st.was_armed

@@ -70,10 +70,6 @@ class AutopilotAdapter(ABC):
     def start(self, link: VehicleLink, timeout: float) -> None:
         """Arm and start the uploaded mission (its first item takes off); StartError."""
 
-    def in_mission(self, st: VehicleState) -> bool:
-        """Armed and flying the mission."""
-        return st.armed
-
     def arrived(self, st: VehicleState) -> bool:
         """The vehicle says it finished the mission: MISSION_CURRENT's mission_state, or
         disarmed after having flown (a landing ending)."""

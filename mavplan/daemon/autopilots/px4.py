@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from mavlink_bridge.dialect import mavlink
 from mavplan.daemon.autopilots.base import AutopilotAdapter
-from mavplan.daemon.vehicle import VehicleLink, VehicleState
+from mavplan.daemon.vehicle import VehicleLink
 
 # PX4 custom mode: main mode in bits 16..23, sub mode in bits 24..31 (px4_custom_mode.h)
 PX4_MAIN_AUTO = 4
@@ -19,10 +19,6 @@ class Px4Adapter(AutopilotAdapter):
         self._arm(link, timeout)
         self._set_mode(link, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
                        | mavlink.MAV_MODE_FLAG_SAFETY_ARMED, PX4_MAIN_AUTO, PX4_SUB_MISSION)
-
-    def in_mission(self, st: VehicleState) -> bool:
-        main, sub = (st.custom_mode >> 16) & 0xFF, (st.custom_mode >> 24) & 0xFF
-        return st.armed and (main, sub) == (PX4_MAIN_AUTO, PX4_SUB_MISSION)
 
 
 __all__ = ["Px4Adapter"]
