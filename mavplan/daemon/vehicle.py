@@ -126,8 +126,8 @@ class VehicleLink:
             st.sensors_health = int(msg.onboard_control_sensors_health)
         elif kind == "GPS_RAW_INT":
             st.gps_fix = int(msg.fix_type)
-        elif kind == "STATUSTEXT":
-            st.status_text = str(msg.text).rstrip("\x00")
+        elif kind == "STATUSTEXT" and int(msg.severity) <= mavlink.MAV_SEVERITY_ERROR:
+            st.status_text = str(msg.text).rstrip("\x00")   # e.g. "PreArm: ..."
         elif kind == "GLOBAL_POSITION_INT":
             st.position_e7 = (int(msg.lat), int(msg.lon))
             st.position_time_s = int(msg.time_boot_ms) / 1000.0

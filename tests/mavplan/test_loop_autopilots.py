@@ -1,0 +1,64 @@
+"""The mission loop with ArduPilot vehicles and emulated sensing, and a mixed fleet:
+mavplan's SITL in ArduPilot mode and the daemon as processes, real UDP on 127.0.0.1."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from mavplan.demo import flights_from_report
+from mission_planner.metrics import evaluate
+from mission_planner.scenario import load_scenario
+from tests.mavplan.loop_helpers import Loop
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture
+def loop(tmp_path: Path) -> Iterator[Loop]:
+    lp = Loop("small", tmp_path, n=3)
+    yield lp
+    lp.close()
+
+
+def _fly(loop: Loop, sitl: list[str], daemon: list[str]) -> dict[str, Any]:
+    loop.start_sitl("--speedup", "20", *sitl)
+    d = loop.start_daemon("--exit-when-done", "--w", "0.5", *daemon)
+    try:
+        d.wait(timeout=150)
+    except Exception:
+        pytest.fail(f"daemon did not finish in 150 s\n{loop.logs()}")
+    assert d.returncode == 0, loop.logs()
+    rep = loop.report()
+    assert all(u["done"] and not u["lost"] for u in rep["uavs"]), loop.logs()
+    return rep
+
+
+def _assert_flown_paths(rep: dict[str, Any]) -> None:
+    sc = load_scenario("small")
+    for r in evaluate(sc, flights_from_report(rep)):
+        assert r.arrived and r.path[0] == sc.uav(r.id).start and r.path[-1] == sc.uav(r.id).goal
+        assert all(max(abs(a[0] - b[0]), abs(a[1] - b[1])) == 1
+                   for a, b in zip(r.path, r.path[1:], strict=False))
+
+
+def test_ardupilot_vehicles_with_emulated_sensing(loop: Loop) -> None:
+    rep = _fly(loop, ["--autopilot", "ardupilot", "--no-sensor"], [])
+    assert [u["autopilot"] for u in rep["uavs"]] == ["ardupilot"] * 3    # auto, from HEARTBEAT
+    assert [u["sensor"] for u in rep["uavs"]] == ["emulated"] * 3        # auto: none sent
+    _assert_flown_paths(rep)
+    assert all(len(v["sensed"]) > 0 for u in rep["uavs"] for v in u["visits"][:1])
+    assert sum(u["uploads"] for u in rep["uavs"]) > len(rep["uavs"])      # replaced in flight
+    assert len({json.dumps(sorted(u["belief"])) for u in rep["uavs"]}) == 1
+
+
+def test_mixed_px4_and_ardupilot_fleet_in_one_swarm(loop: Loop) -> None:
+    rep = _fly(loop, ["--autopilot", "px4,ardupilot,px4"], ["--sensor", "vehicle"])
+    assert [u["autopilot"] for u in rep["uavs"]] == ["px4", "ardupilot", "px4"]
+    _assert_flown_paths(rep)
+    assert sum(u["uploads"] for u in rep["uavs"]) > len(rep["uavs"])
+    assert len({json.dumps(sorted(u["belief"])) for u in rep["uavs"]}) == 1
