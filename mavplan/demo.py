@@ -45,6 +45,8 @@ class DemoOptions:
     seed: int = 0
     timeout: float = 300.0
     planner_flags: list[str] = field(default_factory=list)
+    autopilot: str = "px4"          # the SITL's --autopilot LIST
+    sensor: str = "vehicle"         # "emulated": the SITL sends no reports, the daemon emulates
 
 
 def _tag(cfg: RunConfig) -> str:
@@ -119,6 +121,9 @@ def fly_once(opts: DemoOptions, cfg: RunConfig, work: Path,
     sitl_cmd += ["--lockstep"] if opts.lockstep else ["--speedup", str(opts.speedup)]
     if opts.lethal:
         sitl_cmd.append("--lethal")
+    sitl_cmd += ["--autopilot", opts.autopilot]
+    if opts.sensor == "emulated":
+        sitl_cmd.append("--no-sensor")
     report_path = work / f"{tag}.json"
     daemon_cmd = py + ["replan", opts.scenario_ref, "--connect-base",
                        str(opts.base_port - 40), "--swarm-port", str(opts.swarm_port),
@@ -127,6 +132,8 @@ def fly_once(opts: DemoOptions, cfg: RunConfig, work: Path,
                        "--tlog-dir", str(opts.out / "tlogs" / tag)]
     daemon_cmd += ["--w", str(cfg.w)] if cfg.w is not None else ["--bound", str(cfg.bound)]
     daemon_cmd += opts.planner_flags
+    daemon_cmd += ["--autopilot", opts.autopilot if "," not in opts.autopilot else "auto",
+                   "--sensor", opts.sensor, "--seed", str(opts.seed)]
     if opts.lockstep:
         daemon_cmd.append("--lockstep")
     progress = _Progress(cfg.label, stream)
@@ -180,7 +187,8 @@ def run_doc(opts: DemoOptions, cfg: RunConfig, report: dict[str, Any]) -> dict[s
     doc["mean"] = mean
     doc["replan_latency_ms"] = latency_summary(report)
     doc["messages"] = message_summary(report)
-    doc["per_uav"] = [{"id": u["id"], "uploads": u["uploads"],
+    doc["per_uav"] = [{"id": u["id"], "autopilot": u.get("autopilot", ""),
+                       "sensor": u.get("sensor", ""), "uploads": u["uploads"],
                        "upload_failures": u["upload_failures"],
                        "replan_latency_ms": [r["latency_ms"] for r in u["replans"]],
                        "swarm": u["swarm"], "receiver": u["receiver"]}
@@ -226,6 +234,7 @@ def run_demo(opts: DemoOptions, json_out: bool = False, stream: IO[str] = sys.st
             _figures(opts, cfg, doc, report)
             runs.append(doc)
     full = {"scenario": opts.scenario.name, "lockstep": opts.lockstep, "model": opts.model,
+            "autopilot": opts.autopilot, "sensor": opts.sensor,
             "wall_s": time.monotonic() - t0, "runs": runs}
     tmp_report = out / ".report.json.tmp"
     tmp_report.write_text(json.dumps(full, indent=1) + "\n", "utf-8")

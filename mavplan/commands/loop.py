@@ -111,6 +111,13 @@ def register(sub: Any) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--timeout", type=float, default=300.0,
                    help="wall seconds allowed per configuration (default 300)")
+    p.add_argument("--autopilot", default="px4", metavar="LIST",
+                   help="the simulated vehicles behave as px4 (default) or ardupilot "
+                        "(ArduCopter), or a comma-separated list, one per vehicle; the daemon "
+                        "drives each with the matching adapter")
+    p.add_argument("--sensor", choices=("vehicle", "emulated"), default="vehicle",
+                   help="vehicle (default): the SITL reports what it senses; emulated: it "
+                        "reports nothing and the daemon emulates the sensor from positions")
     p.add_argument("--json", action="store_true", help="print report.json instead of the table")
     p.set_defaults(func=cmd_demo)
 
@@ -232,6 +239,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     check_flags(args)
     scenario = load_scenario(args.scenario)
+    kinds = [k.strip() for k in args.autopilot.split(",")]
+    if not all(k in ("px4", "ardupilot") for k in kinds) or len(kinds) not in (
+            1, len(scenario.fleet.uavs)):
+        raise InputError(f"--autopilot {args.autopilot!r}: expected px4, ardupilot, or one of "
+                         f"them per vehicle ({len(scenario.fleet.uavs)}), comma-separated")
     ws = args.w
     bounds = args.bound
     if not ws and not bounds:
@@ -242,7 +254,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
                        out=args.out, lockstep=args.lockstep, speedup=args.speedup,
                        model=args.model, base_port=args.base_port,
                        swarm_port=args.swarm_port, lethal=args.lethal, seed=args.seed,
-                       timeout=args.timeout, planner_flags=_flags_of(args))
+                       timeout=args.timeout, planner_flags=_flags_of(args),
+                       autopilot=",".join(kinds), sensor=args.sensor)
     return run_demo(opts, json_out=args.json, stream=sys.stdout)
 
 

@@ -72,3 +72,26 @@ def test_demo_writes_missions_figures_tlogs(
                            "HEARTBEAT", str(tlogs[0])], capture_output=True, text=True,
                           timeout=60)
     assert dump.returncode == 0 and "HEARTBEAT" in dump.stdout
+
+
+def test_demo_ardupilot_with_emulated_sensing(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    base, swarm = free_port_blocks(3)
+    res = subprocess.run(
+        [sys.executable, "-m", "mavplan", "demo", "small", "--w", "0.5", "--no-lockstep",
+         "--autopilot", "ardupilot", "--sensor", "emulated", "--out", str(out),
+         "--base-port", str(base), "--swarm-port", str(swarm)],
+        capture_output=True, text=True, timeout=240)
+    assert res.returncode == 0, res.stderr + res.stdout
+    doc = json.loads((out / "report.json").read_text())
+    (run,) = doc["runs"]
+    assert all(u["arrived"] for u in run["uavs"]), run["uavs"]
+    assert {(u["autopilot"], u["sensor"]) for u in run["per_uav"]} == {("ardupilot", "emulated")}
+    assert run["beliefs_identical"]
+
+
+def test_demo_bad_autopilot_list_exits_2() -> None:
+    res = subprocess.run([sys.executable, "-m", "mavplan", "demo", "small", "--autopilot",
+                          "px4,betaflight"], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2 and "--autopilot" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
