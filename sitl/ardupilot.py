@@ -34,8 +34,9 @@ from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 from mavlink_bridge.dialect import mavlink
+from mission_planner.autopilot_storage import stored_item
 from mission_planner.mission_items import MissionItem
-from sitl.ardupilot_mission import ArduPilotMissionServer
+from sitl.ardupilot_mission import ArduPilotMissionServer, mission_crc
 from sitl.mission_server import FENCE, MISSION, Plan
 from sitl.navigator import (
     MAIN_AUTO,
@@ -307,6 +308,12 @@ class ArduCopter(Personality):
         else:
             nav.set_mission(plan.items, 1 if len(plan.items) > 1 else 0)
         self.vehicle.current_changed(nav.current)
+
+    def stored(self, items: list[MissionItem], mission_type: int) -> Plan:
+        if mission_type == MISSION:
+            items = [stored_item(it, "ardupilot") for it in items]
+        return Plan(mission_type, tuple(items), mission_crc(tuple(items))
+                    if mission_type == MISSION else 0)
 
     def mission_current(self) -> Any:
         v = self.vehicle

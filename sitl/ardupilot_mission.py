@@ -70,7 +70,7 @@ class _Upload:
     written: list[MissionItem] = field(default_factory=list)
 
 
-def _crc(items: tuple[MissionItem, ...]) -> int:
+def mission_crc(items: tuple[MissionItem, ...]) -> int:
     """ArduPilot's opaque id: CRC32 of the stored items from seq 1 (0 -> UINT32_MAX)."""
     crc = 0
     for it in items[1:]:
@@ -150,7 +150,7 @@ class ArduPilotMissionServer:
 
     def _store(self, mtype: int, items: list[MissionItem]) -> Plan:
         items = [replace(it, seq=k) for k, it in enumerate(items)]
-        plan = Plan(mtype, tuple(items), _crc(tuple(items)) if mtype == MISSION else 0)
+        plan = Plan(mtype, tuple(items), mission_crc(tuple(items)) if mtype == MISSION else 0)
         self.plans[mtype] = plan
         return plan
 

@@ -19,9 +19,11 @@ from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 from mavlink_bridge.dialect import mavlink
+from mission_planner.mission_items import MissionItem
 from sitl.mission_server import FENCE, MISSION, RALLY, MissionServer, Plan
 from sitl.navigator import MAIN_AUTO, SUB_LAND, SUB_MISSION, SUB_RTL
 from sitl.params import GF_ACTIONS, INT32, REAL32, Param
+from sitl.wire import plan_crc32
 
 if TYPE_CHECKING:
     from sitl.vehicle import Vehicle
@@ -95,6 +97,10 @@ class Personality:
 
     def install_plan(self, plan: Plan, current: int) -> None:
         raise NotImplementedError
+
+    def stored(self, items: list[MissionItem], mission_type: int) -> Plan:
+        """The plan the mission server would hold after uploading `items`."""
+        return Plan(mission_type, tuple(items), plan_crc32(items))
 
     def mission_current(self) -> Any:
         raise NotImplementedError

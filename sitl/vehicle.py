@@ -80,7 +80,6 @@ from sitl.wire import (
     SignatureChecker,
     SigningCounts,
     SigningParser,
-    plan_crc32,
 )
 
 log = logging.getLogger(__name__)
@@ -524,7 +523,7 @@ class Vehicle:
         """Install a plan as if it had been uploaded (same CRC, same atomic swap); for
         tests, benchmarks and in-process use. Call from the fleet's thread (call_soon)."""
         items = [replace(it, seq=k, mission_type=mission_type) for k, it in enumerate(items)]
-        plan = Plan(mission_type, tuple(items), plan_crc32(items))
+        plan = self.ap.stored(items, mission_type)
         current = next((k for k, it in enumerate(items) if it.current), 0)
         self.server.plans[mission_type] = plan
         self.on_plan(plan, current)

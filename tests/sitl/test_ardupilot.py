@@ -289,3 +289,20 @@ def test_bad_autopilot_value_is_one_line_exit_2(value: str, words: list[str]) ->
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and all(w in lines[0] for w in words), r.stderr
+
+
+def test_local_api_loads_stored_form_and_flies(small: Scenario) -> None:
+    n = len(small.fleet.uavs)
+    f = Fleet(small, FleetOptions(speedup=1000.0, local_ports=(0,) * n, remote_ports=(9,) * n,
+                                  telemetry=False, autopilot=("ardupilot",)))
+    v = f.vehicles[0]
+    items = build_mission(small, 1, PATH, "ardupilot").items
+    plan = v.load_plan(items)
+    assert list(plan.items) == stored_plan(items, "ardupilot")
+    assert v.arm_and_start() and v.ap.custom_mode() == AUTO
+    try:
+        f.run(until=lambda fl: fl.vehicles[0].nav.complete and not fl.vehicles[0].nav.armed,
+              max_sim_s=300.0)
+    finally:
+        f.close()
+    assert v.stats.sensed_cells == PATH
