@@ -19,9 +19,10 @@
   AUTO does not pause it: the item being flown stays cached until it completes or
   MAV_CMD_DO_SET_MISSION_CURRENT / MISSION_SET_CURRENT names the item to fly to (flown at
   once, from where the vehicle is). MISSION_CURRENT: seq of the nav item (0 before the
-  mission ran), total without home, mission_state, mission_mode 1 in AUTO.
-  MISSION_ITEM_REACHED once per navigation item, none for NAV_LAND (the copter lands and
-  disarms) nor for DO_ / CONDITION_ items.
+  mission ran), total without home, mission_state (never PAUSED: a stopped mission is
+  NOT_STARTED), mission_mode 1 in AUTO, ids 0. MISSION_ITEM_REACHED once per item
+  completed in AUTO (takeoff, waypoints, DO_ items), none for NAV_LAND (the copter lands
+  and disarms).
 
 Not reproduced: RC, manual flight, EKF failsafes, terrain, rally points, DO_JUMP counters,
 the exact timing of ArduPilot's boot.
@@ -44,7 +45,6 @@ from sitl.navigator import (
     MS_COMPLETE,
     MS_NO_MISSION,
     MS_NOT_STARTED,
-    MS_PAUSED,
     SUB_LAND,
     SUB_LOITER,
     SUB_MISSION,
@@ -54,6 +54,7 @@ from sitl.navigator import (
 from sitl.params import INT32, REAL32, Param
 from sitl.personality import (
     R_ACCEPTED,
+    R_DENIED,
     R_FAILED,
     R_UNSUPPORTED,
     SENSORS_BITS,
@@ -104,7 +105,8 @@ class ArduCopter(Personality):
     def make_server(self, v: Vehicle) -> ArduPilotMissionServer:
         return ArduPilotMissionServer(
             v.sysid, v.compid, v.send_msg, ready=self.ready, home=self.home_item,
-            on_plan=v.on_plan, get_current=self._current_seq, on_set_current=self.set_current,
+            on_plan=v.on_plan, get_current=self._current_seq,
+            on_set_current=self._set_current_message,
             can_clear=lambda: not self._flying_auto(), statustext=v.statustext)
 
     # ------------------------------------------------------------------ state
@@ -199,6 +201,16 @@ class ArduCopter(Personality):
         if len(nav.items) <= 1 or not 0 <= seq < len(nav.items):
             return False
         return nav.set_current(max(seq, 1))
+
+    def _set_current_message(self, seq: int) -> bool:
+        """MISSION_SET_CURRENT: no ACK; on success MISSION_CURRENT echoes the seq sent."""
+        if not self.set_current(seq):
+            return False
+        v = self.vehicle
+        mc = self.mission_current()
+        mc.seq = seq
+        v.send_msg(mc)
+        return True
 
     def set_mode_message(self, msg: Any) -> None:
         v = self.vehicle
@@ -326,17 +338,16 @@ class ArduCopter(Personality):
         elif nav.in_mission_mode() and nav.started:
             state = MS_ACTIVE
         else:
-            state = MS_PAUSED if self.mission_ran else MS_NOT_STARTED
+            state = MS_NOT_STARTED  # stopped: ArduPilot never reports PAUSED
         return M.MAVLink_mission_current_message(
             self._current_seq(), total, state, 1 if self.custom_mode() == AUTO else 0,
-            plan.crc, 0, 0)
+            0, 0, 0)  # ArduPilot 4.5 leaves mission_id / fence_id / rally_points_id 0
 
     def reports_reached(self, seq: int) -> bool:
         nav = self.vehicle.nav
         if not 0 < seq < len(nav.items):
             return False
-        cmd = nav.items[seq].item.command
-        return cmd != M.MAV_CMD_NAV_LAND and cmd <= MAV_CMD_NAV_LAST
+        return nav.items[seq].item.command != M.MAV_CMD_NAV_LAND
 
     # ------------------------------------------------------------------ parameters
     def params(self) -> list[Param]:
@@ -399,8 +410,11 @@ def _mission_start(v: Vehicle, p: list[float], out: list[Any]) -> int:
 def _set_current_cmd(v: Vehicle, p: list[float], out: list[Any]) -> int:
     seq = as_int(p[0], 0, 0xFFFF)
     if seq is None:
-        return R_FAILED
-    return R_ACCEPTED if _ap(v).set_current(seq) else R_FAILED
+        return R_DENIED
+    ap = _ap(v)
+    if p[1] == 1 and v.nav.complete:
+        ap.mission_ran = True  # reset: a completed mission becomes resumable
+    return R_ACCEPTED if ap.set_current(seq) else R_FAILED
 
 
 def _mode_cmd(mode: int) -> Handler:

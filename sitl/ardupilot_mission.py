@@ -6,7 +6,9 @@ MissionItemProtocol and AP_Mission:
 - items are requested with MISSION_REQUEST (id 40), never MISSION_REQUEST_INT; the
   request is re-sent after 1 s without an item, and the upload is cancelled
   (MISSION_ACK OPERATION_CANCELLED, "Mission upload timeout") after 8 s;
-- right after boot, until GPS and EKF are ready, MISSION_COUNT is answered NO_SPACE;
+- right after boot, while AP_Mission is not initialised (the boot phase; modelled as lasting
+  until GPS and EKF are ready), MISSION_COUNT is answered NO_SPACE, "Only 0 items are
+  supported";
 - more than 650 items (home included) is NO_SPACE;
 - storage is not atomic: MISSION_COUNT truncates the stored mission, every accepted item
   is written at once, and a refused item ends the upload leaving what was written;
@@ -17,9 +19,14 @@ MissionItemProtocol and AP_Mission:
   home, `autocontinue` 1 and `current` marking the item being flown;
 - downloads are stateless: any seq may be asked with MISSION_REQUEST_INT (answered
   MISSION_ITEM_INT) or MISSION_REQUEST (answered with the legacy MISSION_ITEM);
-- MISSION_SET_CURRENT jumps to an item (seq 0 means the first real item, 1);
-- the opaque id is a CRC32 of the stored items from seq 1 (frame, command, autocontinue,
-  params, x, y, z), never 0 for a non-empty mission.
+- MISSION_SET_CURRENT jumps to an item (seq 0 means the first real item, 1) and echoes
+  MISSION_CURRENT with the seq sent;
+- a download marks `current` on the item whose command id equals the current index
+  (ArduPilot 4.5 compares the wrong field; do not rely on it);
+- every upload draws the STATUSTEXT "got MISSION_ITEM; GCS should send MISSION_ITEM_INT"
+  (ArduPilot 4.5's inverted warning flag);
+- the opaque id of MISSION_ACK and MISSION_COUNT is a CRC32 of the stored items from seq 1
+  (frame, command, autocontinue, params, x, y, z), never 0 for a non-empty mission.
 """
 
 from __future__ import annotations
@@ -170,15 +177,14 @@ class ArduPilotMissionServer:
             self._ack(partner, M.MAV_MISSION_DENIED, mtype)
             return
         self._up = None  # the same sender restarts
-        if mtype == MISSION and not self._ready():
+        capacity = self.capacity[mtype] if mtype != MISSION or self._ready() else 0
+        if msg.count > capacity:  # AP_Mission not initialised yet: room for 0 items
             self.stats.no_space += 1
+            self._text(f"Only {capacity} items are supported", 4)
             self._ack(partner, M.MAV_MISSION_NO_SPACE, mtype)
             return
-        if msg.count > self.capacity[mtype]:
-            self.stats.no_space += 1
-            self._text(f"Only {self.capacity[mtype]} items are supported", 4)
-            self._ack(partner, M.MAV_MISSION_NO_SPACE, mtype)
-            return
+        # ArduPilot 4.5 warns once per upload whatever the GCS sends (inverted flag)
+        self._text("got MISSION_ITEM; GCS should send MISSION_ITEM_INT", 4)
         stored = list(self.plans[mtype].items[:msg.count])  # truncated at once
         up = _Upload(partner, mtype, int(msg.count), last_recv=now, written=stored)
         if msg.count == 0:
@@ -267,7 +273,8 @@ class ArduPilotMissionServer:
             self._ack(partner, M.MAV_MISSION_INVALID_SEQUENCE, mtype)
             return
         it = self._home() if mtype == MISSION and seq == 0 else self.plans[mtype].items[seq]
-        current = 1 if (mtype == MISSION and seq != 0 and seq == self._get_current()) else 0
+        # ArduPilot marks the item whose command id equals the current index (sic)
+        current = 1 if (mtype == MISSION and it.command == self._get_current()) else 0
         if legacy:
             self.stats.legacy_requests += 1
             if not self._warned_legacy:
