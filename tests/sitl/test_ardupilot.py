@@ -127,6 +127,17 @@ def test_arming_refused_until_pre_arm_ready(ap: Fleet, gcs: Gcs) -> None:
                     pred=lambda m: m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
 
 
+def test_armed_on_the_ground_without_takeoff_disarms_after_disarm_delay(
+        ap: Fleet, gcs: Gcs) -> None:
+    _wait_ready(gcs)
+    assert _mode(gcs, GUIDED).result == M.MAV_RESULT_ACCEPTED
+    assert gcs.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
+    armed_at = ap.t
+    assert gcs.wait("HEARTBEAT", timeout=30,
+                    pred=lambda m: not m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+    assert ap.t - armed_at >= 9.5  # simulated seconds: DISARM_DELAY (10 s)
+
+
 def test_download_returns_arducopter_stored_form_with_home_at_seq_0(
         ap: Fleet, gcs: Gcs, small: Scenario) -> None:
     items = build_mission(small, 1, PATH, "ardupilot").items
