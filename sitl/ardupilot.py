@@ -5,9 +5,13 @@
   number (STABILIZE 0, ALT_HOLD 2, AUTO 3, GUIDED 4, LOITER 5, RTL 6, LAND 9, POSHOLD 16,
   BRAKE 17, SMART_RTL 21); it boots in STABILIZE.
 - Pre-arm health: for `VehicleOptions.ready_after_s` simulated seconds after boot there is
-  no GPS fix (GPS_RAW_INT fix_type NO_FIX) and SYS_STATUS reports GPS, AHRS and the pre-arm
-  check unhealthy; arming is refused then (COMMAND_ACK FAILED, "PreArm: ..."), and so are
-  mission uploads (NO_SPACE) and the modes that need a position.
+  no GPS fix (GPS_RAW_INT fix_type NO_FIX) and SYS_STATUS reports GPS and AHRS unhealthy;
+  the modes that need a position are refused ("Mode change to GUIDED failed: requires
+  position") and so are mission uploads (NO_SPACE). The pre-arm check bit is that of the
+  current mode: in STABILIZE / ALT_HOLD it turns healthy half-way through the boot (no
+  position needed), so it alone does not mean "ready to fly a mission": set GUIDED, then
+  wait for the bit. Arming with the checks failing: COMMAND_ACK FAILED, "PreArm: ...".
+  system_status STANDBY on the ground, ACTIVE in the air.
 - Arming only in STABILIZE, ALT_HOLD, GUIDED, LOITER, POSHOLD ("Arm: Mode not armable");
   armed on the ground without taking off it disarms after 10 s (DISARM_DELAY).
 - GUIDED + arm + MAV_CMD_MISSION_START starts the mission (AUTO); AUTO needs a mission and,
@@ -84,7 +88,8 @@ DISARM_MAGIC = 21196  # ... disarm even in flight
 DISARM_DELAY_S = 10.0
 MAV_CMD_NAV_LAST = 95  # commands above are DO_ / CONDITION_ items
 FIX_NONE, FIX_3D = 1, 3
-PRE_ARM_BITS = 32 | 0x200000 | 0x10000000  # GPS, AHRS, pre-arm check
+POSITION_BITS = 32 | 0x200000  # GPS, AHRS
+PREARM_BIT = 0x10000000  # MAV_SYS_STATUS_PREARM_CHECK
 
 
 class ArduCopter(Personality):
@@ -114,6 +119,14 @@ class ArduCopter(Personality):
         """GPS fix and EKF ready: `ready_after_s` simulated seconds after boot."""
         v = self.vehicle
         return v.t >= v.opts.ready_after_s
+
+    def prearm_ok(self) -> bool:
+        """The pre-arm checks of the current mode pass: position modes need GPS and EKF;
+        STABILIZE and ALT_HOLD only the sensors, ready half-way through the boot."""
+        v = self.vehicle
+        if v.nav.armed or self.ready():
+            return True
+        return self.mode in (STABILIZE, ALT_HOLD) and v.t >= 0.5 * v.opts.ready_after_s
 
     def _flying_auto(self) -> bool:
         nav = self.vehicle.nav
@@ -151,7 +164,7 @@ class ArduCopter(Personality):
         if mode not in MODE_NAMES:
             return False
         if mode in NEEDS_POSITION and not self.ready():
-            v.statustext(f"Flight mode change failed: {MODE_NAMES[mode]} requires position", 3)
+            v.statustext(f"Mode change to {MODE_NAMES[mode]} failed: requires position", 3)
             return False
         if mode == AUTO:
             if not self._enter_auto():
@@ -233,11 +246,13 @@ class ArduCopter(Personality):
             base |= M.MAV_MODE_FLAG_GUIDED_ENABLED
         if nav.armed:
             base |= M.MAV_MODE_FLAG_SAFETY_ARMED
-        status = M.MAV_STATE_ACTIVE if nav.armed else M.MAV_STATE_STANDBY
+        status = M.MAV_STATE_STANDBY if nav.st.on_ground else M.MAV_STATE_ACTIVE
         return (mode, M.MAV_TYPE_QUADROTOR, self.mav_autopilot, base, status, 3)
 
     def sys_status(self) -> Any:
-        health = SENSORS_BITS if self.ready() else SENSORS_BITS & ~PRE_ARM_BITS
+        health = SENSORS_BITS if self.ready() else SENSORS_BITS & ~POSITION_BITS
+        if not self.prearm_ok():
+            health &= ~PREARM_BIT
         return M.MAVLink_sys_status_message(SENSORS_BITS, SENSORS_BITS, health, 200, 12600,
                                             -1, 100, 0, 0, 0, 0, 0, 0, 0, 0, 0)
 
@@ -289,11 +304,12 @@ class ArduCopter(Personality):
         if nav.armed:
             return R_ACCEPTED
         if not force:
-            if not self.ready():
-                v.statustext("PreArm: Need Position Estimate", 2)
-                return R_FAILED
             if self.custom_mode() not in ARMABLE_MODES:
                 v.statustext("Arm: Mode not armable", 2)
+                return R_FAILED
+            if not self.prearm_ok():
+                v.statustext("PreArm: Need Position Estimate" if self.mode not in (
+                    STABILIZE, ALT_HOLD) else "PreArm: Gyros not calibrated", 2)
                 return R_FAILED
         nav.arm(True)
         return R_ACCEPTED

@@ -113,18 +113,28 @@ def test_upload_before_ready_is_no_space_then_accepted(ap: Fleet, gcs: Gcs,
     assert kinds == {"MISSION_REQUEST"}  # ArduPilot asks with the legacy request
 
 
-def test_arming_refused_until_pre_arm_ready(ap: Fleet, gcs: Gcs) -> None:
-    gps = gcs.wait("GPS_RAW_INT", timeout=10)
-    assert gps is not None and gps.fix_type < 3
-    ack = gcs.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-    assert ack.result == M.MAV_RESULT_FAILED
-    assert _said(gcs, "PreArm")
-    _wait_ready(gcs)
-    assert gcs.wait("GPS_RAW_INT", timeout=10, pred=lambda m: m.fix_type >= 3)
-    assert _mode(gcs, AUTO).result == M.MAV_RESULT_FAILED  # no mission yet
-    assert gcs.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
-    assert gcs.wait("HEARTBEAT", timeout=10,
-                    pred=lambda m: m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+def test_arming_refused_until_pre_arm_ready(small: Scenario, gcs: Gcs) -> None:
+    f = _fleet(small, gcs, speedup=5.0)
+    with f:
+        gps = gcs.wait("GPS_RAW_INT", timeout=10)
+        assert gps is not None and gps.fix_type < 3
+        ack = gcs.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        assert ack.result == M.MAV_RESULT_FAILED
+        assert _said(gcs, "PreArm")
+        assert _mode(gcs, GUIDED).result == M.MAV_RESULT_FAILED  # no position yet
+        assert _said(gcs, "requires position")
+        # the pre-arm bit of STABILIZE turns healthy before there is a position
+        early = gcs.wait("SYS_STATUS", timeout=30,
+                         pred=lambda m: m.onboard_control_sensors_health & 0x10000000)
+        assert early is not None and not early.onboard_control_sensors_health & 32
+        _wait_ready(gcs)
+        assert gcs.wait("GPS_RAW_INT", timeout=10, pred=lambda m: m.fix_type >= 3)
+        assert _mode(gcs, AUTO).result == M.MAV_RESULT_FAILED  # no mission yet
+        assert _mode(gcs, GUIDED).result == M.MAV_RESULT_ACCEPTED
+        ack = gcs.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        assert ack.result == M.MAV_RESULT_ACCEPTED
+        assert gcs.wait("HEARTBEAT", timeout=10,
+                        pred=lambda m: m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
 
 
 def test_armed_on_the_ground_without_takeoff_disarms_after_disarm_delay(
