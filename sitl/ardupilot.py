@@ -83,8 +83,9 @@ ARMABLE_MODES = frozenset({STABILIZE, ALT_HOLD, GUIDED, LOITER, POSHOLD})
 NEEDS_POSITION = frozenset({AUTO, GUIDED, LOITER, RTL, POSHOLD, BRAKE, SMART_RTL})
 GUIDED_FLAG_MODES = frozenset({AUTO, GUIDED, LOITER, RTL, POSHOLD, BRAKE, SMART_RTL})
 
-ARM_MAGIC = 2989      # COMPONENT_ARM_DISARM param2: arm without the pre-arm checks
-DISARM_MAGIC = 21196  # ... disarm even in flight
+ARM_MAGIC = 2989      # COMPONENT_ARM_DISARM param2: arm without the pre-arm checks ...
+FORCE_MAGIC = 21196   # ... (also accepted for arming) and disarm even in flight
+PREARM_REPEAT_S = 30.0
 DISARM_DELAY_S = 10.0
 MAV_CMD_NAV_LAST = 95  # commands above are DO_ / CONDITION_ items
 FIX_NONE, FIX_3D = 1, 3
@@ -93,12 +94,12 @@ PREARM_BIT = 0x10000000  # MAV_SYS_STATUS_PREARM_CHECK
 
 
 class ArduCopter(Personality):
-    """ArduCopter 4.7 (see the module docstring)."""
+    """ArduCopter 4.5 (see the module docstring)."""
 
     name = "ardupilot"
     mav_autopilot = M.MAV_AUTOPILOT_ARDUPILOTMEGA
     reached_repeats = 0
-    flight_sw_version = (4 << 24) | (7 << 16) | (0 << 8) | 0  # 4.7.0-dev
+    flight_sw_version = (4 << 24) | (5 << 16) | (7 << 8) | 255  # 4.5.7 official
     extra_streams = {M.MAVLINK_MSG_ID_GPS_RAW_INT: 5.0}
 
     def __init__(self) -> None:
@@ -106,6 +107,7 @@ class ArduCopter(Personality):
         self.mode = STABILIZE
         self.mission_ran = False
         self._armed_on_ground_at: float | None = None
+        self._prearm_said = -PREARM_REPEAT_S
 
     def make_server(self, v: Vehicle) -> ArduPilotMissionServer:
         return ArduPilotMissionServer(
@@ -269,9 +271,13 @@ class ArduCopter(Personality):
             121 if fix else 65535, 65535, 0, 65535, 10 if fix else 0)
 
     def tick(self, t: float) -> None:
-        """DISARM_DELAY: armed on the ground without taking off disarms after 10 s."""
+        """DISARM_DELAY: armed on the ground without taking off disarms after 10 s; while
+        disarmed with failing checks "PreArm: ..." is repeated every 30 s."""
         v = self.vehicle
         nav = v.nav
+        if not nav.armed and not self.prearm_ok() and t - self._prearm_said >= PREARM_REPEAT_S:
+            self._prearm_said = t
+            v.statustext(self._prearm_reason(), 2)
         waiting = (nav.armed and nav.st.on_ground and nav.st.alt <= 0.0
                    and not (nav.main == MAIN_AUTO and nav.sub in (SUB_TAKEOFF, SUB_MISSION)))
         if not waiting:
@@ -294,6 +300,7 @@ class ArduCopter(Personality):
             M.MAV_CMD_DO_SET_MISSION_CURRENT: _set_current_cmd,
             M.MAV_CMD_NAV_LAND: _mode_cmd(LAND),
             M.MAV_CMD_NAV_RETURN_TO_LAUNCH: _mode_cmd(RTL),
+            M.MAV_CMD_SET_MESSAGE_INTERVAL: _set_interval,
         }
 
     def arm(self, arm: bool, force: bool) -> int:
@@ -308,11 +315,14 @@ class ArduCopter(Personality):
                 v.statustext("Arm: Mode not armable", 2)
                 return R_FAILED
             if not self.prearm_ok():
-                v.statustext("PreArm: Need Position Estimate" if self.mode not in (
-                    STABILIZE, ALT_HOLD) else "PreArm: Gyros not calibrated", 2)
+                v.statustext(self._prearm_reason(), 2)
                 return R_FAILED
         nav.arm(True)
         return R_ACCEPTED
+
+    def _prearm_reason(self) -> str:
+        return ("PreArm: Gyros inconsistent" if self.mode in (STABILIZE, ALT_HOLD)
+                else "PreArm: Need Position Estimate")
 
     def arm_and_start(self) -> bool:
         """GUIDED, arm (forced: the local API does not wait for the boot) and AUTO."""
@@ -396,7 +406,16 @@ def _arm(v: Vehicle, p: list[float], out: list[Any]) -> int:
     if p[0] not in (0.0, 1.0):
         return R_UNSUPPORTED
     arm = p[0] == 1.0
-    return _ap(v).arm(arm, p[1] == (ARM_MAGIC if arm else DISARM_MAGIC))
+    return _ap(v).arm(arm, p[1] == FORCE_MAGIC or (arm and p[1] == ARM_MAGIC))
+
+
+def _set_interval(v: Vehicle, p: list[float], out: list[Any]) -> int:
+    """ArduPilot: intervals under 1 ms or over 60 s FAILED, unknown messages DENIED."""
+    us = p[1]
+    if math.isfinite(us) and (0 < us < 1000 or us > 60e6):
+        return R_FAILED
+    result = v.common_command(M.MAV_CMD_SET_MESSAGE_INTERVAL, p, out)
+    return R_DENIED if result == R_UNSUPPORTED else result
 
 
 def _takeoff(v: Vehicle, p: list[float], out: list[Any]) -> int:

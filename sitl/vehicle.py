@@ -390,6 +390,10 @@ class Vehicle:
             else:
                 self.send_msg(f)
 
+    def common_command(self, cmd: int, p: list[float], out: list[Any]) -> int:
+        """The vehicle's own handling of `cmd`, for a personality that wraps it."""
+        return self._COMMANDS[cmd](self, p, out)
+
     def _cmd_request_message(self, p: list[float], out: list[Any]) -> int:
         mid = as_int(p[0], 0, 0xFFFFFF)
         if mid is None:

@@ -227,6 +227,17 @@ def test_set_current_out_of_range_fails(ap: Fleet, gcs: Gcs, small: Scenario) ->
     ack = gcs.command(1, M.MAV_CMD_DO_SET_MISSION_CURRENT, len(items))
     assert ack.result == M.MAV_RESULT_FAILED
     assert gcs.command(1, M.MAV_CMD_DO_SET_MISSION_CURRENT, 2).result == M.MAV_RESULT_ACCEPTED
+    assert gcs.command(1, M.MAV_CMD_DO_SET_MISSION_CURRENT, 1.5).result == M.MAV_RESULT_DENIED
+    # the message form: no ACK, MISSION_CURRENT echoes the seq sent (the periodic one says
+    # 0 until the mission runs); seq 0 means item 1
+    gcs.send(M.MAVLink_mission_set_current_message(1, 1, 3))
+    assert gcs.wait("MISSION_CURRENT", timeout=5, pred=lambda m: m.seq == 3) is not None
+    assert ap.vehicles[0].nav.current == 3
+    gcs.send(M.MAVLink_mission_set_current_message(1, 1, 0))
+    end = time.monotonic() + 5
+    while ap.vehicles[0].nav.current != 1 and time.monotonic() < end:
+        time.sleep(0.01)
+    assert ap.vehicles[0].nav.current == 1
 
 
 def test_no_sensor_sends_no_observation(small: Scenario, gcs: Gcs) -> None:
