@@ -338,3 +338,14 @@ def test_local_api_loads_stored_form_and_flies(small: Scenario) -> None:
     finally:
         f.close()
     assert v.stats.sensed_cells == PATH
+
+
+def test_cli_flags_reach_the_fleet_options() -> None:
+    from sitl.cli import build_parser, options_from_args
+
+    args = build_parser().parse_args(["small", "--autopilot", "px4, ardupilot,px4",
+                                      "--no-sensor"])
+    opts = options_from_args(args, 3)
+    assert opts.autopilot == ("px4", "ardupilot", "px4") and opts.sensor is False
+    opts = options_from_args(build_parser().parse_args(["small"]), 3)
+    assert opts.autopilot == ("px4",) and opts.sensor is True
