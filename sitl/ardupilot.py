@@ -5,9 +5,13 @@
   number (STABILIZE 0, ALT_HOLD 2, AUTO 3, GUIDED 4, LOITER 5, RTL 6, LAND 9, POSHOLD 16,
   BRAKE 17, SMART_RTL 21); it boots in STABILIZE.
 - Pre-arm health: for `VehicleOptions.ready_after_s` simulated seconds after boot there is
-  no GPS fix (GPS_RAW_INT fix_type NO_FIX) and SYS_STATUS reports GPS, AHRS and the pre-arm
-  check unhealthy; arming is refused then (COMMAND_ACK FAILED, "PreArm: ..."), and so are
-  mission uploads (NO_SPACE) and the modes that need a position.
+  no GPS fix (GPS_RAW_INT fix_type NO_FIX) and SYS_STATUS reports GPS and AHRS unhealthy;
+  the modes that need a position are refused ("Mode change to GUIDED failed: requires
+  position") and so are mission uploads (NO_SPACE). The pre-arm check bit is that of the
+  current mode: in STABILIZE / ALT_HOLD it turns healthy half-way through the boot (no
+  position needed), so it alone does not mean "ready to fly a mission": set GUIDED, then
+  wait for the bit. Arming with the checks failing: COMMAND_ACK FAILED, "PreArm: ...".
+  system_status STANDBY on the ground, ACTIVE in the air.
 - Arming only in STABILIZE, ALT_HOLD, GUIDED, LOITER, POSHOLD ("Arm: Mode not armable");
   armed on the ground without taking off it disarms after 10 s (DISARM_DELAY).
 - GUIDED + arm + MAV_CMD_MISSION_START starts the mission (AUTO); AUTO needs a mission and,
@@ -19,9 +23,10 @@
   AUTO does not pause it: the item being flown stays cached until it completes or
   MAV_CMD_DO_SET_MISSION_CURRENT / MISSION_SET_CURRENT names the item to fly to (flown at
   once, from where the vehicle is). MISSION_CURRENT: seq of the nav item (0 before the
-  mission ran), total without home, mission_state, mission_mode 1 in AUTO.
-  MISSION_ITEM_REACHED once per navigation item, none for NAV_LAND (the copter lands and
-  disarms) nor for DO_ / CONDITION_ items.
+  mission ran), total without home, mission_state (never PAUSED: a stopped mission is
+  NOT_STARTED), mission_mode 1 in AUTO, ids 0. MISSION_ITEM_REACHED once per item
+  completed in AUTO (takeoff, waypoints, DO_ items), none for NAV_LAND (the copter lands
+  and disarms).
 
 Not reproduced: RC, manual flight, EKF failsafes, terrain, rally points, DO_JUMP counters,
 the exact timing of ArduPilot's boot.
@@ -34,8 +39,9 @@ from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 from mavlink_bridge.dialect import mavlink
+from mission_planner.autopilot_storage import stored_item
 from mission_planner.mission_items import MissionItem
-from sitl.ardupilot_mission import ArduPilotMissionServer
+from sitl.ardupilot_mission import ArduPilotMissionServer, mission_crc
 from sitl.mission_server import FENCE, MISSION, Plan
 from sitl.navigator import (
     MAIN_AUTO,
@@ -43,7 +49,6 @@ from sitl.navigator import (
     MS_COMPLETE,
     MS_NO_MISSION,
     MS_NOT_STARTED,
-    MS_PAUSED,
     SUB_LAND,
     SUB_LOITER,
     SUB_MISSION,
@@ -53,6 +58,7 @@ from sitl.navigator import (
 from sitl.params import INT32, REAL32, Param
 from sitl.personality import (
     R_ACCEPTED,
+    R_DENIED,
     R_FAILED,
     R_UNSUPPORTED,
     SENSORS_BITS,
@@ -77,21 +83,23 @@ ARMABLE_MODES = frozenset({STABILIZE, ALT_HOLD, GUIDED, LOITER, POSHOLD})
 NEEDS_POSITION = frozenset({AUTO, GUIDED, LOITER, RTL, POSHOLD, BRAKE, SMART_RTL})
 GUIDED_FLAG_MODES = frozenset({AUTO, GUIDED, LOITER, RTL, POSHOLD, BRAKE, SMART_RTL})
 
-ARM_MAGIC = 2989      # COMPONENT_ARM_DISARM param2: arm without the pre-arm checks
-DISARM_MAGIC = 21196  # ... disarm even in flight
+ARM_MAGIC = 2989      # COMPONENT_ARM_DISARM param2: arm without the pre-arm checks ...
+FORCE_MAGIC = 21196   # ... (also accepted for arming) and disarm even in flight
+PREARM_REPEAT_S = 30.0
 DISARM_DELAY_S = 10.0
 MAV_CMD_NAV_LAST = 95  # commands above are DO_ / CONDITION_ items
 FIX_NONE, FIX_3D = 1, 3
-PRE_ARM_BITS = 32 | 0x200000 | 0x10000000  # GPS, AHRS, pre-arm check
+POSITION_BITS = 32 | 0x200000  # GPS, AHRS
+PREARM_BIT = 0x10000000  # MAV_SYS_STATUS_PREARM_CHECK
 
 
 class ArduCopter(Personality):
-    """ArduCopter 4.7 (see the module docstring)."""
+    """ArduCopter 4.5 (see the module docstring)."""
 
     name = "ardupilot"
     mav_autopilot = M.MAV_AUTOPILOT_ARDUPILOTMEGA
     reached_repeats = 0
-    flight_sw_version = (4 << 24) | (7 << 16) | (0 << 8) | 0  # 4.7.0-dev
+    flight_sw_version = (4 << 24) | (5 << 16) | (7 << 8) | 255  # 4.5.7 official
     extra_streams = {M.MAVLINK_MSG_ID_GPS_RAW_INT: 5.0}
 
     def __init__(self) -> None:
@@ -99,11 +107,13 @@ class ArduCopter(Personality):
         self.mode = STABILIZE
         self.mission_ran = False
         self._armed_on_ground_at: float | None = None
+        self._prearm_said = -PREARM_REPEAT_S
 
     def make_server(self, v: Vehicle) -> ArduPilotMissionServer:
         return ArduPilotMissionServer(
             v.sysid, v.compid, v.send_msg, ready=self.ready, home=self.home_item,
-            on_plan=v.on_plan, get_current=self._current_seq, on_set_current=self.set_current,
+            on_plan=v.on_plan, get_current=self._current_seq,
+            on_set_current=self._set_current_message,
             can_clear=lambda: not self._flying_auto(), statustext=v.statustext)
 
     # ------------------------------------------------------------------ state
@@ -111,6 +121,14 @@ class ArduCopter(Personality):
         """GPS fix and EKF ready: `ready_after_s` simulated seconds after boot."""
         v = self.vehicle
         return v.t >= v.opts.ready_after_s
+
+    def prearm_ok(self) -> bool:
+        """The pre-arm checks of the current mode pass: position modes need GPS and EKF;
+        STABILIZE and ALT_HOLD only the sensors, ready half-way through the boot."""
+        v = self.vehicle
+        if v.nav.armed or self.ready():
+            return True
+        return self.mode in (STABILIZE, ALT_HOLD) and v.t >= 0.5 * v.opts.ready_after_s
 
     def _flying_auto(self) -> bool:
         nav = self.vehicle.nav
@@ -148,7 +166,7 @@ class ArduCopter(Personality):
         if mode not in MODE_NAMES:
             return False
         if mode in NEEDS_POSITION and not self.ready():
-            v.statustext(f"Flight mode change failed: {MODE_NAMES[mode]} requires position", 3)
+            v.statustext(f"Mode change to {MODE_NAMES[mode]} failed: requires position", 3)
             return False
         if mode == AUTO:
             if not self._enter_auto():
@@ -199,6 +217,16 @@ class ArduCopter(Personality):
             return False
         return nav.set_current(max(seq, 1))
 
+    def _set_current_message(self, seq: int) -> bool:
+        """MISSION_SET_CURRENT: no ACK; on success MISSION_CURRENT echoes the seq sent."""
+        if not self.set_current(seq):
+            return False
+        v = self.vehicle
+        mc = self.mission_current()
+        mc.seq = seq
+        v.send_msg(mc)
+        return True
+
     def set_mode_message(self, msg: Any) -> None:
         v = self.vehicle
         result = self._mode_result(int(msg.base_mode), int(msg.custom_mode))
@@ -220,11 +248,13 @@ class ArduCopter(Personality):
             base |= M.MAV_MODE_FLAG_GUIDED_ENABLED
         if nav.armed:
             base |= M.MAV_MODE_FLAG_SAFETY_ARMED
-        status = M.MAV_STATE_ACTIVE if nav.armed else M.MAV_STATE_STANDBY
+        status = M.MAV_STATE_STANDBY if nav.st.on_ground else M.MAV_STATE_ACTIVE
         return (mode, M.MAV_TYPE_QUADROTOR, self.mav_autopilot, base, status, 3)
 
     def sys_status(self) -> Any:
-        health = SENSORS_BITS if self.ready() else SENSORS_BITS & ~PRE_ARM_BITS
+        health = SENSORS_BITS if self.ready() else SENSORS_BITS & ~POSITION_BITS
+        if not self.prearm_ok():
+            health &= ~PREARM_BIT
         return M.MAVLink_sys_status_message(SENSORS_BITS, SENSORS_BITS, health, 200, 12600,
                                             -1, 100, 0, 0, 0, 0, 0, 0, 0, 0, 0)
 
@@ -241,9 +271,13 @@ class ArduCopter(Personality):
             121 if fix else 65535, 65535, 0, 65535, 10 if fix else 0)
 
     def tick(self, t: float) -> None:
-        """DISARM_DELAY: armed on the ground without taking off disarms after 10 s."""
+        """DISARM_DELAY: armed on the ground without taking off disarms after 10 s; while
+        disarmed with failing checks "PreArm: ..." is repeated every 30 s."""
         v = self.vehicle
         nav = v.nav
+        if not nav.armed and not self.prearm_ok() and t - self._prearm_said >= PREARM_REPEAT_S:
+            self._prearm_said = t
+            v.statustext(self._prearm_reason(), 2)
         waiting = (nav.armed and nav.st.on_ground and nav.st.alt <= 0.0
                    and not (nav.main == MAIN_AUTO and nav.sub in (SUB_TAKEOFF, SUB_MISSION)))
         if not waiting:
@@ -266,6 +300,7 @@ class ArduCopter(Personality):
             M.MAV_CMD_DO_SET_MISSION_CURRENT: _set_current_cmd,
             M.MAV_CMD_NAV_LAND: _mode_cmd(LAND),
             M.MAV_CMD_NAV_RETURN_TO_LAUNCH: _mode_cmd(RTL),
+            M.MAV_CMD_SET_MESSAGE_INTERVAL: _set_interval,
         }
 
     def arm(self, arm: bool, force: bool) -> int:
@@ -276,14 +311,18 @@ class ArduCopter(Personality):
         if nav.armed:
             return R_ACCEPTED
         if not force:
-            if not self.ready():
-                v.statustext("PreArm: Need Position Estimate", 2)
-                return R_FAILED
             if self.custom_mode() not in ARMABLE_MODES:
                 v.statustext("Arm: Mode not armable", 2)
                 return R_FAILED
+            if not self.prearm_ok():
+                v.statustext(self._prearm_reason(), 2)
+                return R_FAILED
         nav.arm(True)
         return R_ACCEPTED
+
+    def _prearm_reason(self) -> str:
+        return ("PreArm: Gyros inconsistent" if self.mode in (STABILIZE, ALT_HOLD)
+                else "PreArm: Need Position Estimate")
 
     def arm_and_start(self) -> bool:
         """GUIDED, arm (forced: the local API does not wait for the boot) and AUTO."""
@@ -308,6 +347,12 @@ class ArduCopter(Personality):
             nav.set_mission(plan.items, 1 if len(plan.items) > 1 else 0)
         self.vehicle.current_changed(nav.current)
 
+    def stored(self, items: list[MissionItem], mission_type: int) -> Plan:
+        if mission_type == MISSION:
+            items = [stored_item(it, "ardupilot") for it in items]
+        return Plan(mission_type, tuple(items), mission_crc(tuple(items))
+                    if mission_type == MISSION else 0)
+
     def mission_current(self) -> Any:
         v = self.vehicle
         nav, plan = v.nav, v.server.plans[MISSION]
@@ -319,17 +364,16 @@ class ArduCopter(Personality):
         elif nav.in_mission_mode() and nav.started:
             state = MS_ACTIVE
         else:
-            state = MS_PAUSED if self.mission_ran else MS_NOT_STARTED
+            state = MS_NOT_STARTED  # stopped: ArduPilot never reports PAUSED
         return M.MAVLink_mission_current_message(
             self._current_seq(), total, state, 1 if self.custom_mode() == AUTO else 0,
-            plan.crc, 0, 0)
+            0, 0, 0)  # ArduPilot 4.5 leaves mission_id / fence_id / rally_points_id 0
 
     def reports_reached(self, seq: int) -> bool:
         nav = self.vehicle.nav
         if not 0 < seq < len(nav.items):
             return False
-        cmd = nav.items[seq].item.command
-        return cmd != M.MAV_CMD_NAV_LAND and cmd <= MAV_CMD_NAV_LAST
+        return nav.items[seq].item.command != M.MAV_CMD_NAV_LAND
 
     # ------------------------------------------------------------------ parameters
     def params(self) -> list[Param]:
@@ -362,7 +406,16 @@ def _arm(v: Vehicle, p: list[float], out: list[Any]) -> int:
     if p[0] not in (0.0, 1.0):
         return R_UNSUPPORTED
     arm = p[0] == 1.0
-    return _ap(v).arm(arm, p[1] == (ARM_MAGIC if arm else DISARM_MAGIC))
+    return _ap(v).arm(arm, p[1] == FORCE_MAGIC or (arm and p[1] == ARM_MAGIC))
+
+
+def _set_interval(v: Vehicle, p: list[float], out: list[Any]) -> int:
+    """ArduPilot: intervals under 1 ms or over 60 s FAILED, unknown messages DENIED."""
+    us = p[1]
+    if math.isfinite(us) and (0 < us < 1000 or us > 60e6):
+        return R_FAILED
+    result = v.common_command(M.MAV_CMD_SET_MESSAGE_INTERVAL, p, out)
+    return R_DENIED if result == R_UNSUPPORTED else result
 
 
 def _takeoff(v: Vehicle, p: list[float], out: list[Any]) -> int:
@@ -392,8 +445,11 @@ def _mission_start(v: Vehicle, p: list[float], out: list[Any]) -> int:
 def _set_current_cmd(v: Vehicle, p: list[float], out: list[Any]) -> int:
     seq = as_int(p[0], 0, 0xFFFF)
     if seq is None:
-        return R_FAILED
-    return R_ACCEPTED if _ap(v).set_current(seq) else R_FAILED
+        return R_DENIED
+    ap = _ap(v)
+    if p[1] == 1 and v.nav.complete:
+        ap.mission_ran = True  # reset: a completed mission becomes resumable
+    return R_ACCEPTED if ap.set_current(seq) else R_FAILED
 
 
 def _mode_cmd(mode: int) -> Handler:

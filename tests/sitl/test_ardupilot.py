@@ -113,18 +113,39 @@ def test_upload_before_ready_is_no_space_then_accepted(ap: Fleet, gcs: Gcs,
     assert kinds == {"MISSION_REQUEST"}  # ArduPilot asks with the legacy request
 
 
-def test_arming_refused_until_pre_arm_ready(ap: Fleet, gcs: Gcs) -> None:
-    gps = gcs.wait("GPS_RAW_INT", timeout=10)
-    assert gps is not None and gps.fix_type < 3
-    ack = gcs.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-    assert ack.result == M.MAV_RESULT_FAILED
-    assert _said(gcs, "PreArm")
+def test_arming_refused_until_pre_arm_ready(small: Scenario, gcs: Gcs) -> None:
+    f = _fleet(small, gcs, speedup=5.0)
+    with f:
+        gps = gcs.wait("GPS_RAW_INT", timeout=10)
+        assert gps is not None and gps.fix_type < 3
+        ack = gcs.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        assert ack.result == M.MAV_RESULT_FAILED
+        assert _said(gcs, "PreArm")
+        assert _mode(gcs, GUIDED).result == M.MAV_RESULT_FAILED  # no position yet
+        assert _said(gcs, "requires position")
+        # the pre-arm bit of STABILIZE turns healthy before there is a position
+        early = gcs.wait("SYS_STATUS", timeout=30,
+                         pred=lambda m: m.onboard_control_sensors_health & 0x10000000)
+        assert early is not None and not early.onboard_control_sensors_health & 32
+        _wait_ready(gcs)
+        assert gcs.wait("GPS_RAW_INT", timeout=10, pred=lambda m: m.fix_type >= 3)
+        assert _mode(gcs, AUTO).result == M.MAV_RESULT_FAILED  # no mission yet
+        assert _mode(gcs, GUIDED).result == M.MAV_RESULT_ACCEPTED
+        ack = gcs.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        assert ack.result == M.MAV_RESULT_ACCEPTED
+        assert gcs.wait("HEARTBEAT", timeout=10,
+                        pred=lambda m: m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+
+
+def test_armed_on_the_ground_without_takeoff_disarms_after_disarm_delay(
+        ap: Fleet, gcs: Gcs) -> None:
     _wait_ready(gcs)
-    assert gcs.wait("GPS_RAW_INT", timeout=10, pred=lambda m: m.fix_type >= 3)
-    assert _mode(gcs, AUTO).result == M.MAV_RESULT_FAILED  # no mission yet
+    assert _mode(gcs, GUIDED).result == M.MAV_RESULT_ACCEPTED
     assert gcs.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
-    assert gcs.wait("HEARTBEAT", timeout=10,
-                    pred=lambda m: m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+    armed_at = ap.t
+    assert gcs.wait("HEARTBEAT", timeout=30,
+                    pred=lambda m: not m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+    assert ap.t - armed_at >= 9.5  # simulated seconds: DISARM_DELAY (10 s)
 
 
 def test_download_returns_arducopter_stored_form_with_home_at_seq_0(
@@ -206,6 +227,17 @@ def test_set_current_out_of_range_fails(ap: Fleet, gcs: Gcs, small: Scenario) ->
     ack = gcs.command(1, M.MAV_CMD_DO_SET_MISSION_CURRENT, len(items))
     assert ack.result == M.MAV_RESULT_FAILED
     assert gcs.command(1, M.MAV_CMD_DO_SET_MISSION_CURRENT, 2).result == M.MAV_RESULT_ACCEPTED
+    assert gcs.command(1, M.MAV_CMD_DO_SET_MISSION_CURRENT, 1.5).result == M.MAV_RESULT_DENIED
+    # the message form: no ACK, MISSION_CURRENT echoes the seq sent (the periodic one says
+    # 0 until the mission runs); seq 0 means item 1
+    gcs.send(M.MAVLink_mission_set_current_message(1, 1, 3))
+    assert gcs.wait("MISSION_CURRENT", timeout=5, pred=lambda m: m.seq == 3) is not None
+    assert ap.vehicles[0].nav.current == 3
+    gcs.send(M.MAVLink_mission_set_current_message(1, 1, 0))
+    end = time.monotonic() + 5
+    while ap.vehicles[0].nav.current != 1 and time.monotonic() < end:
+        time.sleep(0.01)
+    assert ap.vehicles[0].nav.current == 1
 
 
 def test_no_sensor_sends_no_observation(small: Scenario, gcs: Gcs) -> None:
@@ -289,3 +321,31 @@ def test_bad_autopilot_value_is_one_line_exit_2(value: str, words: list[str]) ->
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and all(w in lines[0] for w in words), r.stderr
+
+
+def test_local_api_loads_stored_form_and_flies(small: Scenario) -> None:
+    n = len(small.fleet.uavs)
+    f = Fleet(small, FleetOptions(speedup=1000.0, local_ports=(0,) * n, remote_ports=(9,) * n,
+                                  telemetry=False, autopilot=("ardupilot",)))
+    v = f.vehicles[0]
+    items = build_mission(small, 1, PATH, "ardupilot").items
+    plan = v.load_plan(items)
+    assert list(plan.items) == stored_plan(items, "ardupilot")
+    assert v.arm_and_start() and v.ap.custom_mode() == AUTO
+    try:
+        f.run(until=lambda fl: fl.vehicles[0].nav.complete and not fl.vehicles[0].nav.armed,
+              max_sim_s=300.0)
+    finally:
+        f.close()
+    assert v.stats.sensed_cells == PATH
+
+
+def test_cli_flags_reach_the_fleet_options() -> None:
+    from sitl.cli import build_parser, options_from_args
+
+    args = build_parser().parse_args(["small", "--autopilot", "px4, ardupilot,px4",
+                                      "--no-sensor"])
+    opts = options_from_args(args, 3)
+    assert opts.autopilot == ("px4", "ardupilot", "px4") and opts.sensor is False
+    opts = options_from_args(build_parser().parse_args(["small"]), 3)
+    assert opts.autopilot == ("px4",) and opts.sensor is True
