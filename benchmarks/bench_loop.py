@@ -14,7 +14,7 @@ runs through this module (`python -m benchmarks.bench_loop daemon OUT ARGS...` i
   too. Split into waiting (behind a replan in progress: coalescing), planning (plan_ms)
   and upload (upload_ms); plan_ms is also given over every replan, uploaded or not.
 - swarm traffic per distinct observation: every agent's swarm writes (each goes to the
-  9 peers as 9 datagrams), counted by TUNNEL payload_type on SwarmTransport.write:
+  9 peers as 9 datagrams), counted by TUNNEL payload_type on SwarmTransport._write:
   observations (relays of own sensor reports, one per report the agent read, and resends
   answering peers' digests) and digests.
 - flight health: arrived, marked lost by the daemon versus alive in the SITL, cells
@@ -397,10 +397,10 @@ def _daemon_main(out_path: Path, argv: list[str]) -> int:
 
     counts: dict[str, dict[str, int]] = {}
     latency: dict[str, list[float | None]] = {}
-    original_write = swarm.SwarmTransport.write
+    original_write = swarm.SwarmTransport._write   # broadcasts and unicast resends
     original_replan = agent.Agent.replan
 
-    def write(self: swarm.SwarmTransport, data: bytes) -> None:
+    def write(self: swarm.SwarmTransport, peers: list[tuple[str, int]], data: bytes) -> None:
         key = getattr(self, "_bench_key", None)
         if key is None:
             key = str(self.sock.getsockname()[1])
@@ -409,7 +409,7 @@ def _daemon_main(out_path: Path, argv: list[str]) -> int:
         kind = _classify(data)
         c[f"{kind}_packets"] = c.get(f"{kind}_packets", 0) + 1
         c[f"{kind}_bytes"] = c.get(f"{kind}_bytes", 0) + len(data)
-        original_write(self, data)
+        original_write(self, peers, data)
 
     def replan(self: agent.Agent, trigger: str, first: bool = False) -> bool:
         since = getattr(self, "dirty_since", None)
@@ -424,7 +424,7 @@ def _daemon_main(out_path: Path, argv: list[str]) -> int:
         return ok
 
     faulthandler.register(signal.SIGUSR1, all_threads=True)
-    swarm.SwarmTransport.write = write  # type: ignore[method-assign]
+    swarm.SwarmTransport._write = write  # type: ignore[method-assign]
     agent.Agent.replan = replan  # type: ignore[method-assign]
     try:
         return cli.main(argv)
