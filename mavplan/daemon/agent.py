@@ -300,7 +300,7 @@ class Agent:
             # the slowest recent replan: a vehicle that passes the origin before its new
             # mission is up has to cut across to it
             lead = max(self._latencies) * self.vehicle.time_rate.rate * cells_per_s
-            o = self.tracker.origin_at(self._grid_position(), self.vehicle.state.armed, lead)
+            o = self.tracker.origin_at(self._grid_position(), self.flying, lead)
         return o.cell, o.flown, o.head
 
     def replan(self, trigger: str, first: bool = False) -> bool:
@@ -535,7 +535,7 @@ class Agent:
             if self.opts.lockstep:
                 if self._lockstep_pass():
                     break
-            elif self.dirty and self.vehicle.state.armed and not self.finished:
+            elif self.dirty and self.flying:
                 self.dirty = False
                 if not self.replan(self.dirty_trigger):
                     self.dirty = True   # retried on the next pass; the old mission stays
