@@ -10,8 +10,9 @@ MissionItemProtocol and AP_Mission:
   until GPS and EKF are ready), MISSION_COUNT is answered NO_SPACE, "Only 0 items are
   supported";
 - more than 650 items (home included) is NO_SPACE;
-- storage is not atomic: MISSION_COUNT truncates the stored mission, every accepted item
-  is written at once, and a refused item ends the upload leaving what was written;
+- mission storage is not atomic: MISSION_COUNT truncates the stored mission, every
+  accepted item is written at once, and a refused item ends the upload leaving what was
+  written (a fence upload is buffered and stored only when complete);
 - an item out of sequence is answered MISSION_ACK INVALID_SEQUENCE and the upload goes on;
   a MISSION_COUNT from the same sender restarts the upload, from another one is DENIED;
 - what is stored is the command in ArduPilot's packed form
@@ -161,8 +162,11 @@ class ArduPilotMissionServer:
         self.plans[mtype] = plan
         return plan
 
-    def _written(self, up: _Upload) -> None:
-        """What the (non-atomic) upload left in storage goes to the vehicle."""
+    def _written(self, up: _Upload, complete: bool = False) -> None:
+        """What the upload left in storage goes to the vehicle: the mission is written in
+        place (a failed upload leaves a mix), a fence only once complete."""
+        if up.mission_type != MISSION and not complete:
+            return
         plan = self._store(up.mission_type, up.written)
         self._on_plan(plan, 0)
 
@@ -185,13 +189,14 @@ class ArduPilotMissionServer:
             return
         # ArduPilot 4.5 warns once per upload whatever the GCS sends (inverted flag)
         self._text("got MISSION_ITEM; GCS should send MISSION_ITEM_INT", 4)
-        stored = list(self.plans[mtype].items[:msg.count])  # truncated at once
+        # the mission is truncated at once and written in place; a fence is buffered
+        stored = list(self.plans[mtype].items[:msg.count]) if mtype == MISSION else []
         up = _Upload(partner, mtype, int(msg.count), last_recv=now, written=stored)
         if msg.count == 0:
             if mtype == MISSION and not self._can_clear():
                 self._ack(partner, M.MAV_MISSION_ERROR, mtype)
                 return
-            self._written(up)
+            self._written(up, complete=True)
             self._ack(partner, M.MAV_MISSION_ACCEPTED, mtype)
             return
         self._up = up
@@ -232,7 +237,7 @@ class ArduPilotMissionServer:
         self._up = None
         self.stats.uploads_accepted += 1
         self._text("Flight plan received", 6)
-        self._written(up)
+        self._written(up, complete=True)
         self._ack(partner, M.MAV_MISSION_ACCEPTED, up.mission_type)
 
     # ------------------------------------------------------------------ download

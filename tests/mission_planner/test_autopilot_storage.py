@@ -60,9 +60,9 @@ def test_copter_storage_is_idempotent_on_a_built_mission() -> None:
 
 
 def test_copter_refuses_what_ardupilot_refuses() -> None:
-    assert ardupilot_check(item(16, (NAN, 0, 0, 0))) == 5          # INVALID_PARAM1
-    assert ardupilot_check(item(178, (1, 2, 3, NAN), frame=2)) == 8  # NaN only in param4
-    assert ardupilot_check(item(16, (0, 0, 0, math.inf))) == 8
+    assert ardupilot_check(item(16, (NAN, 0, 0, 0))) == 6          # INVALID_PARAM1
+    assert ardupilot_check(item(178, (1, 2, 3, NAN), frame=2)) == 9  # NaN: param4 of nav only
+    assert ardupilot_check(item(16, (0, 0, 0, math.inf))) == 9     # INVALID_PARAM4
     assert ardupilot_check(item(16, frame=1)) == 2                 # UNSUPPORTED_FRAME
     assert ardupilot_check(item(4242)) == 3                         # UNSUPPORTED
     with pytest.raises(ArdupilotRejection) as exc:

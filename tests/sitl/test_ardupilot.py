@@ -167,6 +167,33 @@ def test_download_returns_arducopter_stored_form_with_home_at_seq_0(
     assert legacy is not None and abs(legacy.x - back[3].x / 1e7) < 1e-5
 
 
+def test_failed_upload_leaves_a_partly_overwritten_mission(ap: Fleet, gcs: Gcs,
+                                                          small: Scenario) -> None:
+    old = build_mission(small, 1, PATH, "ardupilot").items  # home, takeoff, speed, wp, land
+    _wait_ready(gcs)
+    assert _upload(gcs, old)[0].type == M.MAV_MISSION_ACCEPTED
+    new = build_mission(small, 2, [(0, 6), (1, 7), (2, 6), (3, 7)], "ardupilot").items
+    assert len(new) > len(old)
+    gcs.send(M.MAVLink_mission_count_message(1, 1, len(new), 0, 0))
+    for seq in (0, 1):
+        req = gcs.wait("MISSION_REQUEST", timeout=5, pred=lambda m, s=seq: m.seq == s)
+        assert req is not None
+        gcs.send(item_msg(new[seq], (1, 1)))
+    assert gcs.wait("MISSION_REQUEST", timeout=5, pred=lambda m: m.seq == 2) is not None
+    gcs.send(item_msg(new[3], (1, 1)))  # out of sequence: refused, the upload goes on
+    ack = gcs.wait("MISSION_ACK", timeout=5)
+    assert ack is not None and ack.type == M.MAV_MISSION_INVALID_SEQUENCE
+    gcs.send(item_msg(replace(new[2], param1=float("nan")), (1, 1)))  # refused: upload ends
+    ack = gcs.wait("MISSION_ACK", timeout=5)
+    assert ack is not None and ack.type == M.MAV_MISSION_INVALID_PARAM1
+    got = gcs.download(1)
+    assert got is not None
+    back = got[0]
+    home = (*ap.vehicles[0].home_latlon, 0.0)
+    want = stored_plan(new[:2] + old[2:], "ardupilot", home)
+    assert back == [replace(it, seq=k) for k, it in enumerate(want)]
+
+
 def test_guided_arm_mission_start_flies_to_the_end_and_lands(ap: Fleet, gcs: Gcs,
                                                               small: Scenario) -> None:
     build = build_mission(small, 1, PATH, "ardupilot")
