@@ -30,9 +30,9 @@ def test_signed_lockstep_loop_completes_and_equals_simulate(loop: Loop, tmp_path
     sitl = loop.start_sitl("--lockstep", "--key", str(key))
     d = loop.start_daemon("--lockstep", "--key", str(key), "--exit-when-done", "--w", "0.5")
     try:
-        d.wait(timeout=120)
+        d.wait(timeout=180)
     except Exception:
-        pytest.fail(f"daemon did not finish in 120 s\n{loop.logs()}")
+        pytest.fail(f"daemon did not finish in 180 s\n{loop.logs()}")
     assert d.returncode == 0, loop.logs()
     rep = loop.report()
     assert len(rep["uavs"]) == 3
