@@ -17,7 +17,7 @@ import logging
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -289,6 +289,11 @@ class Agent:
         u, v = self.georef.latlon_to_grid(pos[0] / 1e7, pos[1] / 1e7)
         return float(u), float(v)
 
+    def _position_now(self) -> tuple[float, float] | None:
+        """The grid position for picking the waypoint ahead (none in lockstep: the vehicle
+        is held at the step's cell)."""
+        return None if self.opts.lockstep else self._grid_position()
+
     def _origin(self) -> tuple[Cell, float, list[Cell]]:
         """(plan origin, flown at origin, cells kept before it)."""
         st = self.step
@@ -342,15 +347,21 @@ class Agent:
         assert self.adapter is not None
         build = build_mission(self.opts.scenario, self.uav_id, path,
                               autopilot=self.adapter.flavour, include_takeoff=include_takeoff)
+        items = build.items
+        if not include_takeoff and self.adapter.marks_current:
+            # the vehicle switches to the new mission as soon as it is complete: name the
+            # item to fly to in the upload itself (then confirmed by set current)
+            k = waypoint_ahead(path, build.waypoint_cells, self._position_now())
+            seq = build.first_waypoint_seq + k
+            items = [replace(it, current=int(it.seq == seq)) for it in items]
         attempt = 0
         end = time.monotonic() + self.opts.ready_timeout
         while attempt < UPLOAD_ATTEMPTS and not self.stop_event.is_set():
             try:
-                self.vehicle.client.upload(build.items)
+                self.vehicle.client.upload(items)
                 self.mission = build
                 if not include_takeoff:
-                    pos = None if self.opts.lockstep else self._grid_position()
-                    k = waypoint_ahead(path, build.waypoint_cells, pos)
+                    k = waypoint_ahead(path, build.waypoint_cells, self._position_now())
                     self.adapter.set_current(self.vehicle, build.first_waypoint_seq + k)
                 self.mission_items = build.items
                 self.mission_count += 1

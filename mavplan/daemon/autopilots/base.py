@@ -26,6 +26,8 @@ class AutopilotAdapter(ABC):
 
     flavour: str = ""
     """Mission flavour for build_mission (`mavplan plan --autopilot`)."""
+    marks_current: bool = False
+    """An in-flight upload names the item to fly to (MISSION_ITEM_INT current = 1)."""
     verify_before_flight: bool = False
     """Download the first mission and compare its stored form before arming."""
 

@@ -13,6 +13,9 @@ PX4_SUB_MISSION = 4
 
 class Px4Adapter(AutopilotAdapter):
     flavour = "px4"
+    # PX4 swaps atomically and flies the new mission's current item at once: the item
+    # marked current in the upload, else the old index (which may lie behind)
+    marks_current = True
 
     def start(self, link: VehicleLink, timeout: float) -> None:
         """Arm, then AUTO.MISSION (PX4 takes off with the mission's NAV_TAKEOFF)."""
