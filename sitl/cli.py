@@ -75,6 +75,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "(ArduCopter: its HEARTBEAT, modes, mission protocol and storage, "
                         "pre-arm checks; docs/sitl.md); a comma-separated list gives one "
                         "per vehicle, e.g. px4,ardupilot,px4")
+    p.add_argument("--ready-after", default="5", metavar="S",
+                   help="ArduPilot mode: simulated seconds from boot until GPS / EKF are "
+                        "ready to arm and mission storage answers (default 5); 'never' for "
+                        "a vehicle that never gets ready; a comma-separated list gives one "
+                        "per vehicle")
     p.add_argument("--no-sensor", action="store_true",
                    help="the vehicles send no sensor reports (TUNNEL observations); "
                         "everything else is unchanged")
@@ -96,6 +101,24 @@ def parse_autopilots(text: str, n: int) -> tuple[str, ...]:
         raise InputError(f"--autopilot {text}: {len(names)} entries for {n} vehicles (give "
                          "one for all, or one per vehicle)")
     return names
+
+
+def parse_ready_after(text: str, n: int) -> tuple[float, ...]:
+    """--ready-after: seconds (>= 0) or 'never', one for all or one per vehicle."""
+    out: list[float] = []
+    for part in (a.strip() for a in text.split(",")):
+        try:
+            v = math.inf if part == "never" else float(part)
+        except ValueError:
+            v = math.nan
+        if not (v >= 0):
+            raise InputError(f"--ready-after {text}: {part!r} is not a number of seconds >= 0 "
+                             "or 'never'")
+        out.append(v)
+    if len(out) not in (1, n):
+        raise InputError(f"--ready-after {text}: {len(out)} entries for {n} vehicles (give "
+                         "one for all, or one per vehicle)")
+    return tuple(out)
 
 
 def options_from_args(args: argparse.Namespace, n: int = 1) -> FleetOptions:
@@ -122,7 +145,8 @@ def options_from_args(args: argparse.Namespace, n: int = 1) -> FleetOptions:
                         link=None if link.perfect else link,
                         signing_key=None if args.key is None else load_key(args.key),
                         autopilot=parse_autopilots(args.autopilot, n),
-                        sensor=not args.no_sensor)
+                        sensor=not args.no_sensor,
+                        ready_after_s=parse_ready_after(args.ready_after, n))
 
 
 def _check_ports(args: argparse.Namespace, n: int) -> None:

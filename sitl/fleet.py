@@ -93,7 +93,8 @@ class FleetOptions:
     signing_link_id: int = 0  # the link id every vehicle signs with
     autopilot: tuple[str, ...] = ("px4",)  # per vehicle ("px4" / "ardupilot"), or one for all
     sensor: bool = True  # vehicles send their sensor reports (TUNNEL observations)
-    ready_after_s: float = 5.0  # ArduPilot: simulated seconds from boot to pre-arm ready
+    # ArduPilot: simulated seconds from boot to GPS / EKF ready (inf: never), one or per vehicle
+    ready_after_s: float | tuple[float, ...] = 5.0
 
     def __post_init__(self) -> None:
         if self.signing_key is not None and len(self.signing_key) != 32:
@@ -112,6 +113,15 @@ class FleetOptions:
         if bad or not self.autopilot:
             raise ValueError(f"autopilot {bad[0] if bad else ''!r}: choose from "
                              f"{', '.join(AUTOPILOT_NAMES)}")
+
+    def ready_after_of(self, i: int, n: int) -> float:
+        """Vehicle i's boot-to-ready time: one value for all, or one each."""
+        r = self.ready_after_s
+        if isinstance(r, tuple):
+            if len(r) not in (1, n):
+                raise ValueError(f"ready_after_s: {len(r)} entries for {n} vehicles")
+            return r[0] if len(r) == 1 else r[i]
+        return r
 
     def autopilot_of(self, i: int, n: int) -> str:
         """The autopilot of vehicle i (0-based) of n: one entry for all, or one each."""
@@ -152,11 +162,11 @@ class Fleet:
                                heartbeat_interval_s=hb, retry_s=opts.retry_s,
                                timeout_s=opts.timeout_s, model_params=opts.model_params,
                                signing_key=opts.signing_key,
-                               signing_link_id=opts.signing_link_id, sensor=opts.sensor,
-                               ready_after_s=opts.ready_after_s)
+                               signing_link_id=opts.signing_link_id, sensor=opts.sensor)
         nv = len(scenario.fleet.uavs)
         self.vehicles = [Vehicle(scenario, u, i + 1,
-                                 replace(vopts, autopilot=opts.autopilot_of(i, nv)))
+                                 replace(vopts, autopilot=opts.autopilot_of(i, nv),
+                                         ready_after_s=opts.ready_after_of(i, nv)))
                          for i, u in enumerate(scenario.fleet.uavs)]
         self.georef = georef_for(scenario.grid)
         n = len(self.vehicles)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 import time
@@ -114,7 +115,8 @@ def test_upload_before_ready_is_no_space_then_accepted(ap: Fleet, gcs: Gcs,
 
 
 def test_arming_refused_until_pre_arm_ready(small: Scenario, gcs: Gcs) -> None:
-    f = _fleet(small, gcs, speedup=5.0)
+    # STABILIZE's checks pass after 20 s, the position after 40 s (simulated): 1 s and 2 s
+    f = _fleet(small, gcs, speedup=20.0, ready_after_s=40.0)
     with f:
         gps = gcs.wait("GPS_RAW_INT", timeout=10)
         assert gps is not None and gps.fix_type < 3
@@ -141,11 +143,12 @@ def test_armed_on_the_ground_without_takeoff_disarms_after_disarm_delay(
         ap: Fleet, gcs: Gcs) -> None:
     _wait_ready(gcs)
     assert _mode(gcs, GUIDED).result == M.MAV_RESULT_ACCEPTED
+    before = ap.t  # simulated time before the arm command
     assert gcs.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
-    armed_at = ap.t
     assert gcs.wait("HEARTBEAT", timeout=30,
                     pred=lambda m: not m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
-    assert ap.t - armed_at >= 9.5  # simulated seconds: DISARM_DELAY (10 s)
+    assert ap.t - before >= 10.0  # DISARM_DELAY, simulated seconds
+    assert _said(gcs, "Disarming")
 
 
 def test_download_returns_arducopter_stored_form_with_home_at_seq_0(
@@ -231,8 +234,8 @@ def test_mission_swap_in_flight_with_set_current_has_no_turn_back(
         end = time.monotonic() + 60
         while (1, 2) not in v.stats.sensed_cells and time.monotonic() < end:
             time.sleep(0.01)
-        # re-plan two cells ahead: on to (3, 2), then bend north-east to (7, 5)
-        new_path: list[Cell] = [(3, 2), (4, 3), (5, 4), (6, 5), (7, 5)]
+        # re-plan three cells ahead: on to (4, 2), then bend north-east to (7, 5)
+        new_path: list[Cell] = [(4, 2), (5, 3), (6, 4), (7, 5)]
         new = build_mission(small, 1, new_path, "ardupilot", include_takeoff=False)
         ack, _ = _upload(gcs, new.items)
         assert ack is not None and ack.type == M.MAV_MISSION_ACCEPTED
@@ -244,7 +247,7 @@ def test_mission_swap_in_flight_with_set_current_has_no_turn_back(
         last = first + len(new.waypoint_cells) - 1
         assert gcs.wait("MISSION_ITEM_REACHED", timeout=60, pred=lambda m: m.seq == last)
     # every cell once, in order: no pause, no turn-back
-    assert v.stats.sensed_cells == PATH[:4] + new_path[1:]
+    assert v.stats.sensed_cells == PATH[:5] + new_path[1:]
 
 
 def test_set_current_out_of_range_fails(ap: Fleet, gcs: Gcs, small: Scenario) -> None:
@@ -265,6 +268,22 @@ def test_set_current_out_of_range_fails(ap: Fleet, gcs: Gcs, small: Scenario) ->
     while ap.vehicles[0].nav.current != 1 and time.monotonic() < end:
         time.sleep(0.01)
     assert ap.vehicles[0].nav.current == 1
+
+
+def test_a_vehicle_that_never_gets_ready_refuses_guided_and_arming(small: Scenario,
+                                                                    gcs: Gcs) -> None:
+    f = _fleet(small, gcs, speedup=50.0, ready_after_s=(math.inf, 0.0, 0.0))
+    with f:
+        assert gcs.wait("HEARTBEAT", timeout=10) is not None
+        end = time.monotonic() + 10
+        while f.t < 60.0 and time.monotonic() < end:  # a minute of simulated time
+            time.sleep(0.05)
+        assert _mode(gcs, GUIDED).result == M.MAV_RESULT_FAILED
+        ack = gcs.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        assert ack.result == M.MAV_RESULT_FAILED
+        st = gcs.wait("SYS_STATUS", timeout=10)
+        assert st is not None and not st.onboard_control_sensors_health & 32
+    assert f.vehicles[1].ap.ready() and not f.vehicles[0].ap.ready()
 
 
 def test_no_sensor_sends_no_observation(small: Scenario, gcs: Gcs) -> None:
@@ -338,12 +357,15 @@ def test_upload_verify_fails_on_a_vehicle_storing_something_else(
     assert "--verify" in errors[0] and " z: sent 40, vehicle has 41" in errors[0]
 
 
-@pytest.mark.parametrize("value, words", [
-    ("apm", ["--autopilot apm", "'apm'"]),
-    ("px4,ardupilot", ["--autopilot px4,ardupilot", "2 entries for 3 vehicles"]),
+@pytest.mark.parametrize("flag, value, words", [
+    ("--autopilot", "apm", ["--autopilot apm", "'apm'"]),
+    ("--autopilot", "px4,ardupilot", ["--autopilot px4,ardupilot", "2 entries for 3"]),
+    ("--ready-after", "-1", ["--ready-after -1", "'-1'"]),
+    ("--ready-after", "soon", ["--ready-after soon", "'soon'"]),
+    ("--ready-after", "1,2", ["--ready-after 1,2", "2 entries for 3"]),
 ])
-def test_bad_autopilot_value_is_one_line_exit_2(value: str, words: list[str]) -> None:
-    r = subprocess.run([sys.executable, "-m", "sitl", "small", "--autopilot", value,
+def test_bad_flag_value_is_one_line_exit_2(flag: str, value: str, words: list[str]) -> None:
+    r = subprocess.run([sys.executable, "-m", "sitl", "small", flag, value,
                         "--duration", "1"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
@@ -371,8 +393,9 @@ def test_cli_flags_reach_the_fleet_options() -> None:
     from sitl.cli import build_parser, options_from_args
 
     args = build_parser().parse_args(["small", "--autopilot", "px4, ardupilot,px4",
-                                      "--no-sensor"])
+                                      "--no-sensor", "--ready-after", "1,never,2.5"])
     opts = options_from_args(args, 3)
     assert opts.autopilot == ("px4", "ardupilot", "px4") and opts.sensor is False
+    assert opts.ready_after_s == (1.0, math.inf, 2.5)
     opts = options_from_args(build_parser().parse_args(["small"]), 3)
     assert opts.autopilot == ("px4",) and opts.sensor is True
