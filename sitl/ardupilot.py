@@ -70,6 +70,8 @@ from sitl.personality import (
 if TYPE_CHECKING:
     from sitl.vehicle import Vehicle
 
+__all__ = ["ArduCopter", "AUTO", "GUIDED", "LAND", "LOITER", "RTL", "STABILIZE"]
+
 M = mavlink
 
 # ArduCopter flight modes (ArduCopter/mode.h Mode::Number)
@@ -88,9 +90,9 @@ FORCE_MAGIC = 21196   # ... (also accepted for arming) and disarm even in flight
 PREARM_REPEAT_S = 30.0
 DISARM_DELAY_S = 10.0
 MAV_CMD_NAV_LAST = 95  # commands above are DO_ / CONDITION_ items
-FIX_NONE, FIX_3D = 1, 3
-POSITION_BITS = 32 | 0x200000  # GPS, AHRS
-PREARM_BIT = 0x10000000  # MAV_SYS_STATUS_PREARM_CHECK
+FIX_NONE, FIX_3D = M.GPS_FIX_TYPE_NO_FIX, M.GPS_FIX_TYPE_3D_FIX
+POSITION_BITS = M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_AHRS
+PREARM_BIT = M.MAV_SYS_STATUS_PREARM_CHECK
 
 
 class ArduCopter(Personality):

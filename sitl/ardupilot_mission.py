@@ -46,6 +46,8 @@ from sitl.mission_server import FENCE, MISSION, RALLY, Plan
 from sitl.wire import crc32part
 
 log = logging.getLogger(__name__)
+__all__ = ["ArduPilotMissionServer", "mission_crc"]
+
 M = mavlink
 
 CAPACITY = {MISSION: 650, FENCE: 100, RALLY: 10}

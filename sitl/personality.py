@@ -28,6 +28,9 @@ from sitl.wire import plan_crc32
 if TYPE_CHECKING:
     from sitl.vehicle import Vehicle
 
+__all__ = ["AUTOPILOT_NAMES", "Handler", "Personality", "Px4", "as_int", "land_command",
+           "make_personality", "rtl_command"]
+
 M = mavlink
 AUTOPILOT_NAMES = ("px4", "ardupilot")
 
