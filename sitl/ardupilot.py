@@ -20,11 +20,12 @@
   SET_MODE (answered with a COMMAND_ACK whose command is SET_MODE's message id, as
   ArduPilot does). NAV_TAKEOFF as a command takes off in GUIDED.
 - The mission: seq 0 is home; the first real item is 1; a mission uploaded while flying in
-  AUTO does not pause it: the item being flown stays cached until it completes or
+  AUTO does not pause it: the index is kept and the item there restarted from the new
+  mission ("Auto mission changed, restarted command") until
   MAV_CMD_DO_SET_MISSION_CURRENT / MISSION_SET_CURRENT names the item to fly to (flown at
   once, from where the vehicle is). MISSION_CURRENT: seq of the nav item (0 before the
-  mission ran), total without home, mission_state (never PAUSED: a stopped mission is
-  NOT_STARTED), mission_mode 1 in AUTO, ids 0. MISSION_ITEM_REACHED once per item
+  mission ran; 1 once the LAND disarm resets it), total without home, mission_state
+  (never PAUSED: a stopped mission is NOT_STARTED), mission_mode 1 in AUTO, ids 0. MISSION_ITEM_REACHED once per item
   completed in AUTO (takeoff, waypoints, DO_ items), none for NAV_LAND (the copter lands
   and disarms).
 
@@ -108,6 +109,7 @@ class ArduCopter(Personality):
         super().__init__()
         self.mode = STABILIZE
         self.mission_ran = False
+        self.stopped = False  # a completed mission whose index was moved: resumes there
         self._armed_on_ground_at: float | None = None
         self._prearm_said = -PREARM_REPEAT_S
 
@@ -194,7 +196,8 @@ class ArduCopter(Personality):
             v.statustext("Auto: Missing Takeoff Cmd", 2)
             return False
         if nav.complete:
-            nav.set_current(1)  # a finished mission starts over
+            nav.set_current(nav.current if self.stopped else 1)  # else it starts over
+        self.stopped = False
         if nav.current == 0:
             nav.set_current(1)
         if not nav.set_mode(MAIN_AUTO, SUB_MISSION):
@@ -344,7 +347,14 @@ class ArduCopter(Personality):
         if plan.mission_type != MISSION:
             return
         if self.mission_ran and nav.armed and not nav.st.on_ground:
-            nav.replace_mission(plan.items, keep_running=nav.in_mission_mode())
+            # ArduCopter's change detector restarts the running item from the new mission;
+            # a mission too short for the index finishes the running item, then completes
+            short = nav.current >= len(plan.items)
+            nav.replace_mission(plan.items, keep_running=short)
+            if nav.in_mission_mode() and nav.started:
+                self.vehicle.statustext("Auto mission changed but failed to restart command"
+                                        if short else "Auto mission changed, restarted command",
+                                        6)
         else:
             nav.set_mission(plan.items, 1 if len(plan.items) > 1 else 0)
         self.vehicle.current_changed(nav.current)
@@ -359,8 +369,13 @@ class ArduCopter(Personality):
         v = self.vehicle
         nav, plan = v.nav, v.server.plans[MISSION]
         total = max(plan.count - 1, 0)
+        seq = self._current_seq()
         if total == 0:
             state = MS_NO_MISSION
+        elif self.stopped:
+            state = MS_NOT_STARTED
+        elif nav.complete and self.mission_ran and self._landed_at_end():
+            state, seq = MS_ACTIVE, 1  # reset on the LAND disarm: restarted at item 1
         elif nav.complete and self.mission_ran:
             state = MS_COMPLETE
         elif nav.in_mission_mode() and nav.started:
@@ -368,8 +383,18 @@ class ArduCopter(Personality):
         else:
             state = MS_NOT_STARTED  # stopped: ArduPilot never reports PAUSED
         return M.MAVLink_mission_current_message(
-            self._current_seq(), total, state, 1 if self.custom_mode() == AUTO else 0,
+            seq, total, state, 1 if self.custom_mode() == AUTO else 0,
             0, 0, 0)  # ArduPilot 4.5 leaves mission_id / fence_id / rally_points_id 0
+
+    def _landed_at_end(self) -> bool:
+        nav = self.vehicle.nav
+        return (not nav.armed and bool(nav.items)
+                and nav.items[-1].item.command == M.MAV_CMD_NAV_LAND)
+
+    def nav_text(self, text: str, severity: int) -> None:
+        if text.startswith("Disarmed by auto disarm"):
+            return  # ArduCopter disarms from the LAND verify without a text
+        self.vehicle.statustext(text, severity)
 
     def reports_reached(self, seq: int) -> bool:
         nav = self.vehicle.nav
@@ -388,6 +413,13 @@ class ArduCopter(Personality):
             Param("WPNAV_RADIUS", REAL32, nav.model.p.acc_radius * 100.0, 5.0, 1000.0),
             Param("DISARM_DELAY", INT32, DISARM_DELAY_S, 0, 127),
             Param("MIS_TOTAL", INT32, 0, 0, 32766),
+            # served with ArduCopter 4.5's defaults; the simulation does not use them
+            Param("WPNAV_SPEED_UP", REAL32, 250.0, 10.0, 1000.0),
+            Param("WPNAV_SPEED_DN", REAL32, 150.0, 10.0, 500.0),
+            Param("WPNAV_ACCEL", REAL32, 250.0, 50.0, 500.0),
+            Param("LAND_SPEED", INT32, 50, 30, 200),
+            Param("RTL_ALT", INT32, 1500, 200, 300000),
+            Param("ARMING_CHECK", INT32, 1, 0, 0x7FFFFFFF),
         ]
 
     def param_changed(self, name: str, value: float) -> None:
@@ -449,8 +481,17 @@ def _set_current_cmd(v: Vehicle, p: list[float], out: list[Any]) -> int:
     if seq is None:
         return R_DENIED
     ap = _ap(v)
-    if p[1] == 1 and v.nav.complete:
-        ap.mission_ran = True  # reset: a completed mission becomes resumable
+    nav = v.nav
+    if nav.complete and p[1] != 1:
+        # from COMPLETE only the index moves; the mission stays stopped (holding) until
+        # MISSION_START or a set-current with param2 = 1 (reset and resume)
+        if len(nav.items) <= 1 or not 0 <= seq < len(nav.items):
+            return R_FAILED
+        nav.current = max(seq, 1)
+        ap.stopped = True
+        v.current_changed(nav.current)
+        return R_ACCEPTED
+    ap.stopped = False
     return R_ACCEPTED if ap.set_current(seq) else R_FAILED
 
 

@@ -122,6 +122,10 @@ class Personality:
     def tick(self, t: float) -> None:
         """Once per physics step, at simulated time t."""
 
+    def nav_text(self, text: str, severity: int) -> None:
+        """A STATUSTEXT of the navigator, in this autopilot's words."""
+        self.vehicle.statustext(text, severity)
+
     def arm_and_start(self) -> bool:
         raise NotImplementedError
 

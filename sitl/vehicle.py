@@ -175,7 +175,7 @@ class Vehicle:
                              self.home_xy, uav.speed_mps, home_amsl=opts.home_amsl,
                              fence_action=scenario.geofence.action,
                              on_reached=self._on_reached, on_current=self.current_changed,
-                             on_text=self.statustext)
+                             on_text=lambda text, sev: self.ap.nav_text(text, sev))
         self.ap = make_personality(opts.autopilot)
         self.ap.attach(self)
         self.server = self.ap.make_server(self)

@@ -210,6 +210,10 @@ def test_guided_arm_mission_start_flies_to_the_end_and_lands(ap: Fleet, gcs: Gcs
     reached = [m.seq for m in gcs.log if m.get_type() == "MISSION_ITEM_REACHED"]
     assert len(reached) == len(set(reached))  # once each, no repeats
     assert len(build.items) - 1 not in reached  # NAV_LAND: lands and disarms silently
+    assert not _said(gcs, "Disarmed by")
+    # the disarm resets the mission: restarted at item 1, disarmed
+    mc = gcs.wait("MISSION_CURRENT", timeout=10)
+    assert mc is not None and (mc.seq, mc.mission_state) == (1, M.MISSION_STATE_ACTIVE)
 
 
 def test_missing_takeoff_refuses_auto_on_the_ground(ap: Fleet, gcs: Gcs,
@@ -248,6 +252,25 @@ def test_mission_swap_in_flight_with_set_current_has_no_turn_back(
         assert gcs.wait("MISSION_ITEM_REACHED", timeout=60, pred=lambda m: m.seq == last)
     # every cell once, in order: no pause, no turn-back
     assert v.stats.sensed_cells == PATH[:5] + new_path[1:]
+
+
+def test_upload_in_flight_restarts_the_running_index_from_the_new_mission(
+        small: Scenario, gcs: Gcs) -> None:
+    f = _fleet(small, gcs, speedup=5.0)
+    with f:
+        build = build_mission(small, 1, PATH, "ardupilot")  # ..., 3 wp (7, 2), 4 land
+        _start(gcs, build.items)
+        v = f.vehicles[0]
+        end = time.monotonic() + 60
+        while (1, 2) not in v.stats.sensed_cells and time.monotonic() < end:
+            time.sleep(0.01)
+        new = build_mission(small, 1, [(3, 2), (5, 4)], "ardupilot", include_takeoff=False)
+        assert new.items[3].command == M.MAV_CMD_NAV_WAYPOINT  # 2 wp (3, 2), 3 wp (5, 4)
+        assert _upload(gcs, new.items)[0].type == M.MAV_MISSION_ACCEPTED
+        assert _said(gcs, "Auto mission changed, restarted command")
+        assert gcs.wait("MISSION_ITEM_REACHED", timeout=60, pred=lambda m: m.seq == 3)
+        u, w = v.nav.st.x / small.grid.cell_size_m, v.nav.st.y / small.grid.cell_size_m
+    assert (int(u), int(w)) == (5, 4)  # item 3 of the new mission, not (7, 2) of the old
 
 
 def test_set_current_out_of_range_fails(ap: Fleet, gcs: Gcs, small: Scenario) -> None:
