@@ -25,9 +25,9 @@
   MAV_CMD_DO_SET_MISSION_CURRENT / MISSION_SET_CURRENT names the item to fly to (flown at
   once, from where the vehicle is). MISSION_CURRENT: seq of the nav item (0 before the
   mission ran; 1 once the LAND disarm resets it), total without home, mission_state
-  (never PAUSED: a stopped mission is NOT_STARTED), mission_mode 1 in AUTO, ids 0. MISSION_ITEM_REACHED once per item
-  completed in AUTO (takeoff, waypoints, DO_ items), none for NAV_LAND (the copter lands
-  and disarms).
+  (never PAUSED: a stopped mission is NOT_STARTED), mission_mode 1 in AUTO, ids 0.
+  MISSION_ITEM_REACHED once per item completed in AUTO (takeoff, waypoints, DO_ items),
+  none for NAV_LAND (the copter lands and disarms, without a text).
 
 Not reproduced: RC, manual flight, EKF failsafes, terrain, rally points, DO_JUMP counters,
 the exact timing of ArduPilot's boot.
