@@ -88,6 +88,8 @@ class LinkStats:
     duplicated: int = 0
     reordered: int = 0
     delivered: int = 0
+    delayed: int = 0
+    """Copies delivered later than sent (latency, jitter, reordering or a bandwidth queue)."""
 
 
 class LinkModel:
@@ -141,6 +143,7 @@ class LinkModel:
             self.stats.duplicated += 1
             times.append(t + (c.jitter_ms * r_jit2 + 0.1) / 1000.0)
         self.stats.delivered += len(times)
+        self.stats.delayed += sum(t > now for t in times)
         return times
 
 

@@ -257,6 +257,22 @@ class Fleet:
         with self._lock:
             self._calls.append(fn)
 
+    def reboot(self, i: int) -> Vehicle:
+        """Replace vehicle i (0-based) by a freshly booted one: same options, disarmed on
+        the ground at its start, keeping its stored plans (autopilots keep missions across
+        a reboot). Call from the loop thread (call_soon)."""
+        old = self.vehicles[i]
+        v = Vehicle(self.scenario, old.uav, old.sysid, old.opts)
+        v.on_lockstep_ack = self._ack_handler(i)
+        v.nav.pause_on_event = self.opts.lockstep
+        for mtype, plan in old.server.plans.items():
+            v.server.plans[mtype] = plan
+            if plan.items:
+                v.on_plan(plan, 0)
+        self.vehicles[i] = v
+        self._ls_finished.discard(i)
+        return v
+
     # ------------------------------------------------------------------ the loop
     def run(self, until: Callable[[Fleet], bool] | None = None,
             max_sim_s: float | None = None, max_wall_s: float | None = None) -> None:

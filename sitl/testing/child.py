@@ -1,0 +1,161 @@
+"""The simulator side of a test fleet: a process that runs one `sitl.fleet.Fleet`.
+
+The plugin starts this process through a multiprocessing forkserver that has already
+imported this module (so a fleet is up in milliseconds, and every fleet has its own PID
+that teardown stops). The process answers the test over a control pipe, not over MAVLink:
+`fleet.mission()` and `fleet.state()` read the simulator's memory, so they show what a
+vehicle really holds whatever the (lossy) link did. Reads run in the pipe's thread while
+the simulation runs (single attribute reads under the GIL; a state is a snapshot of one
+vehicle, not of the whole fleet at one instant); kill and restart run in the loop thread.
+When the pipe closes (the test process died) the fleet stops and the process exits.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from dataclasses import asdict
+from multiprocessing.connection import Connection
+from typing import Any
+
+from mission_planner.mission_items import MISSION_TYPE_MISSION as MISSION
+from mission_planner.scenario import Scenario
+from sitl.ardupilot import MODE_NAMES as APM_MODES
+from sitl.fleet import Fleet, FleetOptions
+from sitl.navigator import (
+    MAIN_ALTCTL,
+    MAIN_AUTO,
+    MAIN_MANUAL,
+    MAIN_POSCTL,
+    SUB_LAND,
+    SUB_LOITER,
+    SUB_MISSION,
+    SUB_READY,
+    SUB_RTL,
+    SUB_TAKEOFF,
+)
+from sitl.vehicle import Vehicle
+
+log = logging.getLogger(__name__)
+
+__all__ = ["serve"]
+
+_PX4_MAIN = {MAIN_MANUAL: "MANUAL", MAIN_ALTCTL: "ALTCTL", MAIN_POSCTL: "POSCTL"}
+_PX4_AUTO = {SUB_READY: "AUTO.READY", SUB_TAKEOFF: "AUTO.TAKEOFF", SUB_LOITER: "AUTO.LOITER",
+             SUB_MISSION: "AUTO.MISSION", SUB_RTL: "AUTO.RTL", SUB_LAND: "AUTO.LAND"}
+
+
+def mode_name(v: Vehicle) -> str:
+    """The flight mode as the autopilot's ground stations name it."""
+    if v.ap.name == "ardupilot":
+        cm = v.ap.heartbeat_values()[1]
+        return APM_MODES.get(cm, f"MODE{cm}")
+    nav = v.nav
+    if nav.main == MAIN_AUTO:
+        return _PX4_AUTO.get(nav.sub, f"AUTO.{nav.sub}")
+    return _PX4_MAIN.get(nav.main, f"MAIN{nav.main}")
+
+
+def vehicle_state(fleet: Fleet, i: int, killed: set[int]) -> dict[str, Any]:
+    v = fleet.vehicles[i]
+    nav = v.nav
+    lat, lon = v.latlon()
+    return {"index": i, "uav_id": v.uav.id, "sysid": v.sysid, "autopilot": v.ap.name,
+            "running": i not in killed, "alive": v.alive or i in killed,
+            "armed": bool(nav.armed), "mode": mode_name(v), "lat": lat, "lon": lon,
+            "alt_m": float(nav.st.alt), "on_ground": bool(nav.st.on_ground),
+            "current": int(nav.current), "total": len(nav.items),
+            "arrived": bool(nav.goal_reached), "complete": bool(nav.complete),
+            "t": fleet.t}
+
+
+def _link(fleet: Fleet, i: int) -> dict[str, Any] | None:
+    links = fleet._links
+    if links is None:
+        return None
+    down, up = links[i]  # (vehicle -> test, test -> vehicle), see Fleet._flush/_recv_all
+    return {"to_vehicle": asdict(up.stats), "from_vehicle": asdict(down.stats)}
+
+
+def _in_loop(fleet: Fleet, fn: Any) -> Any:
+    """Run fn() in the fleet's loop thread and return its result."""
+    done = threading.Event()
+    box: list[Any] = []
+
+    def call() -> None:
+        try:
+            box.append((True, fn()))
+        except Exception as exc:  # reported to the test, not lost in the child's log
+            box.append((False, f"{type(exc).__name__}: {exc}"))
+        done.set()
+
+    fleet.call_soon(call)
+    if not done.wait(10.0):
+        return False, "the simulation loop did not answer within 10 s"
+    ok, val = box[0]
+    return ok, val
+
+
+def _handle(fleet: Fleet, op: str, arg: Any, killed: set[int]) -> tuple[bool, Any]:
+    if op == "mission":
+        i, mtype = arg
+        v = fleet.vehicles[i]
+        plan = v.server.plans.get(mtype)
+        items = [] if plan is None else list(plan.items)
+        home = getattr(v.server, "_home", None)  # ArduPilot: seq 0 is always home
+        if v.ap.name == "ardupilot" and mtype == MISSION and callable(home):
+            items = [home(), *items[1:]]
+        return True, items
+    if op == "state":
+        return True, vehicle_state(fleet, arg, killed)
+    if op == "states":
+        return True, [vehicle_state(fleet, i, killed) for i in range(fleet.n)]
+    if op == "link":
+        return True, _link(fleet, arg)
+    if op == "time":
+        return True, fleet.t
+    if op == "kill":
+        def kill() -> None:
+            v = fleet.vehicles[arg]
+            v.take_datagrams()
+            v.alive = False  # no physics, no output, deaf: a vehicle switched off
+            killed.add(arg)
+        return _in_loop(fleet, kill)
+    if op == "restart":
+        def restart() -> None:
+            fleet.reboot(arg)
+            killed.discard(arg)
+        return _in_loop(fleet, restart)
+    return False, f"unknown request {op!r}"
+
+
+def serve(scenario: Scenario, options: FleetOptions, conn: Connection) -> None:
+    """Process entry point: build and start the fleet, report its ports, answer requests."""
+    try:
+        fleet = Fleet(scenario, options)
+    except Exception as exc:
+        conn.send(("error", f"{type(exc).__name__}: {exc}"))
+        conn.close()
+        return
+    fleet.start()
+    conn.send(("ready", {"local_ports": fleet.local_ports}))
+    killed: set[int] = set()
+    try:
+        while True:
+            try:
+                op, arg = conn.recv()
+            except (EOFError, OSError):
+                break  # the test went away
+            if op == "stop":
+                break
+            try:
+                conn.send(_handle(fleet, op, arg, killed))
+            except Exception as exc:
+                conn.send((False, f"{type(exc).__name__}: {exc}"))
+    finally:
+        fleet.stop()
+        try:
+            conn.send(("stopped", None))
+        except (OSError, ValueError):
+            pass
+        conn.close()
