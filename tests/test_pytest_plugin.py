@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import socket
+import time
 from pathlib import Path
 
 import psutil
@@ -48,9 +49,9 @@ def upload(url, items, timeout=60.0):
         while time.monotonic() < end:
             msg = m.recv_match(type=["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"],
                                blocking=True, timeout=0.5)
-            if msg is None:
-                if not requested:
-                    m.mav.mission_count_send(1, 1, len(items), 0)
+            if msg is None:  # count, request or final ACK lost: start again
+                requested = False
+                m.mav.mission_count_send(1, 1, len(items), 0)
                 continue
             if msg.get_type() == "MISSION_ACK":
                 if msg.type == 0 and requested:
@@ -187,11 +188,18 @@ def _bound_udp_ports() -> set[int]:
     return {c.laddr.port for c in psutil.net_connections(kind="udp") if c.laddr}
 
 
-def _gone(pid: int) -> bool:
-    try:
-        return psutil.Process(pid).status() == psutil.STATUS_ZOMBIE
-    except psutil.NoSuchProcess:
-        return True
+def _gone(pid: int, timeout: float = 20.0) -> bool:
+    """The process has exited (the forkserver leaves when its parent has: poll for it)."""
+    end = time.monotonic() + timeout
+    while True:
+        try:
+            if psutil.Process(pid).status() == psutil.STATUS_ZOMBIE:
+                return True
+        except psutil.NoSuchProcess:
+            return True
+        if time.monotonic() > end:
+            return False
+        time.sleep(0.05)
 
 
 def test_user_test_uploads_through_lossy_link_and_flies_px4(pytester: pytest.Pytester) -> None:
@@ -211,7 +219,9 @@ def test_failing_test_leaves_no_process_and_no_port(pytester: pytest.Pytester) -
     res = pytester.runpytest_subprocess("-q", "-p", "no:cacheprovider")
     res.assert_outcomes(failed=1)
     info = json.loads(Path(pytester.path, "info.json").read_text())
-    assert all(_gone(pid) for pid in info["pids"])
+    fleets, pytest_pid, forkserver = info["pids"][:2], info["pids"][2], info["pids"][3]
+    assert all(_gone(pid, 0.0) for pid in fleets)  # stopped at teardown, before exit
+    assert _gone(pytest_pid) and _gone(forkserver)
     ports = set(info["ports"])
     assert len(ports) == len(info["ports"])  # two fleets, no port shared
     assert not ports & _bound_udp_ports()

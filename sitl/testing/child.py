@@ -12,8 +12,10 @@ When the pipe closes (the test process died) the fleet stops and the process exi
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import threading
+import time
 from dataclasses import asdict
 from multiprocessing.connection import Connection
 from typing import Any
@@ -38,6 +40,12 @@ from sitl.vehicle import Vehicle
 
 log = logging.getLogger(__name__)
 
+# The test binds its port only once the fleet is up, so the vehicles' first HEARTBEAT
+# finds nobody: for the first HELLO_S wall seconds, every vehicle nobody has spoken to
+# also sends one every HELLO_EVERY_S, and a test hears its vehicle at once.
+HELLO_S = 2.0
+HELLO_EVERY_S = 0.05
+
 __all__ = ["serve"]
 
 _PX4_MAIN = {MAIN_MANUAL: "MANUAL", MAIN_ALTCTL: "ALTCTL", MAIN_POSCTL: "POSCTL"}
@@ -48,7 +56,7 @@ _PX4_AUTO = {SUB_READY: "AUTO.READY", SUB_TAKEOFF: "AUTO.TAKEOFF", SUB_LOITER: "
 def mode_name(v: Vehicle) -> str:
     """The flight mode as the autopilot's ground stations name it."""
     if v.ap.name == "ardupilot":
-        cm = v.ap.heartbeat_values()[1]
+        cm = v.ap.heartbeat_values()[0]  # HEARTBEAT field order: custom_mode first
         return APM_MODES.get(cm, f"MODE{cm}")
     nav = v.nav
     if nav.main == MAIN_AUTO:
@@ -129,33 +137,52 @@ def _handle(fleet: Fleet, op: str, arg: Any, killed: set[int]) -> tuple[bool, An
     return False, f"unknown request {op!r}"
 
 
-def serve(scenario: Scenario, options: FleetOptions, conn: Connection) -> None:
-    """Process entry point: build and start the fleet, report its ports, answer requests."""
-    try:
-        fleet = Fleet(scenario, options)
-    except Exception as exc:
-        conn.send(("error", f"{type(exc).__name__}: {exc}"))
-        conn.close()
-        return
-    fleet.start()
-    conn.send(("ready", {"local_ports": fleet.local_ports}))
-    killed: set[int] = set()
+def _hello(fleet: Fleet) -> None:
+    """A HEARTBEAT from every vehicle that no client has spoken to yet."""
+    for i, v in enumerate(fleet.vehicles):
+        if not fleet._latched[i]:
+            v.heartbeat_now()
+
+
+def _control(fleet: Fleet, conn: Connection, killed: set[int]) -> None:
+    """The control pipe's thread: answer the test until it says stop or goes away."""
+    hello_until = time.monotonic() + HELLO_S
     try:
         while True:
-            try:
-                op, arg = conn.recv()
-            except (EOFError, OSError):
-                break  # the test went away
+            if time.monotonic() < hello_until and not conn.poll(HELLO_EVERY_S):
+                fleet.call_soon(lambda: _hello(fleet))
+                continue
+            op, arg = conn.recv()
             if op == "stop":
                 break
             try:
                 conn.send(_handle(fleet, op, arg, killed))
             except Exception as exc:
                 conn.send((False, f"{type(exc).__name__}: {exc}"))
+    except (EOFError, OSError):
+        pass  # the test went away
     finally:
-        fleet.stop()
-        try:
+        fleet.request_stop()
+
+
+def serve(scenario: Scenario, options: FleetOptions, conn: Connection) -> None:
+    """Process entry point: build the fleet, report its ports, run it in this thread while
+    another answers the control pipe; return (the process exits) when told to stop."""
+    try:
+        fleet = Fleet(scenario, options)
+    except Exception as exc:
+        conn.send(("error", f"{type(exc).__name__}: {exc}"))
+        conn.close()
+        return
+    conn.send(("ready", {"local_ports": fleet.local_ports}))
+    killed: set[int] = set()
+    control = threading.Thread(target=_control, args=(fleet, conn, killed),
+                               name="sitl-control", daemon=True)
+    control.start()
+    try:
+        fleet.run()
+    finally:
+        fleet.close()
+        with contextlib.suppress(OSError, ValueError):
             conn.send(("stopped", None))
-        except (OSError, ValueError):
-            pass
         conn.close()

@@ -9,9 +9,12 @@ forking it is safe even when the test process runs threads (MAVSDK, pytest-timeo
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import multiprocessing.forkserver
-from multiprocessing.context import BaseContext
+from collections.abc import Iterator
+from multiprocessing import popen_forkserver, spawn
+from multiprocessing.context import BaseContext, ForkServerProcess
 from typing import Any
 
 from mission_planner.scenario import Scenario
@@ -21,8 +24,41 @@ from sitl.testing.ports import reserve_ports
 
 __all__ = ["start_fleet", "start_vehicle", "warm_up"]
 
-PRELOAD = ["sitl.testing.child"]
+PRELOAD = ["sitl.testing.preload"]
+DEFAULT_HOME = (47.397742, 8.545594)
 _READY_TIMEOUT_S = 60.0
+
+
+@contextlib.contextmanager
+def _without_main() -> Iterator[None]:
+    """multiprocessing re-runs the parent's main script in each child (for pickled
+    functions defined there); ours come from sitl.testing, and re-running pytest's or a
+    user's script costs time and may have side effects, so the child skips it."""
+    orig = spawn.get_preparation_data
+
+    def prep(name: str) -> dict[str, Any]:
+        d: dict[str, Any] = orig(name)
+        d.pop("init_main_from_path", None)
+        d.pop("init_main_from_name", None)
+        return d
+
+    spawn.get_preparation_data = prep  # type: ignore[assignment]
+    try:
+        yield
+    finally:
+        spawn.get_preparation_data = orig  # type: ignore[assignment]
+
+
+class _Popen(popen_forkserver.Popen):
+    def _launch(self, process_obj: Any) -> None:
+        with _without_main():
+            super()._launch(process_obj)  # type: ignore[misc]
+
+
+class _Process(ForkServerProcess):
+    @staticmethod
+    def _Popen(process_obj: Any) -> Any:
+        return _Popen(process_obj)
 
 
 def _context() -> BaseContext:
@@ -85,8 +121,8 @@ def start_fleet(scenario: Any = "small", *, autopilot: Any = "px4", speedup: Any
                                   remote_ports=ports.ports)
         ctx = _context()
         parent, child = ctx.Pipe()
-        proc = ctx.Process(target=_serve, args=(sc, opts, child), daemon=True,
-                           name=f"mavplan-sitl-{sc.name}")
+        proc = _Process(target=_serve, args=(sc, opts, child), daemon=True,
+                        name=f"mavplan-sitl-{sc.name}")
         proc.start()
         child.close()
     except BaseException:
@@ -107,7 +143,7 @@ def start_fleet(scenario: Any = "small", *, autopilot: Any = "px4", speedup: Any
     return fleet
 
 
-def start_vehicle(home: Any = (47.397742, 8.545594), altitude: Any = 20.0,
+def start_vehicle(home: Any = DEFAULT_HOME, altitude: Any = 20.0,
                   speed: Any = 5.0, *, who: str = "mavplan_vehicle",
                   **kw: Any) -> SitlFleet:
     """One vehicle at `home` (lat, lon), cruising at `altitude` m and `speed` m/s; the

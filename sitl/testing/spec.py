@@ -15,7 +15,7 @@ from typing import Any
 
 from mavlink_bridge.link import LinkConfig
 from mission_planner.errors import ScenarioError
-from mission_planner.geodesy import georef_for
+from mission_planner.geodesy import WGS84
 from mission_planner.scenario import Scenario, load_scenario, parse_scenario
 from sitl.fleet import FleetOptions
 from sitl.flight_models import MODELS
@@ -135,21 +135,22 @@ def vehicle_scenario(who: str, home: Any, altitude: Any, speed: Any) -> Scenario
     alt = _number(who, "altitude", altitude, 1.0, hi=10000.0)
     spd = _number(who, "speed", speed, 0.0, True, 300.0)
     n, cell, start = 41, 25.0, (20, 20)
-    # the start cell's centre must be `home`: place the grid's corner accordingly
-    dlat = (start[1] + 0.5) * cell / 111_320.0
-    dlon = (start[0] + 0.5) * cell / (111_320.0 * math.cos(math.radians(lat)))
-
-    def make(olat: float, olon: float) -> Scenario:
-        doc = {"name": "vehicle", "grid": {"nx": n, "ny": n, "cell_size_m": cell,
-                                           "origin_lat": olat, "origin_lon": olon},
-               "threat": {"n_hostile": 0},
-               "fleet": {"altitude_m": alt, "speed_mps": spd,
-                         "uav": [{"id": 1, "start": list(start), "goal": [n - 1, start[1]]}]}}
-        try:
-            return parse_scenario(doc, f"{who}(home={home!r})")
-        except ScenarioError as exc:
-            raise _fail(who, "home", str(exc)) from None
-
-    sc = make(lat - dlat, lon - dlon)
-    clat, clon = georef_for(sc.grid).cell_center(start)
-    return make(lat - dlat + (lat - float(clat)), lon - dlon + (lon - float(clon)))
+    # the start cell's centre must be `home`; the grid's projection is azimuthal
+    # equidistant about its corner, so the centre is a geodesic (distance, azimuth) away
+    # from the corner: find the corner with pyproj.Geod (no CRS database, unlike a
+    # Transformer), correcting the first guess twice
+    e = n_ = (start[0] + 0.5) * cell
+    az, dist = math.degrees(math.atan2(e, n_)), math.hypot(e, n_)
+    olon, olat, _ = WGS84.fwd(lon, lat, az + 180.0, dist)
+    for _ in range(3):
+        clon, clat, _ = WGS84.fwd(olon, olat, az, dist)
+        olat, olon = olat + (lat - clat), olon + (lon - clon)
+    doc = {"name": "vehicle", "grid": {"nx": n, "ny": n, "cell_size_m": cell,
+                                       "origin_lat": olat, "origin_lon": olon},
+           "threat": {"n_hostile": 0},
+           "fleet": {"altitude_m": alt, "speed_mps": spd,
+                     "uav": [{"id": 1, "start": list(start), "goal": [n - 1, start[1]]}]}}
+    try:
+        return parse_scenario(doc, f"{who}(home={home!r})")
+    except ScenarioError as exc:
+        raise _fail(who, "home", str(exc)) from None
