@@ -90,5 +90,5 @@ def run() -> None:
     _row("1 vehicle (mavplan_vehicle)", one, 0.5)
     _row("10 vehicles (mavplan_fleet)", ten, 2.0)
     _row("baseline: python -m sitl small", base, None)
-    print(f"   ratio baseline / 1-vehicle fixture: {statistics.median(base) / statistics.median(one):.1f}x",
-          flush=True)
+    ratio = statistics.median(base) / statistics.median(one)
+    print(f"   ratio baseline / 1-vehicle fixture: {ratio:.1f}x", flush=True)

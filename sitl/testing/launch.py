@@ -42,11 +42,11 @@ def _without_main() -> Iterator[None]:
         d.pop("init_main_from_name", None)
         return d
 
-    spawn.get_preparation_data = prep  # type: ignore[assignment]
+    spawn.get_preparation_data = prep
     try:
         yield
     finally:
-        spawn.get_preparation_data = orig  # type: ignore[assignment]
+        spawn.get_preparation_data = orig
 
 
 class _Popen(popen_forkserver.Popen):
