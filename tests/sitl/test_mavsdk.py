@@ -1,82 +1,32 @@
 """Interoperability with a client nobody here wrote: MAVSDK 4.1 (MAVLINK.md section 8).
 
-`python -m sitl` runs in a subprocess (as a user would run `mavplan sitl`); MAVSDK listens
-with udpin:// on the port the vehicle sends to, discovers it as PX4, uploads a mission with
-mission_raw, downloads it identical, arms, starts it and follows it to completion.
+The vehicles run in their own process, started by the `mavplan_fleet` fixture (the pytest
+plugin, docs/testing.md); MAVSDK listens with udpin:// on the port the vehicle sends to,
+discovers it as PX4, uploads a mission with mission_raw, downloads it identical, arms,
+starts it and follows it to completion.
 """
 
 from __future__ import annotations
 
 import asyncio
 import math
-import os
-import signal
-import socket
-import subprocess
-import sys
 import time
-from collections.abc import Iterator
-from pathlib import Path
+from collections.abc import Callable
 
+import psutil
 import pytest
 
 from mission_planner.mission_builder import build_mission
 from mission_planner.mission_items import MissionItem
 from mission_planner.scenario import Scenario
+from sitl.testing import SitlFleet
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(120)]
 
-ROOT = Path(__file__).resolve().parents[2]
-
-
-def free_udp_block(n: int, tries: int = 50) -> int:
-    """A base port P with P..P+n-1 free (bound and released at once)."""
-    for _ in range(tries):
-        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        s.bind(("127.0.0.1", 0))
-        base = s.getsockname()[1]
-        s.close()
-        if base + n > 65535:
-            continue
-        socks = []
-        try:
-            for p in range(base, base + n):
-                t = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(t)
-                t.bind(("127.0.0.1", p))
-            return base
-        except OSError:
-            continue
-        finally:
-            for t in socks:
-                t.close()
-    raise RuntimeError("no free block of UDP ports")
-
 
 @pytest.fixture(params=["ideal", "quad"])
-def sitl(small: Scenario, request: pytest.FixtureRequest) -> Iterator[
-        tuple[int, subprocess.Popen[str]]]:
-    n = len(small.fleet.uavs)
-    local = free_udp_block(n)
-    remote = free_udp_block(n)
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "sitl", "small", "--speedup", "20", "--base-port", str(local),
-         "--remote-base-port", str(remote), "--telemetry-cap", "10", "--model", request.param],
-        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        assert proc.stdout is not None
-        first = proc.stdout.readline()
-        assert f"127.0.0.1:{local}" in first, first + (proc.stderr.read() if proc.stderr else "")
-        yield remote, proc
-    finally:
-        if proc.poll() is None:
-            os.kill(proc.pid, signal.SIGTERM)
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                os.kill(proc.pid, signal.SIGKILL)
-                proc.wait()
+def sitl(mavplan_fleet: Callable[..., SitlFleet], request: pytest.FixtureRequest) -> SitlFleet:
+    return mavplan_fleet("small", speedup=20.0, telemetry_cap_hz=10.0, model=request.param)
 
 
 def _to_mavsdk(items: list[MissionItem]) -> list[object]:
@@ -101,7 +51,7 @@ def _same(a: object, b: MissionItem) -> bool:
     return True
 
 
-async def _mavsdk_session(port: int, items: list[MissionItem]) -> dict[str, object]:
+async def _mavsdk_session(url: str, items: list[MissionItem]) -> dict[str, object]:
     from mavsdk import ComponentType
     from mavsdk.asyncio import Configuration, Mavsdk
     from mavsdk.asyncio.plugins.action import ActionAsync
@@ -110,7 +60,7 @@ async def _mavsdk_session(port: int, items: list[MissionItem]) -> dict[str, obje
     out: dict[str, object] = {}
     cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
     async with Mavsdk(cfg) as gcs:
-        await gcs.add_any_connection(f"udpin://0.0.0.0:{port}")
+        await gcs.add_any_connection(url)
         system = await gcs.first_autopilot(timeout_s=15.0)
         assert system is not None, "MAVSDK did not discover the vehicle"
         out["autopilot"] = int(await system.autopilot_type())
@@ -136,11 +86,9 @@ async def _mavsdk_session(port: int, items: list[MissionItem]) -> dict[str, obje
     return out
 
 
-def test_mavsdk_discovers_uploads_downloads_and_flies(sitl: tuple[int, subprocess.Popen[str]],
-                                                     small: Scenario) -> None:
-    port, proc = sitl
+def test_mavsdk_discovers_uploads_downloads_and_flies(sitl: SitlFleet, small: Scenario) -> None:
     items = build_mission(small, 1, [(0, 2), (1, 2), (2, 3), (3, 3), (4, 3)]).items
-    res = asyncio.run(_mavsdk_session(port, items))
+    res = asyncio.run(_mavsdk_session(sitl.url(1, style="mavsdk"), items))
     assert res["autopilot"] == 1  # Autopilot.PX4
     assert res["sysid"] == 1
     assert res["takeoff_alt"] == pytest.approx(12.5)
@@ -153,4 +101,7 @@ def test_mavsdk_discovers_uploads_downloads_and_flies(sitl: tuple[int, subproces
     currents = [c for c, _ in progress]
     assert currents == sorted(currents) and max(currents) >= len(items) - 1
     assert {t for _, t in progress} == {len(items)}
-    assert proc.poll() is None  # the vehicle process is still serving
+    held = sitl.mission(1)  # what the simulator holds is what MAVSDK sent
+    assert len(held) == len(items) and all(_same(a, b) for a, b in zip(held, items, strict=True))
+    assert sitl.state(1).complete
+    assert psutil.Process(sitl.pid).is_running()  # the vehicle process is still serving
