@@ -57,6 +57,14 @@ class Gcs:
     def close(self) -> None:
         self.sock.close()
 
+    def rebind(self, port: int) -> None:
+        """Listen on `port` instead (where a fixture's vehicle sends)."""
+        self.sock.close()
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", port))
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
+        self.port = port
+
     def send(self, msg: Any, to: tuple[str, int] | None = None) -> None:
         self.send_raw(msg.pack(self.mav), to)
 

@@ -28,7 +28,7 @@ def _tunnel(gcs: Gcs, payload: bytes, length: int | None = None) -> bytes:
     return bytes(M.MAVLink_tunnel_message(1, 1, PAYLOAD_TYPE_OBSERVATION, n, data).pack(gcs.mav))
 
 
-def test_garbage_truncated_bad_crc_and_unknown_ids_are_counted(fleet: Fleet, gcs: Gcs) -> None:
+def test_garbage_truncated_bad_crc_and_unknown_ids_are_counted(inproc_fleet: Fleet, gcs: Gcs) -> None:
     rng = random.Random(5)
     good = _hb(gcs)
     bad_crc = good[:-1] + bytes(((good[-1] + 1) & 0xFF,))
@@ -43,11 +43,11 @@ def test_garbage_truncated_bad_crc_and_unknown_ids_are_counted(fleet: Fleet, gcs
     gcs.send_raw(b"")
     ack = gcs.command(1, 31999)  # still alive and answering
     assert ack is not None and ack.result == 3
-    st = fleet.vehicles[0].stats
+    st = inproc_fleet.vehicles[0].stats
     assert st.rx_bad >= 3 and st.handler_errors == 0 and st.rx_parser_resets == 0
 
 
-def test_hostile_tunnel_payloads_are_counted(fleet: Fleet, gcs: Gcs) -> None:
+def test_hostile_tunnel_payloads_are_counted(inproc_fleet: Fleet, gcs: Gcs) -> None:
     ok = encode_observation(Observation(9, 1, 5, (((1, 1), True),)))
     out_of_grid = encode_observation(Observation(9, 2, 5, (((999, 999), True), ((3, 3), False))))
     hostile = [
@@ -63,7 +63,7 @@ def test_hostile_tunnel_payloads_are_counted(fleet: Fleet, gcs: Gcs) -> None:
     for data in hostile:
         gcs.send_raw(data)
     assert gcs.command(1, 31999) is not None
-    v = fleet.vehicles[0]
+    v = inproc_fleet.vehicles[0]
     assert v.stats.tunnel_rx == len(hostile)
     assert v.stats.tunnel_malformed >= 4
     assert v.obs_rx.stats.out_of_grid_cells == 1 and v.obs_rx.stats.duplicates == 1

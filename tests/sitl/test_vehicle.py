@@ -10,14 +10,16 @@ import pytest
 from mavlink_bridge.dialect import mavlink as M
 from mission_planner.mission_builder import build_mission
 from mission_planner.scenario import Scenario
+from mission_planner.geodesy import georef_for
 from sitl.fleet import Fleet, FleetOptions
+from sitl.testing import SitlFleet
 from sitl.wire import plan_crc32
 from tests.sitl.helpers import Gcs
 
 pytestmark = pytest.mark.timeout(60)
 
 
-def test_heartbeat_is_px4(fleet: Fleet, gcs: Gcs) -> None:
+def test_heartbeat_is_px4(fleet: SitlFleet, gcs: Gcs) -> None:
     hb = gcs.wait("HEARTBEAT")
     assert hb is not None
     assert (hb.autopilot, hb.type, hb.get_srcSystem(), hb.get_srcComponent()) == (12, 2, 1, 1)
@@ -26,7 +28,7 @@ def test_heartbeat_is_px4(fleet: Fleet, gcs: Gcs) -> None:
     assert hb.system_status == 3  # STANDBY
 
 
-def test_every_command_is_acked_unknown_ones_unsupported(fleet: Fleet, gcs: Gcs) -> None:
+def test_every_command_is_acked_unknown_ones_unsupported(fleet: SitlFleet, gcs: Gcs) -> None:
     ack = gcs.command(1, 31999)
     assert ack is not None and ack.result == 3  # MAV_RESULT_UNSUPPORTED
     assert (ack.target_system, ack.target_component) == (245, 190)
@@ -37,19 +39,19 @@ def test_every_command_is_acked_unknown_ones_unsupported(fleet: Fleet, gcs: Gcs)
         assert av.capabilities & bit
     assert gcs.command(1, 512, 242).result == 0  # HOME_POSITION
     home = gcs.wait("HOME_POSITION")
-    lat, lon = fleet.georef.cell_center(fleet.scenario.fleet.uavs[0].start)
+    lat, lon = georef_for(fleet.scenario.grid).cell_center(fleet.scenario.fleet.uavs[0].start)
     assert (home.latitude, home.longitude) == (round(lat * 1e7), round(lon * 1e7))
     assert gcs.command(1, 511, 245, 1e6).result == 0  # SET_MESSAGE_INTERVAL
     assert gcs.command(1, 512, 300).result == 0
     assert gcs.wait("PROTOCOL_VERSION").max_version == 200
 
 
-def test_command_for_another_system_is_ignored(fleet: Fleet, gcs: Gcs) -> None:
+def test_command_for_another_system_is_ignored(inproc_fleet: Fleet, gcs: Gcs) -> None:
     assert gcs.command(7, 400, 1.0, timeout=0.5) is None
-    assert fleet.vehicles[0].stats.rx_not_for_us == 1
+    assert inproc_fleet.vehicles[0].stats.rx_not_for_us == 1
 
 
-def test_upload_download_roundtrip_and_mission_current(fleet: Fleet, gcs: Gcs,
+def test_upload_download_roundtrip_and_mission_current(fleet: SitlFleet, gcs: Gcs,
                                                        small: Scenario) -> None:
     items = build_mission(small, 1, [(0, 2), (1, 2), (2, 3), (3, 3), (4, 3)]).items
     ack = gcs.upload(1, items)
@@ -58,6 +60,7 @@ def test_upload_download_roundtrip_and_mission_current(fleet: Fleet, gcs: Gcs,
     assert got is not None
     down, count = got
     assert down == items and count.opaque_id == ack.opaque_id
+    assert fleet.mission(1) == items  # and the simulator holds just that
     mc = gcs.wait("MISSION_CURRENT", pred=lambda m: m.total == len(items))
     assert mc.mission_id == ack.opaque_id and mc.mission_state == 2  # NOT_STARTED
     assert gcs.command(1, 224, 2).result == 0  # DO_SET_MISSION_CURRENT
@@ -68,7 +71,7 @@ def test_upload_download_roundtrip_and_mission_current(fleet: Fleet, gcs: Gcs,
     assert gcs.command(1, 224, 99).result == 2  # DENIED: not in the mission
 
 
-def test_arm_start_fly_to_completion(fleet: Fleet, gcs: Gcs, small: Scenario) -> None:
+def test_arm_start_fly_to_completion(fleet: SitlFleet, gcs: Gcs, small: Scenario) -> None:
     items = build_mission(small, 1, [(0, 2), (1, 2), (2, 2)]).items
     assert gcs.upload(1, items).type == 0
     assert gcs.command(1, 400, 1.0).result == 0
@@ -81,9 +84,11 @@ def test_arm_start_fly_to_completion(fleet: Fleet, gcs: Gcs, small: Scenario) ->
     assert ext is not None
     disarmed = gcs.wait("HEARTBEAT", timeout=10, pred=lambda m: not m.base_mode & 128)
     assert disarmed is not None  # auto-disarm after landing
+    st = fleet.state(1)
+    assert st.complete and st.on_ground and not st.armed
 
 
-def test_disarm_in_air_is_denied_and_takeoff_needs_arming(fleet: Fleet, gcs: Gcs) -> None:
+def test_disarm_in_air_is_denied_and_takeoff_needs_arming(fleet: SitlFleet, gcs: Gcs) -> None:
     assert gcs.command(1, 22, *([math.nan] * 7)).result == 1  # TEMPORARILY_REJECTED
     assert gcs.command(1, 400, 1.0).result == 0
     assert gcs.command(1, 22, *([math.nan] * 7)).result == 0
@@ -93,7 +98,7 @@ def test_disarm_in_air_is_denied_and_takeoff_needs_arming(fleet: Fleet, gcs: Gcs
     assert gcs.command(1, 400, 0.0, 21196.0).result == 0  # forced
 
 
-def test_telemetry_streams_arrive(fleet: Fleet, gcs: Gcs) -> None:
+def test_telemetry_streams_arrive(fleet: SitlFleet, gcs: Gcs) -> None:
     seen: set[str] = set()
     want = {"GLOBAL_POSITION_INT", "ATTITUDE", "SYS_STATUS", "EXTENDED_SYS_STATE",
             "HOME_POSITION", "HEARTBEAT", "MISSION_CURRENT"}
@@ -103,7 +108,7 @@ def test_telemetry_streams_arrive(fleet: Fleet, gcs: Gcs) -> None:
             break
     assert want <= seen
     gpi = next(m for m in gcs.log if m.get_type() == "GLOBAL_POSITION_INT")
-    lat, lon = fleet.georef.cell_center(fleet.scenario.fleet.uavs[0].start)
+    lat, lon = georef_for(fleet.scenario.grid).cell_center(fleet.scenario.fleet.uavs[0].start)
     assert abs(gpi.lat - lat * 1e7) <= 1 and abs(gpi.lon - lon * 1e7) <= 1
 
 
@@ -111,7 +116,7 @@ def _msg(name: str, *args: Any) -> Any:
     return getattr(M, f"MAVLink_{name}_message")(*args)
 
 
-def test_mission_ack_unsupported_from_gcs_switches_to_legacy_requests(fleet: Fleet,
+def test_mission_ack_unsupported_from_gcs_switches_to_legacy_requests(fleet: SitlFleet,
                                                                       gcs: Gcs) -> None:
     gcs.send(_msg("mission_count", 1, 1, 3, 0, 0))
     assert gcs.wait("MISSION_REQUEST_INT") is not None
