@@ -8,9 +8,9 @@ from typing import Any
 import pytest
 
 from mavlink_bridge.dialect import mavlink as M
+from mission_planner.geodesy import georef_for
 from mission_planner.mission_builder import build_mission
 from mission_planner.scenario import Scenario
-from mission_planner.geodesy import georef_for
 from sitl.fleet import Fleet, FleetOptions
 from sitl.testing import SitlFleet
 from sitl.wire import plan_crc32
