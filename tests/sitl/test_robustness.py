@@ -28,7 +28,8 @@ def _tunnel(gcs: Gcs, payload: bytes, length: int | None = None) -> bytes:
     return bytes(M.MAVLink_tunnel_message(1, 1, PAYLOAD_TYPE_OBSERVATION, n, data).pack(gcs.mav))
 
 
-def test_garbage_truncated_bad_crc_and_unknown_ids_are_counted(inproc_fleet: Fleet, gcs: Gcs) -> None:
+def test_garbage_truncated_bad_crc_and_unknown_ids_are_counted(inproc_fleet: Fleet,
+                                                               gcs: Gcs) -> None:
     rng = random.Random(5)
     good = _hb(gcs)
     bad_crc = good[:-1] + bytes(((good[-1] + 1) & 0xFF,))
