@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 import socket
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -246,3 +248,14 @@ def test_parallel_workers_never_share_a_port(pytester: pytest.Pytester) -> None:
                 overlapping += 1  # alive at the same time: no port in common
                 assert not set(a["ports"]) & set(b["ports"])
     assert overlapping >= 1  # the two workers did run fleets at the same time
+
+
+def test_loading_the_plugin_imports_nothing_heavy_and_fixtures_no_numba() -> None:
+    code = ("import sys; import sitl.testing.plugin; "
+            "a = sorted(m for m in ('numpy', 'pyproj', 'mission_planner', 'sitl.fleet') "
+            "if m in sys.modules); "
+            "import sitl.testing.launch, sitl.testing.preload; "
+            "print(a, 'numba' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, timeout=120).stdout.strip()
+    assert out == "[] False"
