@@ -151,3 +151,14 @@ def test_cli_bad_flag_names_it() -> None:
     add_link_arguments(parser)
     with pytest.raises(InputError, match="--link-loss"):
         link_config_from_args(parser.parse_args(["--link-loss", "2"]))
+
+
+def test_delayed_counts_copies_delivered_later_than_sent() -> None:
+    late = LinkModel(LinkConfig(loss=0.2, latency_ms=10.0, seed=1))
+    for k in range(200):
+        late.transmit(50, k * 0.01)
+    assert late.stats.delayed == late.stats.delivered > 0
+    prompt = LinkModel(LinkConfig(loss=0.2, seed=1))
+    for k in range(200):
+        prompt.transmit(50, k * 0.01)
+    assert prompt.stats.delayed == 0 and prompt.stats.delivered > 0

@@ -110,3 +110,25 @@ def test_close_stops_the_process_by_pid_and_frees_ports(mavplan_fleet: Factory) 
     assert not set(ports) & bound
     with pytest.raises(RuntimeError, match="stopped"):
         f.state(1)
+
+
+def test_restart_keeps_the_stored_mission_and_boots_disarmed(mavplan_fleet: Factory) -> None:
+    from mission_planner.mission_builder import build_mission
+    from tests.sitl.helpers import Gcs
+
+    f = mavplan_fleet("small", speedup=20.0)
+    items = build_mission(f.scenario, 1, [(0, 2), (1, 2), (2, 2)]).items
+    gcs = Gcs()
+    try:
+        gcs.rebind(f.ports[0])
+        gcs.peer = ("127.0.0.1", f.local_ports[0])
+        assert gcs.upload(1, items).type == M.MAV_MISSION_ACCEPTED
+        assert gcs.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == 0
+        f.wait_until(lambda fl: fl.state(1).armed, timeout_s=10)
+        f.kill(1)
+        f.restart(1)
+    finally:
+        gcs.close()
+    s = f.state(1)
+    assert f.mission(1) == items
+    assert (s.running, s.armed, s.on_ground, s.total) == (True, False, True, len(items))
