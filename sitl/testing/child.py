@@ -4,10 +4,9 @@ The plugin starts this process through a multiprocessing forkserver that has alr
 imported this module (so a fleet is up in milliseconds, and every fleet has its own PID
 that teardown stops). The process answers the test over a control pipe, not over MAVLink:
 `fleet.mission()` and `fleet.state()` read the simulator's memory, so they show what a
-vehicle really holds whatever the (lossy) link did. Reads run in the pipe's thread while
-the simulation runs (single attribute reads under the GIL; a state is a snapshot of one
-vehicle, not of the whole fleet at one instant); kill and restart run in the loop thread.
-When the pipe closes (the test process died) the fleet stops and the process exits.
+vehicle really holds whatever the (lossy) link did. Requests are answered in the loop
+thread, between two simulation steps (a consistent snapshot of the fleet). When the pipe
+closes (the test process died) the fleet stops and the process exits.
 """
 
 from __future__ import annotations
@@ -104,37 +103,44 @@ def _in_loop(fleet: Fleet, fn: Any) -> Any:
     return ok, val
 
 
+def _mission(fleet: Fleet, i: int, mtype: int) -> list[Any]:
+    v = fleet.vehicles[i]
+    plan = v.server.plans.get(mtype)
+    items = [] if plan is None else list(plan.items)
+    home = getattr(v.server, "_home", None)  # ArduPilot: seq 0 is always home
+    if v.ap.name == "ardupilot" and mtype == MISSION and callable(home):
+        items = [home(), *items[1:]]
+    return items
+
+
+def _kill(fleet: Fleet, i: int, killed: set[int]) -> None:
+    v = fleet.vehicles[i]
+    v.take_datagrams()
+    v.alive = False  # no physics, no output, deaf: a vehicle switched off
+    killed.add(i)
+
+
+def _restart(fleet: Fleet, i: int, killed: set[int]) -> None:
+    fleet.reboot(i)
+    killed.discard(i)
+
+
 def _handle(fleet: Fleet, op: str, arg: Any, killed: set[int]) -> tuple[bool, Any]:
-    if op == "mission":
-        i, mtype = arg
-        v = fleet.vehicles[i]
-        plan = v.server.plans.get(mtype)
-        items = [] if plan is None else list(plan.items)
-        home = getattr(v.server, "_home", None)  # ArduPilot: seq 0 is always home
-        if v.ap.name == "ardupilot" and mtype == MISSION and callable(home):
-            items = [home(), *items[1:]]
-        return True, items
-    if op == "state":
-        return True, vehicle_state(fleet, arg, killed)
-    if op == "states":
-        return True, [vehicle_state(fleet, i, killed) for i in range(fleet.n)]
-    if op == "link":
-        return True, _link(fleet, arg)
-    if op == "time":
-        return True, fleet.t
-    if op == "kill":
-        def kill() -> None:
-            v = fleet.vehicles[arg]
-            v.take_datagrams()
-            v.alive = False  # no physics, no output, deaf: a vehicle switched off
-            killed.add(arg)
-        return _in_loop(fleet, kill)
-    if op == "restart":
-        def restart() -> None:
-            fleet.reboot(arg)
-            killed.discard(arg)
-        return _in_loop(fleet, restart)
-    return False, f"unknown request {op!r}"
+    """One request, answered in the loop thread (a consistent snapshot; pyproj objects
+    are used by the thread that made them)."""
+    calls: dict[str, Any] = {
+        "mission": lambda: _mission(fleet, arg[0], arg[1]),
+        "state": lambda: vehicle_state(fleet, arg, killed),
+        "states": lambda: [vehicle_state(fleet, i, killed) for i in range(fleet.n)],
+        "link": lambda: _link(fleet, arg),
+        "time": lambda: fleet.t,
+        "kill": lambda: _kill(fleet, arg, killed),
+        "restart": lambda: _restart(fleet, arg, killed),
+    }
+    if op not in calls:
+        return False, f"unknown request {op!r}"
+    ok, val = _in_loop(fleet, calls[op])
+    return bool(ok), val
 
 
 def _hello(fleet: Fleet) -> None:
