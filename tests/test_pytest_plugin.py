@@ -121,7 +121,9 @@ from mission_planner.autopilot_storage import stored_plan
 
 
 def test_ardupilot_stores_its_own_form_and_flies(mavplan_fleet):
-    fleet = mavplan_fleet("small", autopilot="ardupilot", speedup=10.0, link={"loss": 0.2})
+    # ArduCopter disarms 10 s after arming on the ground: leave MAVSDK the wall time to
+    # start the mission once armed, even on a loaded machine
+    fleet = mavplan_fleet("small", autopilot="ardupilot", speedup=4.0, link={"loss": 0.2})
     home = fleet.state(1)
     assert home.mode == "STABILIZE"
     fleet.wait_until(lambda f: f.state(1).t > 6.0, timeout_s=30)  # pre-arm checks pass

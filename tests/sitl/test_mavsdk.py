@@ -82,6 +82,8 @@ async def _mavsdk_session(url: str, items: list[MissionItem]) -> dict[str, objec
                 out["finished"] = True
                 break
             await asyncio.sleep(0.05)
+        p = await mission.mission_progress()  # the last word, however late we polled
+        progress.append((p.current, p.total))
         out["progress"] = progress
     return out
 
