@@ -1,4 +1,4 @@
-"""Mission loop (issue 5, "Measure"): replan latency and swarm traffic, SITL and daemon live.
+"""Mission loop: replan latency and swarm traffic, SITL and daemon live.
 
 Each case starts `mavplan sitl` and `mavplan replan` as two processes on free 127.0.0.1
 ports (real UDP MAVLink, the SITL in real time at a speed-up, no lockstep; docs/loop.md),

@@ -1,7 +1,8 @@
-"""Search speed (issue 2, "Speed"): one fleet replan against a scipy baseline, A*, memory, JIT.
+"""Search speed: one fleet replan against a scipy baseline, A*, memory, JIT.
 
-One replan = the danger map from the belief (eq. 3) + the w sweep (11 weights, MODEL.md
-section 6) for 10 UAVs sharing a goal. Ours: `sweep.Planner.choose` (one goal tree per w).
+One replan = the danger map from the belief (eq. 3) + the w sweep (11 weights,
+docs/model.md#w-sweep) for 10 UAVs sharing a goal. Ours: `sweep.Planner.choose` (one goal tree per
+w).
 Baseline: the same sweep with `scipy.sparse.csgraph.dijkstra` on a prebuilt CSR graph of
 the reversed edges: per w the edge weights are recomputed into the prebuilt structure and
 one Dijkstra from the goal is run; paths are read from its predecessors and the same

@@ -2,7 +2,7 @@
 
 Why a wrapper over pymavlink: pymavlink's mavutil does the sockets (udpin/udpout/tcp), but
 its parser lets a truncated UDP datagram swallow the next one, raises or hides signing
-failures, and has the replay-window flaw (MAVLINK.md 6.2). `MavConnection` reads raw
+failures, and has the replay-window flaw (docs/protocol.md#4-signing). `MavConnection` reads raw
 datagrams/chunks from a transport, parses them with the dialect of mavlink_bridge.dialect
 and counts everything it drops (`ConnectionStats`), never raising on what a peer sends.
 
@@ -30,7 +30,7 @@ from mission_planner.errors import InputError
 
 log = logging.getLogger(__name__)
 
-DEFAULT_GCS_SYSTEM = 245   # MAVSDK's GCS default (MAVLINK.md 4.1)
+DEFAULT_GCS_SYSTEM = 245   # MAVSDK's GCS default (docs/sitl.md#ports-and-ids)
 DEFAULT_GCS_COMPONENT = 190  # MAV_COMP_ID_MISSIONPLANNER
 
 _URL = re.compile(r"^(udpin|udpout|udp|tcp|tcpin):([A-Za-z0-9_.\-]+|\[[0-9a-fA-F:]+\]):(\d{1,5})$")

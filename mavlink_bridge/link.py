@@ -1,6 +1,6 @@
 """Fake link: seeded loss, duplication, reordering, latency, bandwidth and range limits.
 
-Why: the mission client must survive a bad radio link (issue 4 Reliability), and the
+Why: the mission client must survive a bad radio link, and the
 planner's communication constraints (the paper's future work) need a range limit. The
 packet fate model (`LinkModel`) is one deterministic function of the seed and the order
 of packets; it drives both
@@ -276,7 +276,7 @@ class UdpLinkProxy:
     Datagrams arriving on `listen` go to `to` from a second, ephemeral socket; datagrams
     arriving on that socket go back to the last sender seen on `listen`. So a client
     pointed at `listen` talks to the server at `to` through the impairments, and each
-    side replies to the source address it saw, as MAVSDK and PX4 do (MAVLINK.md 4.1).
+    side replies to the source address it saw, as MAVSDK and PX4 do (docs/sitl.md#ports-and-ids).
     One thread; `start()`/`stop()` or use it as a context manager.
     """
 

@@ -1,6 +1,7 @@
 """GCS side of the mission microservice: upload, download, clear, set current.
 
-Spec and timing: MAVLINK.md 1.3-1.5 (PX4), 1.6 and 10 (ArduPilot); docs/protocol.md
+Spec and timing: docs/protocol.md#sequences, docs/protocol.md#px4-vehicle-side,
+docs/protocol.md#ardupilot-vehicle-side; docs/protocol.md
 ("Transfer timing"). Why our own client: it has to survive a bad link (20 % loss each
 way plus duplication and reordering) where MAVSDK's gives up, and it has to be quick
 there. The rules that make it so:
@@ -21,7 +22,8 @@ there. The rules that make it so:
   of a previous transfer's ACK cannot end this one early).
 * An error ack is final only if the vehicle does not go on requesting items within a
   settling time (PX4 answers a duplicated MISSION_COUNT with ERROR without resetting the
-  transfer, MAVLINK.md 1.5; ArduPilot keeps going after an error ack, 1.6). Before the
+  transfer, docs/protocol.md#px4-vehicle-side; ArduPilot keeps going after an error ack, 1.6).
+  Before the
   first request an error usually means the vehicle is still in a download whose final ACK
   was lost: we send it an ACK to end that, then MISSION_COUNT again.
 * Final ACK lost: re-sending the last item makes PX4 re-send its ACK; if the vehicle does
@@ -75,7 +77,8 @@ _RESTART_AFTER = 4
 starts over ..."""
 _GIVEN_UP_S = 1.0
 """... provided, for an upload, the vehicle was silent this long: a vehicle still in the
-transfer re-requests on its own every 250 ms (PX4) or 500 ms (MAVSDK), MAVLINK.md 1.4.
+transfer re-requests on its own every 250 ms (PX4) or 500 ms (MAVSDK),
+docs/protocol.md#timeouts-and-retries.
 A download (where the vehicle only answers) waits the spec's 1.5 s: starting a long
 download over costs far more than waiting."""
 MAV_CMD_DO_SET_MISSION_CURRENT = 224
@@ -126,7 +129,8 @@ class MissionVerifyError(MissionError):
 
 @dataclass(frozen=True)
 class MissionTiming:
-    """Timer bounds; the spec recommends 250 ms per item, 1.5 s, 5 retries (MAVLINK.md 1.4).
+    """Timer bounds; the spec recommends 250 ms per item, 1.5 s, 5 retries
+    (docs/protocol.md#timeouts-and-retries).
 
     item_timeout: re-send timeout before the first round trip is measured.
     min_timeout: floor of the adaptive re-send timeout.
@@ -622,7 +626,7 @@ class MissionClient:
 
     def set_current(self, seq: int) -> None:
         """Make item `seq` current: MAV_CMD_DO_SET_MISSION_CURRENT, falling back to the
-        legacy MISSION_SET_CURRENT (MAVLINK.md 1.3, 1.7); done when the vehicle ACKs the
+        legacy MISSION_SET_CURRENT (docs/protocol.md#sequences); done when the vehicle ACKs the
         command or reports MISSION_CURRENT(seq)."""
         what = f"set current item {seq}"
         confirmation = {"n": 0}
@@ -690,7 +694,7 @@ def _plan_type(items: Sequence[MissionItem], mission_type: int | None) -> int:
 
 def _item_from_msg(msg: Any, mtype: int) -> MissionItem:
     """MissionItem from MISSION_ITEM_INT, or from a legacy float MISSION_ITEM (PX4 in float
-    mode answers with those, MAVLINK.md 1.5)."""
+    mode answers with those, docs/protocol.md#px4-vehicle-side)."""
     x, y = msg.x, msg.y
     if msg.get_type() == "MISSION_ITEM":
         if int(msg.frame) in _GLOBAL_FRAMES:

@@ -2,7 +2,7 @@
 
 Why TUNNEL: it is a common.xml message, so every MAVLink stack parses, routes and signs
 it, while a private message id would be dropped by PX4/QGC/MAVSDK as a bad CRC
-(MAVLINK.md 7.3, 7.4). payload_type comes from the 32768-65535 local-experiment range.
+(docs/protocol.md#1-dialect). payload_type comes from the 32768-65535 local-experiment range.
 
 The payload layout (version 1, little endian) is documented byte by byte in
 docs/protocol.md:
@@ -33,7 +33,7 @@ from typing import Any
 log = logging.getLogger(__name__)
 
 PAYLOAD_TYPE_OBSERVATION = 32800
-"""TUNNEL.payload_type of observation payloads (local range, MAVLINK.md 7.4)."""
+"""TUNNEL.payload_type of observation payloads (local range, docs/protocol.md#1-dialect)."""
 PAYLOAD_TYPE_RESERVED = 32801
 """Reserved for acknowledgements/digests of observations (not used yet)."""
 

@@ -1,8 +1,8 @@
-"""MAVLink 2 message signing (MAVLINK.md section 6): key files, setup, rejection counting.
+"""MAVLink 2 message signing (docs/protocol.md#4-signing): key files, setup, rejection counting.
 
 Why here and not just pymavlink: pymavlink's check_signature() records a packet's
 timestamp *before* checking its signature, so one forged packet with a future timestamp
-locks the genuine sender out (MAVLINK.md 6.2, "pymavlink deviation"). `SignatureGuard`
+locks the genuine sender out (docs/protocol.md#4-signing). `SignatureGuard`
 snapshots the stream timestamps before each packet and restores them when the packet is
 rejected, and classifies rejections (unsigned / bad signature / replayed) for counting.
 
@@ -70,7 +70,7 @@ def write_key(path: str | os.PathLike[str], key: bytes | None = None) -> bytes:
 
 
 def timestamp_now() -> int:
-    """Signing timestamp: 10 us units since 2015-01-01 (MAVLINK.md 6.1)."""
+    """Signing timestamp: 10 us units since 2015-01-01 (docs/protocol.md#4-signing)."""
     return int((time.time() - SIGNING_EPOCH_UNIX) * 100_000)
 
 

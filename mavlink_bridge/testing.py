@@ -1,7 +1,8 @@
 """A small vehicle-side mission responder for tests and benchmarks (not the SITL).
 
 Why here: mavlink_bridge must not depend on sitl/, yet its client has to be tested against
-a vehicle that behaves like PX4 (MAVLINK.md 1.5) or ArduPilot (1.6, 10). FakeVehicle is
+a vehicle that behaves like PX4 (docs/protocol.md#px4-vehicle-side) or ArduPilot
+(docs/protocol.md#ardupilot-vehicle-side). FakeVehicle is
 event driven: feed it messages (`handle`) and call `poll()` for its timers, or let
 `attach_sim` / `VehicleThread` do that over the in-process link or a real socket.
 

@@ -1,4 +1,4 @@
-"""Grid <-> WGS84, as MODEL.md section 1 fixes it.
+"""Grid <-> WGS84, as docs/model.md#habitat fixes it.
 
 The grid lives on an azimuthal equidistant plane centred on the south-west corner of
 cell (0, 0), rotated so that grid +y points `heading_deg` clockwise from true north.

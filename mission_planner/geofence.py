@@ -1,9 +1,9 @@
-"""Known-occupied cells to a MAVLink geofence (issue 3, item 4; MAVLINK.md section 3).
+"""Known-occupied cells to a MAVLink geofence (docs/missions.md#geofence).
 
 Each 4-connected component of occupied cells becomes one exclusion polygon: its outline
 on the grid, traced along cell edges with collinear vertices merged, clockwise as QGC's
 .plan documentation asks (seen from above, x east, y north). Vertices are the cell
-corners mapped to WGS84 with the grid georeference (MODEL.md section 1).
+corners mapped to WGS84 with the grid georeference (docs/model.md#habitat).
 
 Holes: a MAVLink fence polygon cannot have a hole, and filling the hole would fence free
 cells the planner may route through. A component whose outline is not one simple loop
@@ -181,7 +181,8 @@ def _outline_or_cut(comp: set[Cell]) -> tuple[list[Vertex] | None, int]:
 
 
 def n1_ring(cells: Iterable[Cell], grid: Grid) -> set[Cell]:
-    """The cells plus their edge neighbours inside the grid (MODEL.md section 2, ring N1)."""
+    """The cells plus their edge neighbours inside the grid (docs/model.md#danger-kernel, ring
+    N1)."""
     out: set[Cell] = set()
     for x, y in cells:
         for c in ((x, y), (x + 1, y), (x - 1, y), (x, y + 1), (x, y - 1)):

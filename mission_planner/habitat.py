@@ -1,4 +1,5 @@
-"""Danger maps and the belief they are computed from (MODEL.md sections 1-4).
+"""Danger maps and the belief they are computed from (docs/model.md#habitat to
+docs/model.md#belief-update).
 
 Everything is an (ny, nx) numpy array indexed [y, x]. The kernel of eq. 1 has 13
 non-zero offsets, so a danger map is 13 shifted multiplications of the grid: no Python
@@ -22,7 +23,7 @@ UNKNOWN = -1
 EMPTY = 0
 OCCUPIED = 1
 
-# MODEL.md section 2: ring membership of each offset (dx, dy) = i - j.
+# docs/model.md#danger-kernel: ring membership of each offset (dx, dy) = i - j.
 RING_O = ((0, 0),)
 RING_N1 = ((1, 0), (-1, 0), (0, 1), (0, -1))
 RING_N2 = ((1, 1), (1, -1), (-1, 1), (-1, -1), (2, 0), (-2, 0), (0, 2), (0, -2))
@@ -30,7 +31,7 @@ RING_N2 = ((1, 1), (1, -1), (-1, 1), (-1, -1), (2, 0), (-2, 0), (0, 2), (0, -2))
 
 @dataclass(frozen=True)
 class Kernel:
-    """Weights of the rings O, N1, N2 (MODEL.md section 2, configurable)."""
+    """Weights of the rings O, N1, N2 (docs/model.md#danger-kernel, configurable)."""
 
     k_o: float = 1.0
     k_n1: float = 0.5
@@ -111,7 +112,7 @@ def truth_occupancy(grid: Grid, threat: Threat) -> npt.NDArray[np.bool_]:
 
 
 def uniform_psi(grid: Grid, threat: Threat) -> float:
-    """Default psi: mean P_s under the uniform prior n_HA / n_C (MODEL.md section 5)."""
+    """Default psi: mean P_s under the uniform prior n_HA / n_C (docs/model.md#edge-cost)."""
     q = min(max(threat.n_hostile / grid.n_cells, 0.0), 1.0)
     a = np.full((grid.ny, grid.nx), q * threat.firing_strength)
     return float(danger_map(a, Kernel.from_threat(threat)).mean())

@@ -1,4 +1,4 @@
-"""Table 2 metrics from what was flown (MODEL.md section 8), for flights made elsewhere.
+"""Table 2 metrics from what was flown (docs/model.md#metrics), for flights made elsewhere.
 
 The in-process simulation keeps its own books; a mission flown over MAVLink (the SITL and
 the replan daemon) is evaluated here from each UAV's visits (the cell centres it reached,
@@ -57,7 +57,7 @@ def block_centre(cells: Sequence[Cell], grid: Grid) -> Cell | None:
 
 
 def model_times(scenario: Scenario, flight: Flight) -> list[float]:
-    """Visit times as MODEL.md section 7 fixes them (constant speed, centre to centre),
+    """Visit times as docs/model.md#timing fixes them (constant speed, centre to centre),
     with the simulation's own float arithmetic, so that equal instants compare equal."""
     speed = scenario.uav(flight.uav_id).speed_mps
     cell_m = scenario.grid.cell_size_m
@@ -77,7 +77,7 @@ def evaluate(scenario: Scenario, flights: Sequence[Flight],
     """Per-UAV metrics, exactly as the in-process simulation computes them.
 
     With `use_model_times` the visit times are recomputed from the path (the `ideal`
-    flight model in lockstep flies at MODEL.md's timing; its clock agrees to about a
+    flight model in lockstep flies at docs/model.md#timing; its clock agrees to about a
     millisecond, which is not enough to order simultaneous events)."""
     belief = Belief.from_scenario(scenario)
     events: list[tuple[float, int, int, Visit]] = []

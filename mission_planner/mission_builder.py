@@ -1,6 +1,6 @@
-"""Grid paths to MISSION_ITEM_INT lists for PX4 or ArduPilot (issue 3, item 3).
+"""Grid paths to MISSION_ITEM_INT lists for PX4 or ArduPilot.
 
-Layout (MAVLINK.md 2.2, 2.3, 10):
+Layout (docs/missions.md#mission-layout-the-two-flavours):
 - px4:       0 NAV_TAKEOFF, 1 DO_CHANGE_SPEED, NAV_WAYPOINT..., ending
 - ardupilot: 0 home placeholder, 1 NAV_TAKEOFF, 2 DO_CHANGE_SPEED, NAV_WAYPOINT..., ending
 The ending is scenario.fleet.ending: `land` (NAV_LAND at the goal), `loiter`
@@ -8,13 +8,14 @@ The ending is scenario.fleet.ending: `land` (NAV_LAND at the goal), `loiter`
 
 Frame choice: every positional item uses MAV_FRAME_GLOBAL_RELATIVE_ALT (3) with degE7
 x/y. Frame 6 (GLOBAL_RELATIVE_ALT_INT) means the same on the wire, but upstream marks it
-superseded by 3 (MAVLINK.md 2.1), and QGroundControl's .plan files and MAVSDK's importer
+superseded by 3 (docs/missions.md#frames), and QGroundControl's .plan files and MAVSDK's importer
 both use 3, so 3 round-trips through every tool we talk to unchanged. Non-positional
 commands (DO_CHANGE_SPEED, RTL) use MAV_FRAME_MISSION (2): PX4 rejects them in any
 other frame. Altitudes are relative to home because the scenario gives no terrain.
 
 Exactly one item has current=1: the first one (seq 0). That is what QGroundControl
-uploads and what MAVSDK's client insists on (MAVLINK.md 1.7). Float fields are rounded to
+uploads and what MAVSDK's client insists on (docs/protocol.md#sequences). Float fields are rounded
+to
 float32 here, so what we build equals what comes back from the wire or from MAVSDK.
 """
 

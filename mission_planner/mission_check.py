@@ -2,15 +2,19 @@
 
 Each defect is reported once, with the item number (seq position) it is at. Rules:
 - numbering: item i must have seq i; mission_type must be the list's type;
-- current: exactly one item has current=1 (MAVSDK refuses anything else, MAVLINK.md 1.7);
+- current: exactly one item has current=1 (MAVSDK refuses anything else,
+  docs/protocol.md#sequences);
   items other than 0/1 in current or autocontinue are reported;
 - ranges: lat in [-90, 90], lon in [-180, 180] for global frames; lat = lon = 0 on a
-  positional item ("current position" for ArduPilot, MAVLINK.md 10.4); NaN anywhere but
-  param4 (MAVLINK.md 10.5), and for ArduPilot param4 NaN only on the commands whose yaw it
+  positional item ("current position" for ArduPilot, docs/missions.md#ardupilot-as-a-target); NaN
+  anywhere but
+  param4 (docs/missions.md#ardupilot-as-a-target), and for ArduPilot param4 NaN only on the
+  commands whose yaw it
   means (16, 21, 22, 84, 85: AP_Mission::sanity_check_params); infinity anywhere;
-- frames (MAVLINK.md 2.1): PX4 takes positional commands in frames 0/3/5/6 and the other
+- frames (docs/missions.md#frames): PX4 takes positional commands in frames 0/3/5/6 and the other
   commands only in frame 2; ArduPilot takes positional commands in 0/3/5/6/10/11
-  (terrain frames need terrain data; MAVLINK.md 10.3) and ignores the frame of other
+  (terrain frames need terrain data; docs/missions.md#ardupilot-as-a-target) and ignores the frame
+  of other
   commands. (AP_Mission also takes frame 2 on a positional command, as AMSL: we report it,
   since a mission written in frame 2 almost never means sea-level altitudes);
 - commands: those PX4's mavlink_mission.cpp parses (its two accepted lists), or those
@@ -18,10 +22,12 @@ Each defect is reported once, with the item number (seq position) it is at. Rule
   commands only in fence and rally lists;
 - capacity: PX4 missions 1000 items (CONFIG_NUM_MISSION_ITMES_SUPPORTED default), fences
   64 (DM_KEY_FENCE_POINTS_MAX), rally 32 (DM_KEY_SAFE_POINTS_MAX); ArduPilot missions 650
-  including home (observed in SITL, MAVLINK.md 10.9); ArduPilot fence/rally capacity is
+  including home (observed in SITL, docs/missions.md#ardupilot-as-a-target); ArduPilot fence/rally
+  capacity is
   not known from our sources and is not checked;
 - ArduPilot: seq 1 must be NAV_TAKEOFF when the mission starts on the ground
-  (MAVLINK.md 10.2), i.e. unless the caller says it is an in-flight replacement;
+  (docs/missions.md#ardupilot-as-a-target), i.e. unless the caller says it is an in-flight
+  replacement;
 - fences: polygon vertex count (param1) >= 3, the same on every vertex of the polygon,
   and equal to the number of consecutive vertices of that polygon; circle radius > 0.
 """

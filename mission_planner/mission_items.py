@@ -1,6 +1,6 @@
 """MISSION_ITEM_INT as a value type, plus the MAVLink constants missions are built from.
 
-The field set is exactly MISSION_ITEM_INT's (MAVLINK.md section 1.1) so that an item
+The field set is exactly MISSION_ITEM_INT's (docs/protocol.md#messages) so that an item
 goes on the wire, into MAVSDK and into files without translation.
 """
 
@@ -100,7 +100,7 @@ def deg_to_e7(deg: float) -> int:
     return int(round(deg * 1e7))
 
 
-# --------------------------------------------------------------------------- additions (issue 3)
+# --------------------------------------------------------------------------- additions
 
 CMD_DO_JUMP = 177
 MAV_AUTOPILOT_GENERIC = 0
@@ -132,10 +132,10 @@ def f32(value: float) -> float:
 
 
 def home_item(home: tuple[float, float, float], current: int = 0) -> MissionItem:
-    """ArduPilot's seq-0 home placeholder (MAVLINK.md 2.3, 10.1): home position, AMSL frame.
+    """ArduPilot's seq-0 home placeholder (docs/missions.md#home): home position, AMSL frame.
 
     The vehicle ignores its content; we use MAV_FRAME_GLOBAL (0) rather than the superseded
-    GLOBAL_INT (5) that MAVSDK's importer writes (MAVLINK.md 2.1).
+    GLOBAL_INT (5) that MAVSDK's importer writes (docs/missions.md#frames).
     """
     lat, lon, alt = home
     return MissionItem(seq=0, frame=FRAME_GLOBAL, command=CMD_NAV_WAYPOINT, current=current,

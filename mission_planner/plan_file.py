@@ -1,10 +1,10 @@
-"""QGroundControl .plan files (JSON), MAVLINK.md section 5.1.
+"""QGroundControl .plan files (JSON), docs/missions.md#plan-qgroundcontrol-json.
 
 Writing: fileType "Plan", version 1, mission v2 with SimpleItems only (7 params each,
 NaN written as null), geoFence v2 and rallyPoints v2 always present,
 plannedHomePosition = the UAV's start. For ArduPilot (firmwareType 3) the mission's seq-0
 home placeholder is not an entry of items[]: it is plannedHomePosition, as in QGC
-(MAVLINK.md 2.3). Output is deterministic (sorted keys, 4-space indent, repr floats), so
+(docs/missions.md#home). Output is deterministic (sorted keys, 4-space indent, repr floats), so
 write -> read -> write is bit-exact.
 
 Reading: SimpleItems become MISSION_ITEM_INT values exactly as MAVSDK's importer makes

@@ -75,7 +75,7 @@ class PlannerConfig:
     bound: float | None = None
     w_step: float = 0.1
     criterion: str = "risk"
-    psi: float | None = None  # None means "auto" (MODEL.md section 5)
+    psi: float | None = None  # None means "auto" (docs/model.md#edge-cost)
     cost: str = "linear"
     search: str = "larac"     # bound mode: sweep (the paper's), larac or exact
 

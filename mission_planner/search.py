@@ -1,14 +1,14 @@
-"""Least-cost paths over the 8-connected grid with the edge cost of eq. 5 (MODEL.md section 5).
+"""Least-cost paths over the 8-connected grid with the edge cost of eq. 5 (docs/model.md#edge-cost).
 
 C(m, n) = step * d(m, n) + node_cost[n], with step = (1 - w) * psi and
 node_cost = w * P_s (linear) or w * -ln(1 - P_s) (survival).
 
 Two searches, compiled with numba (cached on disk, so the JIT cost is paid once per machine):
 - `astar`: exact single-pair A* with the admissible, consistent heuristic
-  step * octile(n, goal) (MODEL.md section 5);
+  step * octile(n, goal) (docs/model.md#edge-cost);
 - `GoalTree`: a Dijkstra rooted at the goal over reversed edges, which gives the least-cost
   path to that goal from every cell it settles: one search serves every UAV heading to the
-  same goal (the w sweep of MODEL.md section 6 for a whole fleet). It stops once all
+  same goal (the w sweep of docs/model.md#time-bound for a whole fleet). It stops once all
   requested starts are settled.
 
 Costs are lexicographic: (cost, then length). Ties are broken by a rule that depends only on

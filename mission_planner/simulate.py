@@ -1,4 +1,4 @@
-"""The paper's mission, in process (MODEL.md sections 7 and 8).
+"""The paper's mission, in process (docs/model.md#timing, docs/model.md#metrics).
 
 UAVs fly their plans cell by cell at constant speed; on reaching a cell centre a UAV
 senses the 3 x 3 block under it and, with perfect communication, every UAV learns it at
@@ -311,7 +311,7 @@ def hindsight_paths(scenario: Scenario, config: RunConfig,
 def flight_result(scenario: Scenario, uav_id: int, cells: list[Cell], prior_sum: float,
                   final: FloatMap, p_truth: FloatMap, *, arrived: bool, lost: bool,
                   replans: int) -> UavResult:
-    """One UAV's Table 2 row from the cells it entered (MODEL.md section 8)."""
+    """One UAV's Table 2 row from the cells it entered (docs/model.md#metrics)."""
     spec = scenario.uav(uav_id)
     flown = sum(step_length(a, b) for a, b in zip(cells, cells[1:], strict=False))
     post, s_final = path_danger(final, cells)

@@ -1,4 +1,4 @@
-"""Choosing a path: fixed w, or a search within a time bound (MODEL.md section 6).
+"""Choosing a path: fixed w, or a search within a time bound (docs/model.md#time-bound).
 
 A `PlanRequest` asks for a path from a cell to a goal, optionally within a length
 budget (cell units). Fixed-w requests heading to the same goal share one goal-rooted
@@ -37,7 +37,7 @@ R = TypeVar("R")
 
 
 def sweep_weights(w_step: float) -> list[float]:
-    """w = 1, 1 - dw, ..., down to 0 inclusive (MODEL.md section 6)."""
+    """w = 1, 1 - dw, ..., down to 0 inclusive (docs/model.md#time-bound)."""
     ws: list[float] = []
     k = 0
     while True:

@@ -1,4 +1,4 @@
-"""Grid paths to waypoints (issue 3, item 2).
+"""Grid paths to waypoints.
 
 A planned path is a list of neighbouring cells. An autopilot flies straight lines between
 waypoints, so only the cells where the step direction changes are needed: a straight run
@@ -12,8 +12,9 @@ Acceptance radius: r = min(s / 4, 255 m) for cell side s. A waypoint then counts
 reached only while the vehicle is within a quarter cell of the centre, i.e. well inside
 the planned cell (whose inscribed circle has radius s / 2), leaving s / 4 for position
 error and for the corner the vehicle cuts when it turns early. 255 m is the largest
-radius ArduPlane stores (MAVLINK.md 10.6); PX4 treats 0 as "use NAV_ACC_RAD", which
-this formula never produces since s > 0 (MAVLINK.md 2.2).
+radius ArduPlane stores (docs/missions.md#ardupilot-as-a-target); PX4 treats 0 as "use
+NAV_ACC_RAD", which
+this formula never produces since s > 0 (docs/missions.md#mission-items).
 """
 
 from __future__ import annotations
@@ -86,7 +87,7 @@ class Waypoint:
 
 def waypoints_for(grid: Grid, path: Sequence[Cell], altitude_m: float,
                   max_leg_m: float = 0.0) -> list[Waypoint]:
-    """Reduce `path` and place each kept cell at its centre (MODEL.md section 1)."""
+    """Reduce `path` and place each kept cell at its centre (docs/model.md#habitat)."""
     cells = reduce_path(path, grid.cell_size_m, max_leg_m)
     if not cells:
         return []

@@ -1,4 +1,4 @@
-"""`QGC WPL 110` text files (MAVLINK.md section 5.2).
+"""`QGC WPL 110` text files (docs/missions.md#qgc-wpl-110-waypoints).
 
 Line 1 is `QGC WPL 110`; each further line has 12 tab-separated columns
 INDEX CURRENT FRAME COMMAND P1 P2 P3 P4 LAT/X LON/Y ALT/Z AUTOCONTINUE, and row 0 is the
@@ -9,7 +9,8 @@ home position (ArduPilot / Mission Planner convention, which QGC's loader follow
   start) and row N is seq N - 1; reading with autopilot "px4" drops row 0 again.
 - Fence lists (`uav<ID>.fence.waypoints`) use the same layout: row 0 home, then the FENCE
   items (commands 5000-5004) with row N = fence seq N - 1. No standard exists for fence
-  text files (MAVLINK.md 5.2), so this is our convention; the reader recognises a fence
+  text files (docs/missions.md#qgc-wpl-110-waypoints), so this is our convention; the reader
+  recognises a fence
   file by its commands and gives its items mission_type FENCE. Rally lists likewise (5100).
 
 Numbers: lat/lon of global frames in degrees with 7 decimals, which is exactly the degE7

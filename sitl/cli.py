@@ -42,7 +42,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "agent acknowledges it (TUNNEL lockstep, docs/protocol.md); "
                         "otherwise as fast as possible, --speedup is ignored")
     p.add_argument("--model", choices=MODELS, default="ideal",
-                   help="flight model (default ideal: MODEL.md section 7 timing)")
+                   help="flight model (default ideal: docs/model.md#timing timing)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--base-port", type=int, default=LOCAL_BASE_PORT, metavar="P",
                    help=f"vehicle i binds 127.0.0.1:P+i and sends to P{REMOTE_OFFSET}+i "

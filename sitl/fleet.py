@@ -1,7 +1,7 @@
 """Many simulated vehicles in one process, one thread, one selector over all their sockets.
 
 Vehicle i (0-based index in scenario.fleet.uavs) has MAVLink system id i + 1 and, as PX4
-SITL instance i (MAVLINK.md section 4.1), one UDP socket bound to 127.0.0.1:(14580 + i)
+SITL instance i (docs/sitl.md#ports-and-ids), one UDP socket bound to 127.0.0.1:(14580 + i)
 that sends to 127.0.0.1:(14540 + i). `base_port` moves the local ports to base_port + i and
 the remote ones to base_port - 40 + i (the same offset as PX4's), unless `remote_base_port`
 is given. Like PX4, a vehicle latches onto the address of the first datagram it receives
@@ -26,7 +26,7 @@ Each vehicle has an autopilot personality (`autopilot`, one entry for all or one
 vehicle: PX4 by default, or ArduCopter, sitl/ardupilot.py); with `sensor` off no vehicle
 sends sensor reports (for clients that sense on their own).
 
-With `signing_key` (MAVLINK.md section 6) every vehicle signs everything it sends, on both
+With `signing_key` (docs/protocol.md#4-signing) every vehicle signs everything it sends, on both
 links, and drops unsigned, badly signed and replayed packets (counted in
 `vehicle.stats.signing`); see sitl/wire.py.
 """
@@ -98,7 +98,7 @@ class FleetOptions:
 
     def __post_init__(self) -> None:
         if self.signing_key is not None and len(self.signing_key) != 32:
-            raise ValueError("signing_key must be 32 bytes (MAVLINK.md 6.1)")
+            raise ValueError("signing_key must be 32 bytes (docs/protocol.md#4-signing)")
         if not 0 <= self.signing_link_id <= 255:
             raise ValueError(f"signing_link_id {self.signing_link_id}: must be 0..255")
         if self.model not in MODELS:

@@ -1,14 +1,14 @@
 """Flight models: how a vehicle moves toward its navigator's setpoint in one physics step.
 
-All models work in the grid frame in metres (x along grid +x, y along grid +y; MODEL.md
-section 1), altitude in metres above home. A model only moves the vehicle; the navigator
+All models work in the grid frame in metres (x along grid +x, y along grid +y;
+docs/model.md#habitat), altitude in metres above home. A model only moves the vehicle; the navigator
 (sitl/navigator.py) decides what to fly. `advance(state, setpoint, dt)` returns how much of
 `dt` it used and whether the setpoint was reached, so that the navigator can start the
 next item within the same step (exact timing for `ideal`).
 
 - `ideal`: straight legs at constant speed, instant turns, climbs, take-off and landing,
   every waypoint reached exactly at its position. A UAV therefore reaches the next cell
-  centre d * cell_size / v seconds after the previous one (MODEL.md section 7), and a run
+  centre d * cell_size / v seconds after the previous one (docs/model.md#timing), and a run
   compares cell for cell with the in-process simulation.
 - `quad`: multicopter with a speed limit, horizontal acceleration limit, climb and descent
   rates; it brakes for the last waypoint and turns through intermediate ones.
@@ -99,7 +99,7 @@ class FlightModel:
 
 
 class IdealModel(FlightModel):
-    """Constant speed, instant everything else (MODEL.md section 7 timing)."""
+    """Constant speed, instant everything else (docs/model.md#timing timing)."""
 
     name = "ideal"
     lattice_m: float | None = None  # cell size: stop on every cell centre a leg crosses

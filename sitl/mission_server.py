@@ -2,7 +2,7 @@
 
 Pure protocol logic, no sockets: messages come in through `handle(msg, now)`, replies go
 out through the `send` callback, and `tick(now)` drives the timers. Behaviour copied from
-PX4 (MAVLINK.md sections 1.3-1.5, 2.1, 3):
+PX4 (docs/protocol.md#px4-vehicle-side, docs/missions.md#frames, docs/missions.md#geofence):
 
 - address check (target_system == own, target_component in {own, 190, 0});
 - one transfer at a time; a MISSION_COUNT while busy is answered MISSION_ACK(ERROR), except
@@ -117,7 +117,7 @@ class _Transfer:
 
 
 def validate_item(item: MissionItem, int_mode: bool) -> int:
-    """PX4's frame/command acceptance (MAVLINK.md section 2.1): a MAV_MISSION_RESULT."""
+    """PX4's frame/command acceptance (docs/missions.md#frames): a MAV_MISSION_RESULT."""
     frames = GLOBAL_FRAMES_INT if int_mode else GLOBAL_FRAMES_FLOAT
     if item.frame in frames:
         if item.command not in POSITION_COMMANDS:

@@ -1,7 +1,7 @@
 """Mission execution and flight modes of one simulated PX4 vehicle (PX4's navigator + commander).
 
 Works in the grid frame (metres) of sitl/flight_models.py. It keeps PX4's notions:
-arming, main/sub custom modes (MAVLINK.md section 4.2), the active mission with its
+arming, main/sub custom modes (docs/sitl.md#what-a-vehicle-speaks), the active mission with its
 current item, mission state (MISSION_CURRENT.mission_state) and item-reached events, RTL,
 land with auto-disarm, and the geofence (mission_type 1 items) with the breach action of
 scenario.geofence.action (none | hold | rtl | land), as PX4's GF_ACTION.

@@ -3,7 +3,8 @@
 QGroundControl downloads every parameter on connect and will not go on without an answer,
 and MAVSDK's Action.get/set_takeoff_altitude read and write MIS_TAKEOFF_ALT. This serves
 the handful of PX4 parameters the simulated vehicle actually uses, with PX4's names, types
-and defaults (MAVLINK.md 2.2, 4.1); INT32 values are carried bytewise in PARAM_VALUE's
+and defaults (docs/missions.md#mission-items, docs/sitl.md#ports-and-ids); INT32 values are
+carried bytewise in PARAM_VALUE's
 float, as PX4 does (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE).
 """
 

@@ -20,7 +20,7 @@ Sockets are not here: the fleet feeds received datagrams to `receive()` and send
 output). Nothing a peer sends can raise out of `receive()`: every malformed input is counted
 in `stats`.
 
-With `VehicleOptions.signing_key` (MAVLINK.md section 6) every frame the vehicle sends is
+With `VehicleOptions.signing_key` (docs/protocol.md#4-signing) every frame the vehicle sends is
 signed (sitl/wire.py FrameSigner, one timestamp stream per vehicle) and only correctly
 signed, fresh packets are handled; unsigned, badly signed and replayed ones are dropped
 and counted in `stats.signing`. Without a key nothing changes, and the hot telemetry path
@@ -90,7 +90,7 @@ _GPI = M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
 _ATT = M.MAVLINK_MSG_ID_ATTITUDE
 _mcrf4xx = fastcrc.crc16.mcrf4xx
 
-# PX4 onboard-link default stream rates, Hz (MAVLINK.md section 4.3)
+# PX4 onboard-link default stream rates, Hz (docs/sitl.md#what-a-vehicle-speaks)
 DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 50.0,
     M.MAVLINK_MSG_ID_ATTITUDE: 100.0,

@@ -1,18 +1,18 @@
 """MAVLink 2 framing for the simulated vehicles: a fast path for hot telemetry, and PX4's CRC32.
 
 Telemetry dominates what a SITL fleet sends (PX4's onboard link streams GLOBAL_POSITION_INT
-at 50 Hz and ATTITUDE at 100 Hz, MAVLINK.md section 4.3), and pymavlink's generic
+at 50 Hz and ATTITUDE at 100 Hz, docs/sitl.md#what-a-vehicle-speaks), and pymavlink's generic
 `msg.pack()` costs ~10 us per message. `FrameEncoder.pack_values` builds the frame from the
 dialect's own `struct` format and CRC_EXTRA with fastcrc (pymavlink's own dependency), about
 4x cheaper, byte-identical to pymavlink's output (tests check this). Rare messages go through
 pymavlink (`pack_msg`) with the same sequence counter.
 
-With a signing key (MAVLINK.md section 6.1) every frame leaves signed: incompat flag 0x01,
+With a signing key (docs/protocol.md#4-signing) every frame leaves signed: incompat flag 0x01,
 the CRC over that header, then link id, a 48-bit timestamp (10 us units since 2015-01-01,
 strictly increasing per encoder, never behind the wall clock) and the first 6 bytes of
 sha256(key + frame). `SigningParser` is the receiving half: pymavlink's parser with a
 signature check that never moves a stream's timestamp for a badly signed packet (the
-pymavlink flaw of MAVLINK.md 6.2) and that counts what it rejects.
+pymavlink flaw, docs/protocol.md#4-signing) and that counts what it rejects.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ _TS48 = struct.Struct("<IH")
 
 
 def signing_timestamp_now() -> int:
-    """The wall clock in signing units: 10 us since 2015-01-01 (MAVLINK.md 6.1)."""
+    """The wall clock in signing units: 10 us since 2015-01-01 (docs/protocol.md#4-signing)."""
     return int((time.time() - SIGNING_EPOCH_UNIX) * 100_000)
 
 
@@ -126,7 +126,8 @@ class FrameEncoder:
 
 @dataclass
 class SigningCounts:
-    """What the signature check of one vehicle accepted and rejected (MAVLINK.md 6.1)."""
+    """What the signature check of one vehicle accepted and rejected
+    (docs/protocol.md#4-signing)."""
 
     accepted: int = 0
     unsigned: int = 0
@@ -139,9 +140,9 @@ class SigningCounts:
 
 
 class SignatureChecker:
-    """The receiver's rules of MAVLINK.md 6.1, in the right order: the hash first, so a
+    """The receiver's rules of docs/protocol.md#4-signing, in the right order: the hash first, so a
     badly signed packet never touches the stream timestamps (unlike pymavlink's
-    check_signature, MAVLINK.md 6.2), then the per-(link id, sysid, compid) timestamp.
+    check_signature, docs/protocol.md#4-signing), then the per-(link id, sysid, compid) timestamp.
 
     Kept apart from the parser so that its state survives a parser reset."""
 
@@ -231,7 +232,8 @@ def item_crc_bytes(frame: int, command: int, autocontinue: int, params: tuple[fl
     """PX4's packed CrcMissionItem_t {u8 frame; u16 command; u8 autocontinue; float params[7]}.
 
     In INT mode PX4 reads MISSION_ITEM_INT through a mavlink_mission_item_t, so params[4..5]
-    carry the raw int32 bits of x and y (MAVLINK.md section 1.5; mavlink_mission.cpp)."""
+    carry the raw int32 bits of x and y (docs/protocol.md#px4-vehicle-side; PX4's
+    mavlink_mission.cpp)."""
     head = _CRC_ITEM.pack(frame & 0xFF, command & 0xFFFF, autocontinue & 0xFF, *params)
     return head + struct.pack("<iif", x, y, z)
 

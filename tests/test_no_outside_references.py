@@ -10,8 +10,6 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-import pytest
-
 REPO = Path(__file__).resolve().parents[1]
 PRODUCT = ("mission_planner", "mavlink_bridge", "sitl", "mavplan", "docs", "benchmarks",
            "README.md")
@@ -61,7 +59,6 @@ def test_docs_and_readme_name_nothing_outside_the_repository() -> None:
     assert not hits, "outside references:\n" + "\n".join(hits)
 
 
-@pytest.mark.xfail(strict=True, reason="code comments still cite outside docs; integrator removes")
 def test_product_names_nothing_outside_the_repository() -> None:
     hits = outside_references(_files(PRODUCT))
     assert not hits, f"{len(hits)} outside references:\n" + "\n".join(hits)

@@ -2,7 +2,7 @@
 
 `mavlink` is the generated pymavlink module (MAVLink class, message classes, enums). It is
 generated with mavgen from the committed, patched XML next to this file (see patch_xml.py,
-MAVLINK.md sections 1.1, 7.3) at first import into a cache directory (generated/ here, or a
+docs/protocol.md#1-dialect) at first import into a cache directory (generated/ here, or a
 user cache dir if the package is read-only), written to a temp file and moved into place
 with os.replace so that concurrent importers never see half a module. The cached module
 carries the SHA-256 of the XML it came from and is regenerated when the XML changes.

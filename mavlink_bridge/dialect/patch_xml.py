@@ -3,9 +3,9 @@
 Why: pymavlink 2.4.50's common.xml predates mavlink/mavlink #2012 (2023-11) and #2318
 (2025-10), so it lacks MISSION_COUNT.opaque_id, MISSION_ACK.opaque_id,
 MISSION_CURRENT.mission_id/fence_id/rally_points_id and PROTOCOL_VERSION (300)
-(MAVLINK.md section 1.1). The patch only appends *extension* fields (not part of
+(docs/protocol.md#messages). The patch only appends *extension* fields (not part of
 CRC_EXTRA) and adds one whole message with upstream's field list, so the result stays
-wire compatible with stock pymavlink, PX4, QGC and MAVSDK (MAVLINK.md 7.3).
+wire compatible with stock pymavlink, PX4, QGC and MAVSDK (docs/protocol.md#1-dialect).
 
 The patched common.xml/standard.xml/minimal.xml are committed next to this script; run
 `python -m mavlink_bridge.dialect.patch_xml` only to re-derive them (e.g. after a pymavlink

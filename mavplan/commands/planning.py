@@ -66,7 +66,7 @@ def register(sub: Any) -> None:
 
     p = sub.add_parser(
         "simulate", help="fly the mission in process and print the paper's Table 2",
-        description="Run the whole mission in process (MODEL.md sections 7-8): UAVs sense, "
+        description="Run the whole mission in process (docs/model.md#timing): UAVs sense, "
                     "share and replan. Several --w give one row each; --bound adds a row "
                     "searched by --search. Without either, the scenario's [planner] decides.")
     p.add_argument("scenario", metavar="SCENARIO", help="bundled name or path to a .toml file")
@@ -89,7 +89,7 @@ def _planner_flags(p: argparse.ArgumentParser) -> None:
                    help="bound mode: pick the least danger (risk) or least length")
     p.add_argument("--psi", type=float, help="distance normaliser (default: scenario, auto)")
     p.add_argument("--cost", choices=("linear", "survival"),
-                   help="edge cost mode (MODEL.md section 5; default linear)")
+                   help="edge cost mode (docs/model.md#edge-cost; default linear)")
     p.add_argument("--w-step", type=float, dest="w_step", help="sweep step (default 0.1)")
     p.add_argument("--search", metavar="{sweep,larac,exact}",
                    help="bound mode: the paper's w sweep, LARAC (Lagrangian, with a lower "

@@ -2,7 +2,7 @@
 
 The vehicle is found by its HEARTBEAT (we send ours once a second meanwhile, so that a
 vehicle behind `udpout:` learns where we are); its autopilot decides whether seq 0 is a
-home placeholder (ArduPilot, MAVLINK.md 2.3 and 10). Failures are one line and exit 2:
+home placeholder (ArduPilot, docs/missions.md#home). Failures are one line and exit 2:
 a bad URL or key, no vehicle answering, the vehicle refusing (its MAV_MISSION_RESULT name),
 or --verify finding a different plan on the vehicle.
 """
