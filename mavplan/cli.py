@@ -26,7 +26,7 @@ COMMAND_MODULES = (
     "mavplan.commands.link",       # link (fake-link UDP proxy)
     "mavplan.commands.sitl_cmd",   # sitl
     "mavplan.commands.loop",       # replan, demo
-    "mavplan.commands.experiment", # experiment, generate
+    "mavplan.commands.experiment",  # experiment, generate
 )
 
 
@@ -40,7 +40,7 @@ LAZY_COMMANDS: dict[str, dict[str, str]] = {
         "plan": "plan every UAV from what is known before take-off",
         "simulate": "fly the mission in process and print the paper's Table 2"},
     "mavplan.commands.missions": {
-        "convert": "convert a mission between .plan and .waypoints",
+        "convert": "convert a mission between .plan and .waypoints, or to a .geojson / .kml map",
         "check": "validate a mission file for an autopilot"},
     "mavplan.commands.transfer": {
         "upload": "upload a .plan / .waypoints file to a vehicle",
@@ -48,10 +48,13 @@ LAZY_COMMANDS: dict[str, dict[str, str]] = {
     "mavplan.commands.link": {
         "link": "lossy UDP proxy (fake radio link) between two ports"},
     "mavplan.commands.sitl_cmd": {
-        "sitl": "run simulated PX4-style vehicles for a scenario"},
+        "sitl": "run simulated PX4 or ArduCopter vehicles for a scenario"},
     "mavplan.commands.loop": {
         "replan": "the mission-loop daemon: one planning agent per UAV",
         "demo": "fly the whole loop on loopback and print the paper's Table 2"},
+    "mavplan.commands.experiment": {
+        "experiment": "run a Monte Carlo campaign from a spec",
+        "generate": "write one random habitat as a scenario file"},
 }
 
 

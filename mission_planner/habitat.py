@@ -11,7 +11,6 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 import numpy.typing as npt
 
@@ -63,31 +62,6 @@ def danger_map(strength: FloatMap, kernel: Kernel) -> FloatMap:
         xs_src = slice(max(-dx, 0), nx + min(-dx, 0))
         survive[ys_dst, xs_dst] *= 1.0 - k * strength[ys_src, xs_src]
     return 1.0 - survive
-
-
-@numba.njit(cache=True, nogil=True)
-def _belief_danger(state: npt.NDArray[np.int8], q: float, fs: float, dxs: npt.NDArray[np.int64],
-                   dys: npt.NDArray[np.int64], ks: npt.NDArray[np.float64],
-                   idx: npt.NDArray[np.int64], out: FloatMap) -> None:  # pragma: no cover
-    """`danger_map` of a belief at the flat cells `idx` of `out`: the same operations in
-    the same order, so the same numbers to the bit (a = p_O * fs, factors in offset order)."""
-    ny, nx = state.shape
-    a_unk = q * fs
-    a_occ = 1.0 * fs
-    a_emp = 0.0 * fs
-    flat = out.ravel()
-    for i in idx:
-        y = i // nx
-        x = i - y * nx
-        survive = 1.0
-        for o in range(len(ks)):
-            jx = x - dxs[o]
-            jy = y - dys[o]
-            if 0 <= jx < nx and 0 <= jy < ny:
-                st = state[jy, jx]
-                a = a_unk if st == -1 else (a_occ if st == 1 else a_emp)
-                survive *= 1.0 - ks[o] * a
-        flat[i] = 1.0 - survive
 
 
 def truth_strength(grid: Grid, threat: Threat) -> FloatMap:
@@ -244,7 +218,9 @@ class Belief:
             ny, nx = self.state.shape
             d = np.full((ny, nx), 1.0 - survive)
             idx = self._special_cells(reach)
-            _belief_danger(self.state, self.prior, fs,
+            from mission_planner.danger_kernel import belief_danger
+
+            belief_danger(self.state, self.prior, fs,
                            np.array([o[0] for o in off], dtype=np.int64),
                            np.array([o[1] for o in off], dtype=np.int64),
                            np.array([o[2] for o in off], dtype=np.float64), idx, d)

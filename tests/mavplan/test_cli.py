@@ -64,7 +64,7 @@ CASES: list[tuple[list[str], str]] = [
     # convert / check
     (["convert", "MISSING.plan", "out.plan"], "MISSING.plan"),
     (["convert", "in.kml", "out.plan"], "IN"),
-    (["convert", "PLAN", "out.kml"], "OUT"),
+    (["convert", "PLAN", "out.gpx"], "OUT"),
     (["convert", "PLAN", "out.plan", "--autopilot", "inav"], "--autopilot"),
     (["convert", "PLAN"], "OUT"),
     (["check", "MISSING.plan"], "MISSING.plan"),
