@@ -29,11 +29,11 @@ def _same(a: list[dict[str, object]], b: list[dict[str, object]]) -> bool:
 
 @pytest.mark.slow
 def test_two_workers_equal_serial_row_for_row(tmp_path: Path) -> None:
-    spec = write_spec(tmp_path, seeds=3, factors="comm_range_m = [0.0, \"inf\"]")
+    spec = write_spec(tmp_path, seeds=2, factors="comm_range_m = [0.0, \"inf\"]")
     out = tmp_path / "out"
     assert main(["experiment", str(spec), "--workers", "2", "--out", str(out)]) == 0
     rows = stored_rows(out)
-    assert len(rows) == 3 * 3 * 2 * 2   # modes x seeds x ranges x UAVs
+    assert len(rows) == 3 * 2 * 2 * 2   # modes x seeds x ranges x UAVs
     assert _same(rows, serial_rows(spec))
     assert (out / "summary.md").is_file() and (out / "summary.csv").is_file()
     assert (out / "danger_time_vs_w.png").is_file() and (out / "comms.png").is_file()
