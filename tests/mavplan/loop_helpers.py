@@ -63,3 +63,13 @@ class Loop:
             if f.exists():
                 out.append(f"--- {f.name}\n" + f.read_text()[-4000:])
         return "\n".join(out)
+
+
+def wait_daemon(proc: subprocess.Popen[Any], timeout: float, lp: Loop) -> None:
+    """Wait for a daemon process; fail with every process's log if it does not finish."""
+    import pytest
+
+    try:
+        proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"daemon did not finish in {timeout} s\n{lp.logs()}")

@@ -4,8 +4,6 @@ mavplan's SITL in ArduPilot mode and the daemon as processes, real UDP on 127.0.
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import pytest
@@ -16,13 +14,6 @@ from mission_planner.scenario import load_scenario
 from tests.mavplan.loop_helpers import Loop
 
 pytestmark = pytest.mark.slow
-
-
-@pytest.fixture
-def loop(tmp_path: Path) -> Iterator[Loop]:
-    lp = Loop("small", tmp_path, n=3)
-    yield lp
-    lp.close()
 
 
 def _fly(loop: Loop, sitl: list[str], daemon: list[str]) -> dict[str, Any]:

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import signal
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -13,29 +12,15 @@ import pytest
 from mavplan.demo import flights_from_report
 from mission_planner.metrics import evaluate
 from mission_planner.scenario import load_scenario
-from tests.mavplan.loop_helpers import Loop, stop
+from tests.mavplan.loop_helpers import Loop, stop, wait_daemon
 
 pytestmark = pytest.mark.slow
-
-
-@pytest.fixture
-def loop(tmp_path: Path) -> Iterator[Loop]:
-    lp = Loop("small", tmp_path, n=3)
-    yield lp
-    lp.close()
-
-
-def _wait(proc: object, timeout: float, lp: Loop) -> None:
-    try:
-        proc.wait(timeout=timeout)  # type: ignore[attr-defined]
-    except Exception:
-        pytest.fail(f"daemon did not finish in {timeout} s\n{lp.logs()}")
 
 
 def test_realtime_loop_all_arrive_and_replan_in_flight(loop: Loop) -> None:
     loop.start_sitl("--speedup", "20")
     d = loop.start_daemon("--exit-when-done", "--w", "0.5")
-    _wait(d, 180, loop)
+    wait_daemon(d, 180, loop)
     rep = loop.report()
     assert all(u["done"] and not u["lost"] for u in rep["uavs"]), loop.logs()
     sc = load_scenario("small")
@@ -67,7 +52,7 @@ def test_sigkill_daemon_resumes_from_state(loop: Loop, tmp_path: Path) -> None:
     seen_before = {(r["o"], r["s"]) for recs in before.values() for r in recs if r["r"] == "obs"}
     d2 = loop.start_daemon("--state", str(state), "--w", "0.5", "--exit-when-done",
                            report="second.json")
-    _wait(d2, 180, loop)
+    wait_daemon(d2, 180, loop)
     rep = loop.report("second.json")
     assert all(u["done"] and not u["lost"] for u in rep["uavs"]), loop.logs()
     sc = load_scenario("small")
@@ -125,7 +110,7 @@ def test_vehicle_shot_down_others_complete(tmp_path: Path) -> None:
     try:
         lp.start_sitl("--speedup", "20", "--lethal")
         d = lp.start_daemon("--exit-when-done", "--w", "0")
-        _wait(d, 180, lp)
+        wait_daemon(d, 180, lp)
         rep = lp.report()
         by = {u["id"]: u for u in rep["uavs"]}
         assert by[2]["lost"] and not by[2]["done"], lp.logs()
@@ -137,7 +122,7 @@ def test_vehicle_shot_down_others_complete(tmp_path: Path) -> None:
 def _lockstep_run(loop: Loop, *daemon_args: str) -> dict:
     loop.start_sitl("--lockstep")
     d = loop.start_daemon("--exit-when-done", "--lockstep", "--w", "0.5", *daemon_args)
-    _wait(d, 180, loop)
+    wait_daemon(d, 180, loop)
     return loop.report()
 
 
@@ -171,7 +156,7 @@ def test_lossy_vehicle_links_all_arrive_and_converge(loop: Loop) -> None:
     where a report was lost for good behind a gap)."""
     loop.start_sitl("--speedup", "10", "--link-loss", "0.2", "--seed", "5")
     d = loop.start_daemon("--exit-when-done", "--w", "0.5", "--link-loss", "0.2", "--seed", "5")
-    _wait(d, 200, loop)
+    wait_daemon(d, 200, loop)
     rep = loop.report()
     assert all(u["done"] and not u["lost"] for u in rep["uavs"]), loop.logs()
     assert len({json.dumps(sorted(u["belief"])) for u in rep["uavs"]}) == 1

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -15,13 +14,6 @@ from mission_planner.scenario import load_scenario
 from tests.mavplan.loop_helpers import Loop, stop
 
 pytestmark = pytest.mark.slow
-
-
-@pytest.fixture
-def loop(tmp_path: Path) -> Iterator[Loop]:
-    lp = Loop("small", tmp_path, n=3)
-    yield lp
-    lp.close()
 
 
 def test_signed_lockstep_loop_completes_and_equals_simulate(loop: Loop, tmp_path: Path) -> None:

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import threading
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -18,23 +17,9 @@ from mavplan.demo import flights_from_report
 from mavplan.procs import port_free
 from mission_planner.metrics import evaluate
 from mission_planner.scenario import load_scenario
-from tests.mavplan.loop_helpers import Loop
+from tests.mavplan.loop_helpers import Loop, wait_daemon
 
 pytestmark = pytest.mark.slow
-
-
-@pytest.fixture
-def loop(tmp_path: Path) -> Iterator[Loop]:
-    lp = Loop("small", tmp_path, n=3)
-    yield lp
-    lp.close()
-
-
-def _wait(proc: object, timeout: float, lp: Loop) -> None:
-    try:
-        proc.wait(timeout=timeout)  # type: ignore[attr-defined]
-    except Exception:
-        pytest.fail(f"daemon did not finish in {timeout} s\n{lp.logs()}")
 
 
 def test_three_processes_signed_lockstep_equal_simulate(loop: Loop, tmp_path: Path) -> None:
@@ -51,7 +36,7 @@ def test_three_processes_signed_lockstep_equal_simulate(loop: Loop, tmp_path: Pa
             "--lockstep", "--exit-when-done", "--w", "0.5",
             report=f"r{uid}.json", log_name=f"replan{uid}.log"))
     for d in daemons:
-        _wait(d, 150, loop)
+        wait_daemon(d, 150, loop)
         assert d.returncode == 0, loop.logs()
     uavs = [u for uid in (1, 2, 3) for u in loop.report(f"r{uid}.json")["uavs"]]
     assert [u["id"] for u in uavs] == [1, 2, 3]
@@ -101,7 +86,7 @@ def test_vehicle_never_ready_is_named_and_the_others_fly(loop: Loop) -> None:
     with _NeverReady(port, sysid=7):
         d = loop.start_daemon("--exit-when-done", "--w", "0.5", "--ready-timeout", "4",
                               "--vehicle", f"2=udpin:127.0.0.1:{port}")
-        _wait(d, 120, loop)
+        wait_daemon(d, 120, loop)
     assert d.returncode == 1, loop.logs()
     log = (loop.tmp / "replan.log").read_text()
     errors = [line for line in log.splitlines() if line.startswith("error:")]
