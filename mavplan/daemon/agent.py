@@ -479,6 +479,7 @@ class Agent:
         self.vehicle.set_message_interval(mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
                                           position_us)
         self.vehicle.set_message_interval(mavlink.MAVLINK_MSG_ID_ATTITUDE, ATTITUDE_INTERVAL_US)
+        self.adapter.request_telemetry(self.vehicle)
         self.log.info("vehicle system %d on %s: %s autopilot, %s sensor", self.vehicle.sysid,
                       self.vehicle.url, self.adapter.flavour, self.sensor.name)
         return True

@@ -60,3 +60,29 @@ def test_arrived_when_complete_or_disarmed_after_flying() -> None:
     assert ap.arrived(_state(was_armed=True, armed=False))
     assert not ap.arrived(_state(was_armed=True, armed=True))
     assert not ap.arrived(_state())
+
+
+class _RecordingLink:
+    """Stands in for VehicleLink: records the SET_MESSAGE_INTERVAL requests."""
+
+    def __init__(self) -> None:
+        self.requests: list[tuple[int, int]] = []
+
+    def set_message_interval(self, msg_id: int, interval_us: int) -> bool:
+        self.requests.append((msg_id, interval_us))
+        return True
+
+
+def test_ardupilot_asks_for_the_status_streams_it_does_not_send_unasked() -> None:
+    link = _RecordingLink()
+    ArduPilotAdapter().request_telemetry(link)  # type: ignore[arg-type]
+    asked = dict(link.requests)
+    assert set(asked) == {mavlink.MAVLINK_MSG_ID_SYS_STATUS, mavlink.MAVLINK_MSG_ID_GPS_RAW_INT,
+                          mavlink.MAVLINK_MSG_ID_MISSION_CURRENT}
+    assert all(0 < us <= 1_000_000 for us in asked.values())
+
+
+def test_px4_asks_for_no_extra_streams() -> None:
+    link = _RecordingLink()
+    Px4Adapter().request_telemetry(link)  # type: ignore[arg-type]
+    assert link.requests == []

@@ -7,7 +7,9 @@ the mission with MAV_CMD_MISSION_START; plane arms in AUTO and takes off at once
 mission uploaded while flying AUTO replaces the stored one in place, but the vehicle
 keeps flying the item it runs (a copy in RAM) and its index; so the agent then makes the
 waypoint ahead current with MAV_CMD_DO_SET_MISSION_CURRENT (MISSION_SET_CURRENT on older
-firmware), which starts that item at once.
+firmware), which starts that item at once. Over a plain serial/UDP link (stream rates 0)
+ArduCopter sends only HEARTBEAT and STATUSTEXT unasked, so the adapter requests SYS_STATUS
+(pre-arm health), GPS_RAW_INT (fix) and MISSION_CURRENT (progress) itself.
 """
 
 from __future__ import annotations
@@ -32,6 +34,9 @@ MODE_RETRY_S = 1.0
 class ArduPilotAdapter(AutopilotAdapter):
     flavour = "ardupilot"
     verify_before_flight = True   # a failed upload can leave a truncated, mixed mission
+    requested_streams = (mavlink.MAVLINK_MSG_ID_SYS_STATUS, mavlink.MAVLINK_MSG_ID_GPS_RAW_INT,
+                         mavlink.MAVLINK_MSG_ID_MISSION_CURRENT)
+    requested_interval_us = 500_000   # 2 Hz
 
     def __init__(self, plane: bool = False) -> None:
         self.plane = plane

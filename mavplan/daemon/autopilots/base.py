@@ -30,6 +30,18 @@ class AutopilotAdapter(ABC):
     """An in-flight upload names the item to fly to (MISSION_ITEM_INT current = 1)."""
     verify_before_flight: bool = False
     """Download the first mission and compare its stored form before arming."""
+    requested_streams: tuple[int, ...] = ()
+    """Message ids the vehicle sends only when asked (SET_MESSAGE_INTERVAL)."""
+    requested_interval_us: int = 500_000
+
+    # ------------------------------------------------------------------ telemetry
+
+    def request_telemetry(self, link: VehicleLink) -> None:
+        """Ask for the status messages readiness and progress need but the vehicle does
+        not stream by itself; a refusal is not fatal (the agent goes on with what it
+        hears)."""
+        for msg_id in self.requested_streams:
+            link.set_message_interval(msg_id, self.requested_interval_us)
 
     # ------------------------------------------------------------------ readiness
 
