@@ -27,7 +27,8 @@
   mission ran; 1 once the LAND disarm resets it), total without home, mission_state
   (never PAUSED: a stopped mission is NOT_STARTED), mission_mode 1 in AUTO, ids 0.
   MISSION_ITEM_REACHED once per item completed in AUTO (takeoff, waypoints, DO_ items),
-  none for NAV_LAND (the copter lands and disarms, without a text).
+  none for NAV_LAND (the copter lands and disarms, "Disarming motors"; its MISSION_CURRENT
+  stays ACTIVE, never COMPLETE).
 
 Not reproduced: RC, manual flight, EKF failsafes, terrain, rally points, DO_JUMP counters,
 the exact timing of ArduPilot's boot.
@@ -354,7 +355,7 @@ class ArduCopter(Personality):
             if nav.in_mission_mode() and nav.started:
                 self.vehicle.statustext("Auto mission changed but failed to restart command"
                                         if short else "Auto mission changed, restarted command",
-                                        6)
+                                        M.MAV_SEVERITY_CRITICAL)
         else:
             nav.set_mission(plan.items, 1 if len(plan.items) > 1 else 0)
         self.vehicle.current_changed(nav.current)
@@ -374,8 +375,10 @@ class ArduCopter(Personality):
             state = MS_NO_MISSION
         elif self.stopped:
             state = MS_NOT_STARTED
-        elif nav.complete and self.mission_ran and self._landed_at_end():
-            state, seq = MS_ACTIVE, 1  # reset on the LAND disarm: restarted at item 1
+        elif nav.complete and self.mission_ran and self._ends_with_land():
+            # the LAND item runs until the disarm, which resets the mission: restarted at
+            # item 1; never COMPLETE
+            state, seq = MS_ACTIVE, (seq if nav.armed else 1)
         elif nav.complete and self.mission_ran:
             state = MS_COMPLETE
         elif nav.in_mission_mode() and nav.started:
@@ -386,14 +389,13 @@ class ArduCopter(Personality):
             seq, total, state, 1 if self.custom_mode() == AUTO else 0,
             0, 0, 0)  # ArduPilot 4.5 leaves mission_id / fence_id / rally_points_id 0
 
-    def _landed_at_end(self) -> bool:
+    def _ends_with_land(self) -> bool:
         nav = self.vehicle.nav
-        return (not nav.armed and bool(nav.items)
-                and nav.items[-1].item.command == M.MAV_CMD_NAV_LAND)
+        return bool(nav.items) and nav.items[-1].item.command == M.MAV_CMD_NAV_LAND
 
     def nav_text(self, text: str, severity: int) -> None:
         if text.startswith("Disarmed by auto disarm"):
-            return  # ArduCopter disarms from the LAND verify without a text
+            text = "Disarming motors"  # ArduCopter disarms from the LAND verify
         self.vehicle.statustext(text, severity)
 
     def reports_reached(self, seq: int) -> bool:

@@ -210,10 +210,12 @@ def test_guided_arm_mission_start_flies_to_the_end_and_lands(ap: Fleet, gcs: Gcs
     reached = [m.seq for m in gcs.log if m.get_type() == "MISSION_ITEM_REACHED"]
     assert len(reached) == len(set(reached))  # once each, no repeats
     assert len(build.items) - 1 not in reached  # NAV_LAND: lands and disarms silently
-    assert not _said(gcs, "Disarmed by")
+    assert not _said(gcs, "Disarmed by") and _said(gcs, "Disarming motors")
     # the disarm resets the mission: restarted at item 1, disarmed
     mc = gcs.wait("MISSION_CURRENT", timeout=10)
     assert mc is not None and (mc.seq, mc.mission_state) == (1, M.MISSION_STATE_ACTIVE)
+    assert not [m for m in gcs.log if m.get_type() == "MISSION_CURRENT"
+                and m.mission_state == M.MISSION_STATE_COMPLETE]  # never COMPLETE
 
 
 def test_missing_takeoff_refuses_auto_on_the_ground(ap: Fleet, gcs: Gcs,
@@ -267,7 +269,10 @@ def test_upload_in_flight_restarts_the_running_index_from_the_new_mission(
         new = build_mission(small, 1, [(3, 2), (5, 4)], "ardupilot", include_takeoff=False)
         assert new.items[3].command == M.MAV_CMD_NAV_WAYPOINT  # 2 wp (3, 2), 3 wp (5, 4)
         assert _upload(gcs, new.items)[0].type == M.MAV_MISSION_ACCEPTED
-        assert _said(gcs, "Auto mission changed, restarted command")
+        gcs.collect(0.2)
+        assert [m.severity for m in gcs.log if m.get_type() == "STATUSTEXT" and
+                "Auto mission changed, restarted command" in m.text][-1:] == [
+                    M.MAV_SEVERITY_CRITICAL]
         assert gcs.wait("MISSION_ITEM_REACHED", timeout=60, pred=lambda m: m.seq == 3)
         u, w = v.nav.st.x / small.grid.cell_size_m, v.nav.st.y / small.grid.cell_size_m
     assert (int(u), int(w)) == (5, 4)  # item 3 of the new mission, not (7, 2) of the old

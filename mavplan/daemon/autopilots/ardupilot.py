@@ -4,10 +4,11 @@ Missions hold a home placeholder at seq 0 and start with NAV_TAKEOFF (the flavou
 `mavplan plan --autopilot ardupilot` writes). Copter is ready once GUIDED is accepted
 (it needs a position estimate) and the pre-arm checks pass; it arms in GUIDED and starts
 the mission with MAV_CMD_MISSION_START; plane arms in AUTO and takes off at once. A
-mission uploaded while flying AUTO replaces the stored one in place, but the vehicle
-keeps flying the item it runs (a copy in RAM) and its index; so the agent then makes the
-waypoint ahead current with MAV_CMD_DO_SET_MISSION_CURRENT (MISSION_SET_CURRENT on older
-firmware), which starts that item at once. Over a plain serial/UDP link (stream rates 0)
+mission uploaded while flying AUTO replaces the stored one in place and keeps the index;
+ArduCopter then restarts the NEW mission's item at that index ("Auto mission changed,
+restarted command"), and the agent makes the waypoint ahead current with
+MAV_CMD_DO_SET_MISSION_CURRENT (MISSION_SET_CURRENT on older firmware), which starts that
+item at once. Over a plain serial/UDP link (stream rates 0)
 ArduCopter sends only HEARTBEAT and STATUSTEXT unasked, so the adapter requests SYS_STATUS
 (pre-arm health), GPS_RAW_INT (fix) and MISSION_CURRENT (progress) itself.
 """
