@@ -210,18 +210,10 @@ def simulate_with_comms(scenario: Scenario, config: RunConfig,
         for u in active:
             if u.t_next - now > SAME_INSTANT_S:
                 continue
-            u.arrived_now = True
             events += 1
-            u.flown += step_length(u.plan[0], u.plan[1])
-            u.plan = u.plan[1:]
-            cell = u.pos
-            u.entered.append(cell)
-            u.times.append(u.t_next)
+            cell = u.enter_next()
             u.prior.append(float(m.beliefs[u.spec.id].danger()[cell[1], cell[0]]))
-            if config.lethal and rng.random() < p_truth[cell[1], cell[0]]:
-                u.lost = True
-                u.sensed.append(())
-                log.info("t=%.1f s: UAV %d shot down over %s", now, u.spec.id, cell)
+            if config.lethal and u.shot_down(rng, p_truth, now):
                 continue
             m.sense(u, cell, truth, now)
             if cell == u.spec.goal:

@@ -143,6 +143,27 @@ class _Uav:
     def pos(self) -> Cell:
         return self.plan[0]
 
+    def enter_next(self) -> Cell:
+        """Arrive at the next cell centre of the plan and record the entry (its prior danger
+        is the caller's: one shared belief, or this UAV's own)."""
+        self.arrived_now = True
+        self.flown += step_length(self.plan[0], self.plan[1])
+        self.plan = self.plan[1:]
+        cell = self.pos
+        self.entered.append(cell)
+        self.times.append(self.t_next)
+        return cell
+
+    def shot_down(self, rng: np.random.Generator, p_truth: FloatMap, now: float) -> bool:
+        """Lethal mode on entering the current cell (docs/model.md#lethal-mode): one draw."""
+        cell = self.pos
+        if rng.random() >= p_truth[cell[1], cell[0]]:
+            return False
+        self.lost = True
+        self.sensed.append(())
+        log.info("t=%.1f s: UAV %d shot down over %s", now, self.spec.id, cell)
+        return True
+
 
 class MissionPlanner:
     """Plans for UAVs from a belief: the step shared by simulate, plan and the daemon."""
@@ -257,18 +278,10 @@ def simulate(scenario: Scenario, config: RunConfig,
         for u in active:
             if u.t_next - now > SAME_INSTANT_S:
                 continue
-            u.arrived_now = True
             events += 1
-            u.flown += step_length(u.plan[0], u.plan[1])
-            u.plan = u.plan[1:]
-            cell = u.pos
-            u.entered.append(cell)
-            u.times.append(u.t_next)
+            cell = u.enter_next()
             u.prior.append(belief.danger_at(cell))
-            if config.lethal and rng.random() < p_truth[cell[1], cell[0]]:
-                u.lost = True
-                u.sensed.append(())
-                log.info("t=%.1f s: UAV %d shot down over %s", now, u.spec.id, cell)
+            if config.lethal and u.shot_down(rng, p_truth, now):
                 continue
             block = sense_block(cell, truth)
             u.sensed.append(tuple(block))
