@@ -7,8 +7,9 @@ mission items, upload while the vehicle flies, set current so that the vehicle f
 from where it is. Observations that arrive during a replan are coalesced into the next.
 
 The agent wires parts with one job each: the vehicle link (vehicle.py), the autopilot
-adapter (autopilots/), the sensor source (sensors.py), where the vehicle is along its
-plan (tracker.py), and swarm sync (sync.py over swarm.py's link).
+adapter (autopilots/), the sensor source (sensors.py), what it knows (knowledge.py),
+where the vehicle is along its plan (tracker.py), the flight lifecycle (lifecycle.py),
+the replanning (replanner.py) and swarm sync (sync.py over swarm.py's link).
 """
 
 from __future__ import annotations
@@ -16,32 +17,28 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections import deque
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from mavlink_bridge import lockstep as ls
 from mavlink_bridge.dialect import mavlink
 from mavlink_bridge.link import LinkConfig
-from mavlink_bridge.mission_client import MissionError, compare_plans
-from mavlink_bridge.observations import PAYLOAD_TYPE_OBSERVATION, Observation, ObservationReceiver
+from mavlink_bridge.observations import PAYLOAD_TYPE_OBSERVATION, ObservationReceiver
 from mavlink_bridge.signing import SigningConfig
-from mavplan.daemon.autopilots import AutopilotAdapter, StartError, adapter_for
-from mavplan.daemon.sensors import POSITION_INTERVAL_S, SensorSource, make_sensor
-from mavplan.daemon.store import ObservationStore, StateLog, obs_from_record, obs_record
+from mavplan.daemon.knowledge import Knowledge
+from mavplan.daemon.lifecycle import FlightLifecycle
+from mavplan.daemon.replanner import Replanner
+from mavplan.daemon.report import AgentReport, ReplanRecord
+from mavplan.daemon.sensors import SensorSource, make_sensor
+from mavplan.daemon.store import ObservationStore
 from mavplan.daemon.swarm import SwarmLink, SwarmTransport
 from mavplan.daemon.sync import SwarmSync
-from mavplan.daemon.tracker import PlanTracker, waypoint_ahead
+from mavplan.daemon.tracker import PlanTracker
 from mavplan.daemon.vehicle import VehicleLink
-from mission_planner.geodesy import georef_for
-from mission_planner.habitat import Belief
-from mission_planner.metrics import Flight, Visit, block_centre
-from mission_planner.mission_builder import MissionBuild, build_mission
-from mission_planner.mission_items import MissionItem
-from mission_planner.scenario import Cell, Scenario, UavSpec
-from mission_planner.simulate import MissionPlanner, RunConfig
-from mission_planner.sweep import l_min
+from mission_planner.metrics import Flight
+from mission_planner.scenario import Scenario, UavSpec
+from mission_planner.simulate import RunConfig
 
 log = logging.getLogger(__name__)
 
@@ -50,10 +47,6 @@ LOCKSTEP_LOSS_S = 0.1      # a lockstep step still short of reports after this: 
 LOCKSTEP_DIGEST_S = 0.1    # then digests this often until they are recovered
 FINISHED_WAIT_S = 2.0      # a finished agent does not wait longer than this for the last step
 FINAL_SYNC_S = 5.0         # at the end, how long to wait for the peers' digests to match
-UPLOAD_ATTEMPTS = 3
-STORAGE_RETRY_S = 1.0      # mission storage not ready (NO_SPACE after boot): retry after this
-ATTITUDE_INTERVAL_US = 1_000_000
-POSITION_INTERVAL_US = 200_000
 
 
 @dataclass
@@ -76,34 +69,6 @@ class AgentOptions:
     ready_timeout: float = 60.0
 
 
-@dataclass
-class ReplanRecord:
-    trigger: str
-    t_wall: float
-    plan_ms: float
-    upload_ms: float
-    latency_ms: float
-    w: float
-    budget_left: float | None
-    uploaded: bool
-
-
-@dataclass
-class AgentReport:
-    uav_id: int
-    sysid: int
-    flight: Flight
-    done: bool = False
-    lost: bool = False
-    error: str = ""
-    autopilot: str = ""
-    sensor: str = ""
-    replans: list[ReplanRecord] = field(default_factory=list)
-    uploads: int = 0
-    upload_failures: int = 0
-    belief_state: list[list[int]] = field(default_factory=list)
-
-
 class Agent:
     def __init__(self, opts: AgentOptions) -> None:
         self.opts = opts
@@ -111,40 +76,18 @@ class Agent:
         self.spec: UavSpec = sc.fleet.uavs[opts.index]
         self.agent_id = opts.index + 1          # swarm identity and observer id
         self.uav_id = self.spec.id
-        self.belief = Belief.from_scenario(sc)
-        self.store = ObservationStore()
-        self.planner = MissionPlanner(sc, opts.run)
-        self.georef = georef_for(sc.grid)
-        self.trip_l_min = l_min(self.spec.start, self.spec.goal)
-        self.tracker = PlanTracker(self.spec.start, (sc.grid.nx, sc.grid.ny))
-        self.report = AgentReport(self.uav_id, self.agent_id, Flight(self.uav_id))
         self.stop_event = threading.Event()
         self.fleet_done = threading.Event()   # set by the runner once every agent finished
         self.log = logging.getLogger(f"{__name__}.uav{self.uav_id}")
-
-        self.dirty = False
-        self.dirty_since = 0.0
-        self.dirty_trigger = ""
-        self.mission: MissionBuild | None = None
-        self.mission_items: list[MissionItem] = []
-        self.mission_count = 0
-        self.step: ls.Step | None = None
+        self.report = AgentReport(self.uav_id, self.agent_id, Flight(self.uav_id))
+        self.tracker = PlanTracker(self.spec.start, (sc.grid.nx, sc.grid.ny))
+        self.knowledge = Knowledge(
+            sc, self.agent_id, self.report.flight, self.tracker,
+            None if opts.state_dir is None else opts.state_dir / f"uav{self.uav_id}.jsonl")
+        self.sensor: SensorSource = make_sensor(opts.sensor, sc, self.agent_id, opts.seed,
+                                                self.knowledge.first_seq)
         self.step_acked = -1
         self._step_wait_since: float | None = None
-        self._latencies: deque[float] = deque([0.1], maxlen=5)  # s, replan + upload
-        self.adapter: AutopilotAdapter | None = None
-        self.started = False
-
-        self.statelog: StateLog | None = None
-        self.resumed = False
-        if opts.state_dir is not None:
-            path = opts.state_dir / f"uav{self.uav_id}.jsonl"
-            self._restore(StateLog.replay(path))
-            self.statelog = StateLog(path)
-        first_seq = max((o.seq + 1 for o in self.store if o.observer == self.agent_id),
-                        default=0)
-        self.sensor: SensorSource = make_sensor(opts.sensor, sc, self.agent_id, opts.seed,
-                                                first_seq)
 
         self.vehicle = VehicleLink(
             opts.vehicle_url, expected_sysid=self.agent_id, signing=opts.signing,
@@ -158,76 +101,43 @@ class Agent:
         self.sync = SwarmSync(self.agent_id, self.store)
         self.swarm_rx = ObservationReceiver(grid_size=(sc.grid.nx, sc.grid.ny))
 
-    # ------------------------------------------------------------------ restore
-
-    def _restore(self, records: list[dict[str, Any]]) -> None:
-        plan: list[Cell] | None = None
-        flown: float | None = None
-        for rec in records:
-            kind = rec.get("r")
-            if kind == "obs":
-                obs = obs_from_record(rec)
-                if self.store.add(obs):
-                    self.belief.observe(obs.cells)
-            elif kind == "visit":
-                cell = (int(rec["c"][0]), int(rec["c"][1]))
-                sensed = tuple(((int(x), int(y)), bool(o)) for x, y, o in rec.get("s", []))
-                self.report.flight.visits.append(Visit(float(rec["t"]), cell, sensed))
-            elif kind == "plan":
-                plan = [(int(x), int(y)) for x, y in rec["p"]]
-                flown = float(rec["f"])
-        if records:
-            self.resumed = True
-            visits = self.report.flight.visits
-            self.tracker.resume([v.cell for v in visits], plan, flown)
-            self.log.info("resumed from the state log: %d observations, %d visits",
-                          self.store.total, len(visits))
-
-    def _persist(self, record: dict[str, Any]) -> None:
-        if self.statelog is not None:
-            self.statelog.append(record)
-
-    # ------------------------------------------------------------------ messages
+        self.flight = FlightLifecycle(
+            sc, self.spec, self.vehicle, self.report, self.knowledge, self.tracker,
+            autopilot=opts.autopilot, lockstep=opts.lockstep, ready_timeout=opts.ready_timeout,
+            pump=self._pump_for, stopped=self.stop_event.is_set)
+        self.replanner = Replanner(
+            sc, self.spec, opts.run, self.vehicle, self.flight, self.knowledge, self.tracker,
+            self.report, lockstep=opts.lockstep, ready_timeout=opts.ready_timeout,
+            pump=self._pump_for, stopped=self.stop_event.is_set, missions_dir=opts.missions_dir)
 
     @property
-    def flying(self) -> bool:
-        """Flying its mission now: from the accepted start (a HEARTBEAT showing the mode
-        may come a second later) until it disarms or arrives."""
-        st = self.vehicle.state
-        return (self.started and not (st.was_armed and not st.armed)
-                and not self.report.done and not self.report.lost)
+    def store(self) -> ObservationStore:
+        return self.knowledge.store
+
+    @property
+    def step(self) -> ls.Step | None:
+        """The vehicle's newest lockstep step."""
+        return self.flight.step
+
+    @property
+    def finished(self) -> bool:
+        return self.report.done or self.report.lost or bool(self.report.error)
+
+    # ------------------------------------------------------------------ messages
 
     def _on_vehicle(self, msg: Any) -> None:
         kind = msg.get_type()
         if kind == "TUNNEL" and int(msg.payload_type) == ls.PAYLOAD_TYPE_LOCKSTEP:
-            self._on_step(msg)
+            self.flight.on_step(msg)
             return
-        if (kind == "MISSION_ITEM_REACHED" and self.mission is not None
-                and self.mission.waypoint_cells
-                and int(msg.seq) == self.mission.first_waypoint_seq
-                + len(self.mission.waypoint_cells) - 1
-                and self.mission.waypoint_cells[-1] == self.spec.goal):
+        if kind == "MISSION_ITEM_REACHED" and self.replanner.goal_item_reached(int(msg.seq)):
             t = self.vehicle.state.position_time_s or 0.0
-            for obs in self.sensor.goal_reached(self.spec.goal, t):
-                self._own_report(obs)
-            return
-        for obs in self.sensor.on_message(msg, self.flying):
-            self._own_report(obs)
-
-    def _on_step(self, msg: Any) -> None:
-        try:
-            m = ls.decode(bytes(msg.payload)[:int(msg.payload_length)])
-        except ValueError:
-            return
-        if (isinstance(m, ls.Step) and m.sysid == self.vehicle.sysid
-                and (self.step is None or m.step >= self.step.step)):
-            self.step = m
-            visits = self.report.flight.visits
-            if (m.state in (ls.STATE_AT_CENTRE, ls.STATE_DONE) and visits
-                    and visits[-1].cell == m.cell):
-                # the exact simulated time of the visit (reports carry ms)
-                v = visits[-1]
-                visits[-1] = Visit(m.time_s, v.cell, v.sensed)
+            obs_list = self.sensor.goal_reached(self.spec.goal, t)
+        else:
+            obs_list = self.sensor.on_message(msg, self.flight.flying)
+        for obs in obs_list:
+            if self.knowledge.own_report(obs) is not None:
+                self.swarm.share(obs)   # relay to the swarm once, as the same (observer, seq)
 
     def _on_swarm(self, msg: Any) -> None:
         if msg.get_type() != "TUNNEL" or msg.get_srcSystem() == self.agent_id:
@@ -236,7 +146,7 @@ class Agent:
         if ptype == PAYLOAD_TYPE_OBSERVATION:
             obs = self.swarm_rx.handle_message(msg)
             if obs is not None:
-                self._learn(obs, "shared")
+                self.knowledge.learn(obs, "shared")
         elif ptype == ls.PAYLOAD_TYPE_DIGEST:
             try:
                 d = ls.decode(bytes(msg.payload)[:int(msg.payload_length)])
@@ -246,147 +156,6 @@ class Agent:
                 resend = self.sync.on_digest(d, time.monotonic())
                 if resend is not None:
                     self.swarm.resend(resend.peer, resend.observations)
-
-    def _own_report(self, obs: Observation) -> None:
-        centre = block_centre([c for c, _ in obs.cells], self.opts.scenario.grid)
-        new = self._learn(obs, "own")
-        if centre is not None and new is not None:
-            visits = self.report.flight.visits
-            if not visits or visits[-1].cell != centre:
-                t = obs.time_ms / 1000.0
-                if visits:
-                    # reports missed (e.g. while the daemon was down): the cells in between
-                    # come from the plan the vehicle flew
-                    for cell in self.tracker.between(visits[-1].cell, centre):
-                        self._add_visit(Visit(t, cell, ()))
-                self._add_visit(Visit(t, centre, obs.cells))
-                self.tracker.advance_to(centre)
-        if new is not None:  # relay to the swarm once, as the same (observer, seq)
-            self.swarm.share(obs)
-
-    def _add_visit(self, visit: Visit) -> None:
-        self.report.flight.visits.append(visit)
-        self._persist({"r": "visit", "t": visit.time_s, "c": list(visit.cell),
-                       "s": [[x, y, int(o)] for (x, y), o in visit.sensed]})
-
-    def _learn(self, obs: Observation, source: str) -> Observation | None:
-        """Store, log (durably) and apply; returns obs if it was not held before."""
-        if not self.store.add(obs):
-            return None
-        self._persist(obs_record(obs))
-        if self.belief.observe(obs.cells) and not self.dirty:
-            self.dirty = True
-            self.dirty_since = time.monotonic()
-            self.dirty_trigger = f"{source} obs {obs.observer}:{obs.seq}"
-        return obs
-
-    # ------------------------------------------------------------------ planning
-
-    def _grid_position(self) -> tuple[float, float] | None:
-        pos = self.vehicle.state.position_e7
-        if pos is None:
-            return None
-        u, v = self.georef.latlon_to_grid(pos[0] / 1e7, pos[1] / 1e7)
-        return float(u), float(v)
-
-    def _position_now(self) -> tuple[float, float] | None:
-        """The grid position for picking the waypoint ahead (none in lockstep: the vehicle
-        is held at the step's cell)."""
-        return None if self.opts.lockstep else self._grid_position()
-
-    def _origin(self) -> tuple[Cell, float, list[Cell]]:
-        """(plan origin, flown at origin, cells kept before it)."""
-        st = self.step
-        if self.opts.lockstep and st is not None:
-            flying = st.state == ls.STATE_FLYING and st.next_cell[0] >= 0
-            o = self.tracker.origin_at_step(st.cell, st.next_cell if flying else None)
-        else:
-            cells_per_s = self.spec.speed_mps / self.opts.scenario.grid.cell_size_m
-            # the slowest recent replan: a vehicle that passes the origin before its new
-            # mission is up has to cut across to it
-            lead = max(self._latencies) * self.vehicle.time_rate.rate * cells_per_s
-            o = self.tracker.origin_at(self._grid_position(), self.flying, lead)
-        return o.cell, o.flown, o.head
-
-    def replan(self, trigger: str, first: bool = False) -> bool:
-        """Plan from the current belief; upload if the path changed. True if the vehicle
-        holds a valid mission for the current belief afterwards."""
-        t0 = time.monotonic()
-        since = self.dirty_since if self.dirty_since else t0   # the triggering observation
-        origin, flown_at, head = self._origin()
-        req = self.planner.request(origin, self.spec.goal, self.trip_l_min, flown_at)
-        choice = self.planner.plan(self.belief.danger(), [req])[0]
-        path = choice.chosen.path
-        t1 = time.monotonic()
-        changed = self.tracker.replace(head, path) or first
-        if not first and origin == self.spec.goal:
-            changed = False   # arriving: the ending (land, loiter, RTL) is already flying
-        self._persist({"r": "plan", "p": [list(c) for c in self.tracker.plan],
-                       "f": self.tracker.flown})
-        uploaded = False
-        ok = True
-        if changed:
-            ok = self._upload(path, include_takeoff=first)
-            uploaded = ok
-        t2 = time.monotonic()
-        rec = ReplanRecord(trigger, t0, (t1 - t0) * 1e3, (t2 - t1) * 1e3,
-                           (t2 - since) * 1e3, choice.chosen.w, choice.budget, uploaded)
-        if uploaded and not first:
-            self._latencies.append(t2 - t0)
-        if not first:
-            self.report.replans.append(rec)
-            self.report.flight.replans += 1
-        self.log.info("replan (%s): %.1f ms plan, %.1f ms upload, %.1f ms since the "
-                      "observation, w=%.2f, budget left %s, %s",
-                      trigger, rec.plan_ms, rec.upload_ms, rec.latency_ms, rec.w,
-                      "-" if choice.budget is None else f"{choice.budget:.2f}",
-                      "uploaded" if uploaded else ("unchanged" if ok else "UPLOAD FAILED"))
-        return ok
-
-    def _upload(self, path: list[Cell], include_takeoff: bool) -> bool:
-        assert self.adapter is not None
-        build = build_mission(self.opts.scenario, self.uav_id, path,
-                              autopilot=self.adapter.flavour, include_takeoff=include_takeoff)
-        items = build.items
-        if not include_takeoff and self.adapter.marks_current:
-            # the vehicle switches to the new mission as soon as it is complete: name the
-            # item to fly to in the upload itself (then confirmed by set current)
-            k = waypoint_ahead(path, build.waypoint_cells, self._position_now())
-            seq = build.first_waypoint_seq + k
-            items = [replace(it, current=int(it.seq == seq)) for it in items]
-        attempt = 0
-        end = time.monotonic() + self.opts.ready_timeout
-        while attempt < UPLOAD_ATTEMPTS and not self.stop_event.is_set():
-            try:
-                self.vehicle.client.upload(items)
-                self.mission = build
-                if not include_takeoff:
-                    k = waypoint_ahead(path, build.waypoint_cells, self._position_now())
-                    self.adapter.set_current(self.vehicle, build.first_waypoint_seq + k)
-                self.mission_items = build.items
-                self.mission_count += 1
-                self.report.uploads += 1
-                self._save_mission(build.items)
-                return True
-            except MissionError as exc:
-                if self.adapter.retry_upload_later(exc) and time.monotonic() < end:
-                    self.log.info("mission storage not ready (%s); retrying", exc)
-                    self._pump_for(STORAGE_RETRY_S)
-                    continue
-                attempt += 1
-                self.report.upload_failures += 1
-                self.log.warning("upload attempt %d failed: %s", attempt, exc)
-        return False
-
-    def _save_mission(self, items: list[MissionItem]) -> None:
-        if self.opts.missions_dir is None:
-            return
-        from mission_planner.mission_builder import home_of
-        from mission_planner.plan_file import make_plan, write_plan
-
-        self.opts.missions_dir.mkdir(parents=True, exist_ok=True)
-        path = self.opts.missions_dir / f"uav{self.uav_id}_{self.mission_count:03d}.plan"
-        write_plan(path, make_plan(items, home_of(self.opts.scenario, self.uav_id)))
 
     # ------------------------------------------------------------------ main loop
 
@@ -407,45 +176,6 @@ class Agent:
     def _send_digest(self) -> None:
         self.swarm.send_digest(self.sync.digest(time.monotonic(), finished=self.finished))
 
-    @property
-    def finished(self) -> bool:
-        return self.report.done or self.report.lost or bool(self.report.error)
-
-    def _check_done(self) -> None:
-        st = self.step
-        vs = self.vehicle.state
-        assert self.adapter is not None
-        plan = self.tracker.plan
-        if self.opts.lockstep and st is not None:
-            if st.state == ls.STATE_DONE:
-                self.report.done = True
-            elif st.state == ls.STATE_LOST:
-                self.report.lost = True
-        elif plan[0] == self.spec.goal and (
-                vs.mission_state == mavlink.MISSION_STATE_COMPLETE or len(plan) == 1):
-            self.report.done = True
-        elif self.adapter.arrived(vs) and self.mission_items and self._at_goal():
-            # the vehicle says it is done at the goal, but reports went missing on the way:
-            # what it flew is the rest of the plan
-            visits = self.report.flight.visits
-            filled = 0
-            if visits:
-                for cell in self.tracker.between(visits[-1].cell, self.spec.goal) + [
-                        self.spec.goal]:
-                    if cell != visits[-1].cell:
-                        self._add_visit(Visit(visits[-1].time_s, cell, ()))
-                        filled += 1
-            self.log.warning("mission complete at the goal; %d cells without a sensor report "
-                             "filled in from the plan", filled)
-            self.report.done = True
-        if self.vehicle.lost and not self.report.done:
-            self.report.lost = True
-            self.log.warning("vehicle %d lost: no heartbeat", self.vehicle.sysid)
-
-    def _at_goal(self) -> bool:
-        pos = self._grid_position()
-        return pos is not None and self.tracker.clamp(pos) == self.spec.goal
-
     def run(self) -> None:
         try:
             self._run()
@@ -455,102 +185,31 @@ class Agent:
         finally:
             self.close()
 
-    def _fail(self, reason: str) -> None:
-        self.report.error = (f"uav {self.uav_id} (vehicle {self.vehicle.url}, system "
-                             f"{self.vehicle.sysid}): {reason}")
-        self.log.error("%s", self.report.error)
-
-    def _connect(self) -> bool:
-        """Wait for the vehicle's HEARTBEAT, pick its adapter, ask for telemetry."""
-        end = time.monotonic() + self.opts.ready_timeout
-        while not self.vehicle.state.heard:
-            if self.stop_event.is_set():
-                return False
-            if time.monotonic() > end:
-                self._fail(f"no HEARTBEAT in {self.opts.ready_timeout:g} s")
-                return False
-            self._pump(0.05)
-        self.adapter = adapter_for(self.opts.autopilot, self.vehicle.state)
-        self.report.autopilot = self.adapter.flavour
-        self.report.sysid = self.vehicle.sysid
-        position_us = (round(POSITION_INTERVAL_S * 1e6) if self.sensor.wants_positions
-                       else POSITION_INTERVAL_US)
-        # the agent needs positions and progress, not a 50 Hz attitude stream
-        self.vehicle.set_message_interval(mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
-                                          position_us)
-        self.vehicle.set_message_interval(mavlink.MAVLINK_MSG_ID_ATTITUDE, ATTITUDE_INTERVAL_US)
-        self.adapter.request_telemetry(self.vehicle)
-        self.log.info("vehicle system %d on %s: %s autopilot, %s sensor", self.vehicle.sysid,
-                      self.vehicle.url, self.adapter.flavour, self.sensor.name)
-        return True
-
-    def _take_off(self) -> bool:
-        assert self.adapter is not None
-        try:
-            self.adapter.wait_ready(self.vehicle, self.opts.ready_timeout,
-                                    lambda: self._pump(0.05), self.stop_event.is_set)
-        except StartError as exc:
-            self._fail(str(exc))
-            return False
-        while not self.stop_event.is_set() and not (self.replan("initial", first=True)
-                                                     and self._read_back()):
-            self.log.error("initial upload failed; retrying")
-            self._pump_for(0.5)
-        try:
-            self.adapter.start(self.vehicle, self.opts.ready_timeout)
-        except StartError as exc:
-            self._fail(str(exc))
-            return False
-        self.started = True
-        return True
-
-    def _read_back(self) -> bool:
-        """Before flying, where the autopilot asks for it (a failed ArduPilot upload can
-        leave a partly overwritten mission): the vehicle holds the mission's stored form."""
-        assert self.adapter is not None
-        if not self.adapter.verify_before_flight:
-            return True
-        try:
-            got = self.vehicle.client.download()
-        except MissionError as exc:
-            self.log.warning("read-back of the first mission failed: %s", exc)
-            return False
-        diffs = compare_plans(self.mission_items, got, skip_home=True,
-                              autopilot=self.adapter.flavour)
-        if diffs:
-            self.log.warning("the vehicle holds another mission than the one uploaded: %s",
-                             "; ".join(diffs[:3]))
-        return not diffs
-
     def _run(self) -> None:
-        if not self._connect():
+        if not self.flight.connect(self.sensor):
             return
-        if self.resumed and self.vehicle.state.armed:
+        kn = self.knowledge
+        if kn.resumed and self.vehicle.state.armed:
             # a restart in flight: read back what the vehicle flies, then plan on from here
-            try:
-                self.mission_items = self.vehicle.client.download()
-                self.log.info("resumed: vehicle flies a mission of %d items",
-                              len(self.mission_items))
-            except MissionError as exc:
-                self.log.warning("could not read back the mission: %s", exc)
-            self.dirty = True
-            self.dirty_trigger = "restart"
-            self.started = True
-        elif not self._take_off():
+            self.replanner.adopt_flying()
+            kn.dirty = True
+            kn.dirty_trigger = "restart"
+            self.flight.started = True
+        elif not self.flight.take_off(self.replanner.first_mission):
             self._stay_in_swarm()
             return
         while not self.stop_event.is_set():
             self._pump(0.01)
-            self._check_done()
+            self.flight.check_done(bool(self.replanner.mission_items))
             if self.finished and not self.opts.lockstep:
                 break
             if self.opts.lockstep:
                 if self._lockstep_pass():
                     break
-            elif self.dirty and self.flying:
-                self.dirty = False
-                if not self.replan(self.dirty_trigger):
-                    self.dirty = True   # retried on the next pass; the old mission stays
+            elif kn.dirty and self.flight.flying:
+                kn.dirty = False
+                if not self.replanner.replan(kn.dirty_trigger):
+                    kn.dirty = True   # retried on the next pass; the old mission stays
         self._stay_in_swarm()
 
     def _lockstep_pass(self) -> bool:
@@ -571,12 +230,13 @@ class Agent:
                     self._send_digest()
                 return False
         self._step_wait_since = None
-        if self.dirty and not self.finished:
-            self.dirty = False
-            if not self.replan(self.dirty_trigger):
-                self.dirty = True
+        kn = self.knowledge
+        if kn.dirty and not self.finished:
+            kn.dirty = False
+            if not self.replanner.replan(kn.dirty_trigger):
+                kn.dirty = True
                 return False
-        self.dirty = False
+        kn.dirty = False
         n, data = ls.tunnel_fields(ls.encode_ack(ls.Ack(st.step)))
         self.vehicle.conn.mav.tunnel_send(self.vehicle.sysid, mavlink.MAV_COMP_ID_AUTOPILOT1,
                                           ls.PAYLOAD_TYPE_LOCKSTEP, n, data)
@@ -605,16 +265,14 @@ class Agent:
         return self.sync.peers_finished(time.monotonic())
 
     def close(self) -> None:
-        self.report.belief_state = [[int(x), int(y), s] for (x, y), s in
-                                    ((c, int(o)) for c, o in self.belief.observed_cells())]
+        self.report.belief_state = self.knowledge.belief_state()
         self.report.sensor = getattr(self.sensor, "name_now", self.sensor.name)
         for closer in (self.vehicle.close, self.swarm.close):
             try:
                 closer()
             except Exception:  # pragma: no cover - closing never matters more than the run
                 log.debug("close failed", exc_info=True)
-        if self.statelog is not None:
-            self.statelog.close()
+        self.knowledge.close()
 
 
 __all__ = ["Agent", "AgentOptions", "AgentReport", "ReplanRecord"]
