@@ -9,7 +9,8 @@ from where it is. Observations that arrive during a replan are coalesced into th
 The agent wires parts with one job each: the vehicle link (vehicle.py), the autopilot
 adapter (autopilots/), the sensor source (sensors.py), what it knows (knowledge.py),
 where the vehicle is along its plan (tracker.py), the flight lifecycle (lifecycle.py),
-the replanning (replanner.py) and swarm sync (sync.py over swarm.py's link).
+the replanning (replanner.py), when to acknowledge a lockstep step (stepgate.py)
+and swarm sync (sync.py over swarm.py's link).
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from mavplan.daemon.lifecycle import FlightLifecycle
 from mavplan.daemon.replanner import Replanner
 from mavplan.daemon.report import AgentReport, ReplanRecord
 from mavplan.daemon.sensors import SensorSource, make_sensor
+from mavplan.daemon.stepgate import StepGate
 from mavplan.daemon.store import ObservationStore
 from mavplan.daemon.swarm import SwarmLink, SwarmTransport
 from mavplan.daemon.sync import SwarmSync
@@ -43,9 +45,7 @@ from mission_planner.simulate import RunConfig
 log = logging.getLogger(__name__)
 
 PUMP_BATCH = 200            # messages handled per link per pass of the main loop
-LOCKSTEP_LOSS_S = 0.1      # a lockstep step still short of reports after this: some were lost
-LOCKSTEP_DIGEST_S = 0.1    # then digests this often until they are recovered
-FINISHED_WAIT_S = 2.0      # a finished agent does not wait longer than this for the last step
+LOCKSTEP_DIGEST_S = 0.1    # reports of a step seem lost: digests this often until recovered
 FINAL_SYNC_S = 5.0         # at the end, how long to wait for the peers' digests to match
 
 
@@ -86,8 +86,7 @@ class Agent:
             None if opts.state_dir is None else opts.state_dir / f"uav{self.uav_id}.jsonl")
         self.sensor: SensorSource = make_sensor(opts.sensor, sc, self.agent_id, opts.seed,
                                                 self.knowledge.first_seq)
-        self.step_acked = -1
-        self._step_wait_since: float | None = None
+        self.gate = StepGate()
 
         self.vehicle = VehicleLink(
             opts.vehicle_url, expected_sysid=self.agent_id, signing=opts.signing,
@@ -216,20 +215,16 @@ class Agent:
         """One pass in lockstep: replan and acknowledge the step once every report it
         counts is held. True once the last step (done or lost) is acknowledged."""
         st = self.step
-        if st is None or st.step <= self.step_acked:
+        if st is None or not self.gate.pending(st):
             return self.finished
-        if self.store.total < st.total_reports:
-            now = time.monotonic()
-            if self._step_wait_since is None:
-                self._step_wait_since = now
-            waited = now - self._step_wait_since
-            if not (self.finished and waited > FINISHED_WAIT_S):
-                # wait for the swarm; once a report seems lost, ask for what is missing
-                # more often than the periodic digest does
-                if waited > LOCKSTEP_LOSS_S and self.sync.digest_due(now, LOCKSTEP_DIGEST_S):
-                    self._send_digest()
-                return False
-        self._step_wait_since = None
+        now = time.monotonic()
+        decision = self.gate.decide(st, self.store.total, self.finished, now)
+        if not decision.act:
+            # wait for the swarm; once a report seems lost, ask for what is missing
+            # more often than the periodic digest does
+            if decision.ask and self.sync.digest_due(now, LOCKSTEP_DIGEST_S):
+                self._send_digest()
+            return False
         kn = self.knowledge
         if kn.dirty and not self.finished:
             kn.dirty = False
@@ -240,7 +235,7 @@ class Agent:
         n, data = ls.tunnel_fields(ls.encode_ack(ls.Ack(st.step)))
         self.vehicle.conn.mav.tunnel_send(self.vehicle.sysid, mavlink.MAV_COMP_ID_AUTOPILOT1,
                                           ls.PAYLOAD_TYPE_LOCKSTEP, n, data)
-        self.step_acked = st.step
+        self.gate.acknowledged(st)
         return False
 
     def _stay_in_swarm(self) -> None:
