@@ -20,8 +20,9 @@
   SET_MODE (answered with a COMMAND_ACK whose command is SET_MODE's message id, as
   ArduPilot does). NAV_TAKEOFF as a command takes off in GUIDED.
 - The mission: seq 0 is home; the first real item is 1; a mission uploaded while flying in
-  AUTO does not pause it: the index is kept and the item there restarted from the new
-  mission ("Auto mission changed, restarted command") until
+  AUTO does not pause it: the index is kept and, in the WP submode (flying a waypoint or
+  a loiter; not during NAV_TAKEOFF, NAV_LAND or the hold after the end), the item there is
+  restarted from the new mission ("Auto mission changed, restarted command") until
   MAV_CMD_DO_SET_MISSION_CURRENT / MISSION_SET_CURRENT names the item to fly to (flown at
   once, from where the vehicle is). MISSION_CURRENT: seq of the nav item (0 before the
   mission ran; 1 once the LAND disarm resets it), total without home, mission_state
@@ -57,7 +58,7 @@ from sitl.navigator import (
     SUB_RTL,
     SUB_TAKEOFF,
 )
-from sitl.params import INT32, REAL32, Param
+from sitl.params import INT8, INT16, INT32, REAL32, Param
 from sitl.personality import (
     R_ACCEPTED,
     R_DENIED,
@@ -95,6 +96,8 @@ MAV_CMD_NAV_LAST = 95  # commands above are DO_ / CONDITION_ items
 FIX_NONE, FIX_3D = M.GPS_FIX_TYPE_NO_FIX, M.GPS_FIX_TYPE_3D_FIX
 POSITION_BITS = M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_AHRS
 PREARM_BIT = M.MAV_SYS_STATUS_PREARM_CHECK
+WP_SUBMODE_COMMANDS = frozenset({M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_SPLINE_WAYPOINT,
+                                 M.MAV_CMD_NAV_LOITER_UNLIM, M.MAV_CMD_NAV_LOITER_TIME})
 
 
 class ArduCopter(Personality):
@@ -105,6 +108,16 @@ class ArduCopter(Personality):
     reached_repeats = 0
     flight_sw_version = (4 << 24) | (5 << 16) | (7 << 8) | 255  # 4.5.7 official
     extra_streams = {M.MAVLINK_MSG_ID_GPS_RAW_INT: 5.0}
+    # what ArduCopter 4.5 claims (GCS_MAVLINK_Copter::capabilities) of what is simulated:
+    # no PARAM_ENCODE_BYTEWISE, parameter values are cast
+    capabilities = (M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+                    | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+                    | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+                    | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                    | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+                    | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+                    | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
+    param_c_cast = True
 
     def __init__(self) -> None:
         super().__init__()
@@ -347,18 +360,35 @@ class ArduCopter(Personality):
             return
         if plan.mission_type != MISSION:
             return
+        params = self.vehicle.params
+        params.params[params.index["MIS_TOTAL"]].value = plan.count  # home included
         if self.mission_ran and nav.armed and not nav.st.on_ground:
-            # ArduCopter's change detector restarts the running item from the new mission;
-            # a mission too short for the index finishes the running item, then completes
+            # ArduCopter's change detector restarts the running item from the new mission,
+            # but only in AUTO's WP submode; in TAKEOFF / LAND / LOITER (and for a mission
+            # too short for the index) the running item is finished from its cached copy,
+            # then the mission goes on at the next index of the new one
+            wp = self._in_wp_submode()
             short = nav.current >= len(plan.items)
-            nav.replace_mission(plan.items, keep_running=short)
-            if nav.in_mission_mode() and nav.started:
+            nav.replace_mission(plan.items, keep_running=short or not (wp or nav.complete))
+            if wp:
                 self.vehicle.statustext("Auto mission changed but failed to restart command"
                                         if short else "Auto mission changed, restarted command",
                                         M.MAV_SEVERITY_CRITICAL)
         else:
             nav.set_mission(plan.items, 1 if len(plan.items) > 1 else 0)
         self.vehicle.current_changed(nav.current)
+
+    def _in_wp_submode(self) -> bool:
+        """AUTO running a mission item flown as ModeAuto's WP submode: a waypoint (spline
+        too) or a timed / unlimited loiter. Not NAV_TAKEOFF (TAKEOFF), not NAV_LAND (LAND;
+        ArduCopter flies to a LAND's own position in WP first, but mavplan's missions land
+        at the last waypoint), not a completed mission (LOITER)."""
+        nav = self.vehicle.nav
+        if not (nav.in_mission_mode() and nav.started) or nav.complete:
+            return False
+        if not 0 < nav.current < len(nav.items):
+            return False
+        return nav.items[nav.current].item.command in WP_SUBMODE_COMMANDS
 
     def stored(self, items: list[MissionItem], mission_type: int) -> Plan:
         if mission_type == MISSION:
@@ -406,22 +436,27 @@ class ArduCopter(Personality):
 
     # ------------------------------------------------------------------ parameters
     def params(self) -> list[Param]:
+        """With ArduCopter 4.5's names and types (AP_Int8 / AP_Int16 / AP_Int32 / AP_Float,
+        ArduCopter/Parameters.h)."""
         v = self.vehicle
         nav = v.nav
         return [
-            Param("SYSID_THISMAV", INT32, v.sysid, v.sysid, v.sysid),
-            Param("FRAME_CLASS", INT32, 1, 1, 1),
+            Param("SYSID_THISMAV", INT16, v.sysid, v.sysid, v.sysid),
+            Param("FRAME_CLASS", INT8, 1, 1, 1),
             Param("WPNAV_SPEED", REAL32, nav.cruise * 100.0, 10.0, 2000.0),
             Param("WPNAV_RADIUS", REAL32, nav.model.p.acc_radius * 100.0, 5.0, 1000.0),
-            Param("DISARM_DELAY", INT32, DISARM_DELAY_S, 0, 127),
-            Param("MIS_TOTAL", INT32, 0, 0, 32766),
+            Param("DISARM_DELAY", INT8, DISARM_DELAY_S, 0, 127),
+            Param("MIS_TOTAL", INT16, 0, 0, 32766),
             # served with ArduCopter 4.5's defaults; the simulation does not use them
             Param("WPNAV_SPEED_UP", REAL32, 250.0, 10.0, 1000.0),
             Param("WPNAV_SPEED_DN", REAL32, 150.0, 10.0, 500.0),
             Param("WPNAV_ACCEL", REAL32, 250.0, 50.0, 500.0),
-            Param("LAND_SPEED", INT32, 50, 30, 200),
+            Param("LAND_SPEED", INT16, 50, 30, 200),
             Param("RTL_ALT", INT32, 1500, 200, 300000),
             Param("ARMING_CHECK", INT32, 1, 0, 0x7FFFFFFF),
+            Param("AUTO_OPTIONS", INT32, 0, 0, 0x7FFFFFFF),
+            Param("MIS_OPTIONS", INT16, 0, 0, 0x7FFF),
+            Param("WP_YAW_BEHAVIOR", INT8, 2, 0, 3),
         ]
 
     def param_changed(self, name: str, value: float) -> None:

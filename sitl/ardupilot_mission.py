@@ -24,8 +24,10 @@ MissionItemProtocol and AP_Mission:
   MISSION_CURRENT with the seq sent;
 - a download marks `current` on the item whose command id equals the current index
   (ArduPilot 4.5 compares the wrong field; do not rely on it);
-- every upload draws the STATUSTEXT "got MISSION_ITEM; GCS should send MISSION_ITEM_INT"
-  (ArduPilot 4.5's inverted warning flag);
+- STATUSTEXT (WARNING) "got MISSION_ITEM; GCS should send MISSION_ITEM_INT" the first
+  time a legacy MISSION_ITEM comes, and "got MISSION_REQUEST; use MISSION_REQUEST_INT!" the
+  first time a download asks with MISSION_REQUEST; both once per mission type until the
+  next upload starts (MissionItemProtocol's warning flags; MISSION_ITEM_INT draws none);
 - the opaque id of MISSION_ACK and MISSION_COUNT is a CRC32 of the stored items from seq 1
   (frame, command, autocontinue, params, x, y, z), never 0 for a non-empty mission.
 """
@@ -114,7 +116,10 @@ class ArduPilotMissionServer:
         self.capacity = dict(CAPACITY)
         self.plans: dict[int, Plan] = {t: Plan(t) for t in (MISSION, FENCE, RALLY)}
         self._up: _Upload | None = None
-        self._warned_legacy = False
+        # mission types warned about a legacy MISSION_ITEM / MISSION_REQUEST since their
+        # last upload started
+        self._warned_item: set[int] = set()
+        self._warned_request: set[int] = set()
         self.stats = ApMissionStats()
 
     @property
@@ -189,8 +194,6 @@ class ArduPilotMissionServer:
             self._text(f"Only {capacity} items are supported", 4)
             self._ack(partner, M.MAV_MISSION_NO_SPACE, mtype)
             return
-        # ArduPilot 4.5 warns once per upload whatever the GCS sends (inverted flag)
-        self._text("got MISSION_ITEM; GCS should send MISSION_ITEM_INT", 4)
         # the mission is truncated at once and written in place; a fence is buffered
         stored = list(self.plans[mtype].items[:msg.count]) if mtype == MISSION else []
         up = _Upload(partner, mtype, int(msg.count), last_recv=now, written=stored)
@@ -202,9 +205,16 @@ class ArduPilotMissionServer:
             self._ack(partner, M.MAV_MISSION_ACCEPTED, mtype)
             return
         self._up = up
+        self._warned_item.discard(mtype)
+        self._warned_request.discard(mtype)
         self._request(up, now)
 
     def _on_item(self, msg: Any, now: float) -> None:
+        mtype = int(getattr(msg, "mission_type", 0) or 0)
+        if (msg.get_msgId() == M.MAVLINK_MSG_ID_MISSION_ITEM and mtype in self.plans
+                and mtype not in self._warned_item):
+            self._warned_item.add(mtype)  # before any other check, as ArduPilot does
+            self._text("got MISSION_ITEM; GCS should send MISSION_ITEM_INT", 4)
         up = self._up
         if up is None:
             self.stats.stray += 1
@@ -284,8 +294,8 @@ class ArduPilotMissionServer:
         current = 1 if (mtype == MISSION and it.command == self._get_current()) else 0
         if legacy:
             self.stats.legacy_requests += 1
-            if not self._warned_legacy:
-                self._warned_legacy = True
+            if mtype not in self._warned_request:
+                self._warned_request.add(mtype)
                 self._text("got MISSION_REQUEST; use MISSION_REQUEST_INT!", 4)
             self._send(M.MAVLink_mission_item_message(
                 partner[0], partner[1], seq, it.frame, it.command, current, 1, it.param1,

@@ -6,6 +6,10 @@ the handful of PX4 parameters the simulated vehicle actually uses, with PX4's na
 and defaults (docs/missions.md#mission-items, docs/sitl.md#ports-and-ids); INT32 values are
 carried bytewise in PARAM_VALUE's
 float, as PX4 does (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE).
+
+With `c_cast` it answers as ArduPilot's GCS_Param does: integer values cast to the float
+(INT8 / INT16 / INT32 types as declared), a read by name or a set answered with
+param_index -1 (65535 on the wire), and an unknown name or a NaN / inf set not answered.
 """
 
 from __future__ import annotations
@@ -20,6 +24,10 @@ from mavlink_bridge.dialect import mavlink as M
 
 REAL32 = M.MAV_PARAM_TYPE_REAL32
 INT32 = M.MAV_PARAM_TYPE_INT32
+INT16 = M.MAV_PARAM_TYPE_INT16
+INT8 = M.MAV_PARAM_TYPE_INT8
+INTEGER_TYPES = frozenset({INT8, INT16, INT32})
+NO_INDEX = 65535  # PARAM_VALUE.param_index -1
 
 GF_ACTIONS = {"none": 0, "hold": 2, "rtl": 3, "land": 5}  # PX4 GF_ACTION values
 
@@ -50,8 +58,10 @@ class ParamServer:
 
     def __init__(self, sysid: int, compid: int, params: list[Param],
                  send: Callable[[Any], None],
-                 on_change: Callable[[str, float], None] | None = None) -> None:
+                 on_change: Callable[[str, float], None] | None = None,
+                 c_cast: bool = False) -> None:
         self.sysid = sysid
+        self.c_cast = c_cast
         self.compid = compid
         self.params = params
         self.index = {p.name: k for k, p in enumerate(params)}
@@ -62,10 +72,11 @@ class ParamServer:
     def value(self, name: str) -> float:
         return self.params[self.index[name]].value
 
-    def _value_msg(self, k: int) -> Any:
+    def _value_msg(self, k: int, index: int | None = None) -> Any:
         p = self.params[k]
-        return M.MAVLink_param_value_message(p.name.encode(), encode_value(p), p.ptype,
-                                             len(self.params), k)
+        raw = float(p.value) if self.c_cast else encode_value(p)
+        return M.MAVLink_param_value_message(p.name.encode(), raw, p.ptype,
+                                             len(self.params), k if index is None else index)
 
     def handle(self, msg: Any) -> bool:
         """True if `msg` was a parameter message (addressed to us or not)."""
@@ -83,7 +94,9 @@ class ParamServer:
         if mid == M.MAVLINK_MSG_ID_PARAM_REQUEST_READ:
             k = self.index.get(name, -1) if msg.param_index < 0 else int(msg.param_index)
             if 0 <= k < len(self.params):
-                self._send(self._value_msg(k))
+                # ArduPilot echoes the index asked: -1 for a read by name
+                by_name = self.c_cast and msg.param_index < 0
+                self._send(self._value_msg(k, NO_INDEX if by_name else None))
             else:
                 self.rejected += 1
             return True
@@ -92,14 +105,19 @@ class ParamServer:
             self.rejected += 1  # PX4 ignores unknown names (the GCS times out and retries)
             return True
         p = self.params[k]
-        v = decode_value(p.ptype, float(msg.param_value))
+        raw = float(msg.param_value)
+        v = raw if self.c_cast else decode_value(p.ptype, raw)
+        if self.c_cast and not math.isfinite(v):
+            self.rejected += 1  # ArduPilot drops it without an answer
+            return True
         if math.isfinite(v) and p.lo <= v <= p.hi:
-            p.value = float(int(v)) if p.ptype == INT32 else v
+            p.value = float(int(v)) if p.ptype in INTEGER_TYPES else v
             if self._on_change is not None:
                 self._on_change(p.name, p.value)
         else:
             self.rejected += 1
-        self._send(self._value_msg(k))  # the value now in force, as PX4 answers
+        # the value now in force, as PX4 answers; ArduPilot without an index
+        self._send(self._value_msg(k, NO_INDEX if self.c_cast else None))
         return True
 
 

@@ -65,6 +65,8 @@ class Personality:
     reached_repeats = 10  # MISSION_ITEM_REACHED re-sent this many times at 1 Hz
     flight_sw_version = 0
     extra_streams: dict[int, float] = {}  # msgid -> default Hz, beyond the common ones
+    capabilities = CAPABILITIES             # AUTOPILOT_VERSION.capabilities
+    param_c_cast = False                    # PARAM_VALUE carries integers cast, not bytewise
 
     def __init__(self) -> None:
         self.v: Vehicle | None = None
@@ -131,7 +133,7 @@ class Personality:
 
     def autopilot_version(self) -> Any:
         return M.MAVLink_autopilot_version_message(
-            CAPABILITIES, self.flight_sw_version, 0, 0, 0, list(b"mavplan\0"), [0] * 8,
+            self.capabilities, self.flight_sw_version, 0, 0, 0, list(b"mavplan\0"), [0] * 8,
             [0] * 8, 0, 0, self.vehicle.sysid, [0] * 18)
 
 

@@ -180,7 +180,7 @@ class Vehicle:
         self.ap.attach(self)
         self.server = self.ap.make_server(self)
         self.params = ParamServer(sysid, self.compid, self.ap.params(), self.send_msg,
-                                  self.ap.param_changed)
+                                  self.ap.param_changed, c_cast=self.ap.param_c_cast)
         self._commands: dict[int, Handler] = {**self._COMMANDS, **self.ap.commands()}
         self.sensor = CellSensor(scenario, sysid, opts.seed)
         self.shooter = Shooter(scenario, sysid, opts.seed, opts.lethal)

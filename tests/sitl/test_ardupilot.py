@@ -427,3 +427,93 @@ def test_cli_flags_reach_the_fleet_options() -> None:
     assert opts.ready_after_s == (1.0, math.inf, 2.5)
     opts = options_from_args(build_parser().parse_args(["small"]), 3)
     assert opts.autopilot == ("px4",) and opts.sensor is True
+
+
+def _texts(gcs: Gcs, words: str) -> int:
+    gcs.collect(0.3)
+    return sum(words in m.text for m in gcs.log if m.get_type() == "STATUSTEXT")
+
+
+def test_upload_during_take_off_finishes_it_without_a_restart(small: Scenario,
+                                                              gcs: Gcs) -> None:
+    f = _fleet(small, gcs, speedup=4.0, model="quad")  # a take-off that takes its time
+    with f:
+        _start(gcs, build_mission(small, 1, PATH, "ardupilot").items)  # 1 takeoff ...
+        v = f.vehicles[0]
+        end = time.monotonic() + 30
+        while not (v.nav.current == 1 and v.nav.st.alt > 1.0) and time.monotonic() < end:
+            time.sleep(0.01)
+        new = build_mission(small, 1, [(0, 2), (2, 4)], "ardupilot", include_takeoff=False)
+        assert new.items[2].command == M.MAV_CMD_NAV_WAYPOINT  # 2 wp (0, 2), 3 wp (2, 4)
+        assert v.nav.st.alt < 25.0, "the take-off ended before the upload"
+        assert _upload(gcs, new.items)[0].type == M.MAV_MISSION_ACCEPTED
+        assert gcs.wait("MISSION_ITEM_REACHED", timeout=60, pred=lambda m: m.seq == 3)
+        u, w = v.nav.st.x / small.grid.cell_size_m, v.nav.st.y / small.grid.cell_size_m
+        # the take-off went on (no restart in TAKEOFF), then items 2, 3 of the new mission
+        assert _texts(gcs, "Auto mission changed") == 0
+        assert (int(u), int(w)) == (2, 4)
+
+
+def test_legacy_mission_item_draws_one_warning_per_upload(ap: Fleet, gcs: Gcs,
+                                                         small: Scenario) -> None:
+    items = build_mission(small, 1, PATH, "ardupilot").items
+    warning = "got MISSION_ITEM; GCS should send MISSION_ITEM_INT"
+    _wait_ready(gcs)
+    assert _upload(gcs, items)[0].type == M.MAV_MISSION_ACCEPTED   # MISSION_ITEM_INT
+    assert _texts(gcs, warning) == 0
+    for _ in range(2):
+        gcs.send(M.MAVLink_mission_count_message(1, 1, len(items), 0, 0))
+        while (m := gcs.wait(("MISSION_REQUEST", "MISSION_ACK"), 10.0)).get_type() != \
+                "MISSION_ACK":
+            it = items[m.seq]
+            gcs.send(M.MAVLink_mission_item_message(
+                1, 1, it.seq, it.frame, it.command, it.current, it.autocontinue, it.param1,
+                it.param2, it.param3, it.param4, it.x * 1e-7, it.y * 1e-7, it.z, 0))
+        assert m.type == M.MAV_MISSION_ACCEPTED
+    assert _texts(gcs, warning) == 2                      # once in each legacy upload
+    for seq in (0, 1, 2):
+        gcs.send(M.MAVLink_mission_request_message(1, 1, seq, 0))
+        assert gcs.wait("MISSION_ITEM", timeout=5, pred=lambda m, s=seq: m.seq == s)
+    assert _texts(gcs, "got MISSION_REQUEST; use MISSION_REQUEST_INT!") == 1
+
+
+def _param(gcs: Gcs, name: str, timeout: float = 3.0) -> Any:
+    return gcs.wait("PARAM_VALUE", timeout,
+                    pred=lambda m: m.param_id.split("\x00")[0] == name)
+
+
+def test_parameters_answer_as_arducopter_does(ap: Fleet, gcs: Gcs, small: Scenario) -> None:
+    gcs.wait("HEARTBEAT", timeout=10)
+    gcs.send(M.MAVLink_param_request_read_message(1, 1, b"WPNAV_SPEED", -1))
+    p = _param(gcs, "WPNAV_SPEED")
+    assert p is not None and p.param_type == M.MAV_PARAM_TYPE_REAL32
+    assert p.param_value == pytest.approx(small.fleet.uavs[0].speed_mps * 100.0)
+    assert p.param_index == 65535                        # -1: asked by name
+    # integers come cast to the float (not bytewise as PX4 sends them), typed as declared
+    gcs.send(M.MAVLink_param_request_read_message(1, 1, b"SYSID_THISMAV", -1))
+    p = _param(gcs, "SYSID_THISMAV")
+    assert (p.param_value, p.param_type) == (1.0, M.MAV_PARAM_TYPE_INT16)
+    gcs.send(M.MAVLink_param_request_read_message(1, 1, b"NO_SUCH_PARAM", -1))
+    assert gcs.wait("PARAM_VALUE", timeout=1.0) is None  # ArduPilot does not answer
+    gcs.send(M.MAVLink_param_request_list_message(1, 1))
+    listed = {}
+    while (m := gcs.wait("PARAM_VALUE", timeout=2.0)) is not None:
+        listed[m.param_index] = m.param_id.split("\x00")[0]
+        if len(listed) == m.param_count:
+            break
+    assert sorted(listed) == list(range(len(listed)))
+    assert {"WPNAV_SPEED", "WPNAV_RADIUS", "RTL_ALT", "ARMING_CHECK"} <= set(listed.values())
+    gcs.send(M.MAVLink_param_set_message(1, 1, b"WPNAV_SPEED", 500.0,
+                                         M.MAV_PARAM_TYPE_REAL32))
+    p = _param(gcs, "WPNAV_SPEED")
+    assert (p.param_value, p.param_index) == (500.0, 65535)
+    assert ap.vehicles[0].nav.cruise == pytest.approx(5.0)  # the simulated speed follows
+
+
+def test_mis_total_counts_the_stored_mission(ap: Fleet, gcs: Gcs, small: Scenario) -> None:
+    items = build_mission(small, 1, PATH, "ardupilot").items
+    _wait_ready(gcs)
+    assert _upload(gcs, items)[0].type == M.MAV_MISSION_ACCEPTED
+    gcs.send(M.MAVLink_param_request_read_message(1, 1, b"MIS_TOTAL", -1))
+    p = _param(gcs, "MIS_TOTAL")
+    assert p is not None and p.param_value == len(items)
