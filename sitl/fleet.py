@@ -305,7 +305,10 @@ class Fleet:
                     next_sample = now + 0.5
                 if opts.lockstep:
                     target = math.inf if not self.ls_waiting else self.t
-                    if self.ls_step < 0:
+                    boot = self._boot_s() if self.ls_step < 0 else 0.0
+                    if boot > 0.0 and self.t <= boot:
+                        target = boot + dt  # boot first: no agent can start before
+                    elif self.ls_step < 0:
                         self._issue_step(now)  # step 0: everyone on the ground
                         target = self.t
                 else:
@@ -377,6 +380,13 @@ class Fleet:
             v.telemetry(la, lo)
 
     # ------------------------------------------------------------------ lockstep
+    def _boot_s(self) -> float:
+        """Simulated seconds until every vehicle that boots (ArduPilot: GPS, EKF) is ready
+        to arm; lockstep's step 0 holds time only after that. A vehicle that never gets
+        ready is not waited for."""
+        return max((v.opts.ready_after_s for v in self.vehicles if v.ap.name == "ardupilot"
+                    and math.isfinite(v.opts.ready_after_s)), default=0.0)
+
     def _ack_handler(self, i: int) -> Callable[[int], None]:
         def on_ack(step: int) -> None:
             if step == self.ls_step and i in self.ls_waiting:

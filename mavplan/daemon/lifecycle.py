@@ -141,18 +141,18 @@ class FlightLifecycle:
         self.started = True
         return True
 
-    def on_step(self, msg: Any) -> None:
-        """A lockstep TUNNEL from the vehicle: the newest step of this vehicle."""
+    def on_step(self, msg: Any) -> ls.Step | None:
+        """A lockstep TUNNEL from the vehicle: the newest step of this vehicle (returned
+        if it is one)."""
         try:
             m = ls.decode(bytes(msg.payload)[:int(msg.payload_length)])
         except ValueError:
-            return
+            return None
         if (isinstance(m, ls.Step) and m.sysid == self.vehicle.sysid
                 and (self.step is None or m.step >= self.step.step)):
             self.step = m
-            if m.state in (ls.STATE_AT_CENTRE, ls.STATE_DONE):
-                # the exact simulated time of the visit (reports carry ms)
-                self.knowledge.retime_visit(m.cell, m.time_s)
+            return m
+        return None
 
     def check_done(self, holds_mission: bool) -> None:
         """Done at the goal, or lost; holds_mission: a mission was uploaded."""

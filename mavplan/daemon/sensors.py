@@ -55,6 +55,11 @@ class SensorSource(ABC):
         """The vehicle reached its goal waypoint (in `cell`, at vehicle time `time_s`)."""
         return []
 
+    def at_centre(self, cell: Cell, time_s: float) -> list[Observation]:
+        """A lockstep step says the vehicle is over the centre of `cell` at `time_s`, with
+        simulated time held: no later position comes until it is acknowledged."""
+        return []
+
     @property
     def wants_positions(self) -> bool:
         """True if it needs GLOBAL_POSITION_INT at POSITION_INTERVAL_S."""
@@ -130,6 +135,10 @@ class EmulatedSensor(SensorSource):
     def goal_reached(self, cell: Cell, time_s: float) -> list[Observation]:
         return self._observations(self.model.goal(cell, time_s))
 
+    def at_centre(self, cell: Cell, time_s: float) -> list[Observation]:
+        # the pass is complete (as at the goal): report it now, not on the next position
+        return self._observations(self.model.goal(cell, time_s))
+
     def _observations(self, readings: list[Reading]) -> list[Observation]:
         return [self._number(round(r.time_s * 1000), r.cells) for r in readings]
 
@@ -185,6 +194,9 @@ class AutoSensor(SensorSource):
 
     def goal_reached(self, cell: Cell, time_s: float) -> list[Observation]:
         return self.chosen.goal_reached(cell, time_s) if self.chosen is not None else []
+
+    def at_centre(self, cell: Cell, time_s: float) -> list[Observation]:
+        return self.chosen.at_centre(cell, time_s) if self.chosen is not None else []
 
     def receiver_stats(self) -> ReceiverStats:
         return self.vehicle.rx.stats

@@ -11,7 +11,7 @@ import pytest
 from mavplan.demo import flights_from_report
 from mission_planner.metrics import evaluate
 from mission_planner.scenario import load_scenario
-from tests.mavplan.loop_helpers import Loop
+from tests.mavplan.loop_helpers import Loop, wait_daemon
 
 pytestmark = pytest.mark.slow
 
@@ -53,3 +53,25 @@ def test_mixed_px4_and_ardupilot_fleet_in_one_swarm(loop: Loop) -> None:
     _assert_flown_paths(rep)
     assert sum(u["uploads"] for u in rep["uavs"]) > len(rep["uavs"])
     assert len({json.dumps(sorted(u["belief"])) for u in rep["uavs"]}) == 1
+
+
+def test_ardupilot_lockstep_with_emulated_sensing_equals_simulate(loop: Loop) -> None:
+    """ArduPilot-mode vehicles that send no sensor reports, the agents sensing from
+    GLOBAL_POSITION_INT: in lockstep the flights and the beliefs are `mavplan simulate`'s."""
+    from mission_planner.simulate import RunConfig, simulate
+
+    loop.start_sitl("--lockstep", "--autopilot", "ardupilot", "--no-sensor")
+    d = loop.start_daemon("--exit-when-done", "--lockstep", "--w", "0.5", "--sensor",
+                          "emulated")
+    wait_daemon(d, 180, loop)
+    rep = loop.report()
+    assert all(u["done"] and not u["lost"] for u in rep["uavs"]), loop.logs()
+    assert [u["autopilot"] for u in rep["uavs"]] == ["ardupilot"] * 3
+    assert [u["sensor"] for u in rep["uavs"]] == ["emulated"] * 3
+    assert sum(u["uploads"] for u in rep["uavs"]) > len(rep["uavs"])   # replaced in flight
+    sc = load_scenario("small")
+    sim = simulate(sc, RunConfig(w=0.5))
+    flown = evaluate(sc, flights_from_report(rep), use_model_times=True)
+    assert [u.to_json() for u in flown] == [u.to_json() for u in sim.uavs]
+    truth = sorted([int(x), int(y), int(o)] for (x, y), o in sim.final_belief.observed_cells())
+    assert all(sorted(u["belief"]) == truth for u in rep["uavs"])
