@@ -123,6 +123,13 @@ class FleetOptions:
             return r[0] if len(r) == 1 else r[i]
         return r
 
+    def boot_s(self, n: int) -> float:
+        """Simulated seconds until every vehicle of n that boots (ArduPilot: GPS, EKF) is
+        ready to arm; lockstep's step 0 holds time only after that. A vehicle that never
+        gets ready is not waited for."""
+        return max((r for i in range(n) if self.autopilot_of(i, n) == "ardupilot"
+                    and math.isfinite(r := self.ready_after_of(i, n))), default=0.0)
+
     def autopilot_of(self, i: int, n: int) -> str:
         """The autopilot of vehicle i (0-based) of n: one entry for all, or one each."""
         if len(self.autopilot) == 1:
@@ -305,7 +312,7 @@ class Fleet:
                     next_sample = now + 0.5
                 if opts.lockstep:
                     target = math.inf if not self.ls_waiting else self.t
-                    boot = self._boot_s() if self.ls_step < 0 else 0.0
+                    boot = opts.boot_s(len(self.vehicles)) if self.ls_step < 0 else 0.0
                     if boot > 0.0 and self.t <= boot:
                         target = boot + dt  # boot first: no agent can start before
                     elif self.ls_step < 0:
@@ -380,13 +387,6 @@ class Fleet:
             v.telemetry(la, lo)
 
     # ------------------------------------------------------------------ lockstep
-    def _boot_s(self) -> float:
-        """Simulated seconds until every vehicle that boots (ArduPilot: GPS, EKF) is ready
-        to arm; lockstep's step 0 holds time only after that. A vehicle that never gets
-        ready is not waited for."""
-        return max((v.opts.ready_after_s for v in self.vehicles if v.ap.name == "ardupilot"
-                    and math.isfinite(v.opts.ready_after_s)), default=0.0)
-
     def _ack_handler(self, i: int) -> Callable[[int], None]:
         def on_ack(step: int) -> None:
             if step == self.ls_step and i in self.ls_waiting:

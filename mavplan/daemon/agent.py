@@ -25,11 +25,7 @@ from typing import Any
 from mavlink_bridge import lockstep as ls
 from mavlink_bridge.dialect import mavlink
 from mavlink_bridge.link import LinkConfig
-from mavlink_bridge.observations import (
-    PAYLOAD_TYPE_OBSERVATION,
-    Observation,
-    ObservationReceiver,
-)
+from mavlink_bridge.observations import PAYLOAD_TYPE_OBSERVATION, ObservationReceiver
 from mavlink_bridge.signing import SigningConfig
 from mavplan.daemon.knowledge import Knowledge
 from mavplan.daemon.lifecycle import FlightLifecycle
@@ -133,7 +129,9 @@ class Agent:
         if kind == "TUNNEL" and int(msg.payload_type) == ls.PAYLOAD_TYPE_LOCKSTEP:
             st = self.flight.on_step(msg)
             if st is not None and st.state in (ls.STATE_AT_CENTRE, ls.STATE_DONE):
-                self._own(self.sensor.at_centre(st.cell, st.time_s))
+                for obs in self.sensor.at_centre(st.cell, st.time_s):
+                    if self.knowledge.own_report(obs) is not None:
+                        self.swarm.share(obs)
                 # the exact simulated time of the visit (reports carry ms)
                 self.knowledge.retime_visit(st.cell, st.time_s)
             return
@@ -142,9 +140,6 @@ class Agent:
             obs_list = self.sensor.goal_reached(self.spec.goal, t)
         else:
             obs_list = self.sensor.on_message(msg, self.flight.flying)
-        self._own(obs_list)
-
-    def _own(self, obs_list: list[Observation]) -> None:
         for obs in obs_list:
             if self.knowledge.own_report(obs) is not None:
                 self.swarm.share(obs)   # relay to the swarm once, as the same (observer, seq)

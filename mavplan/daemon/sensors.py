@@ -51,13 +51,13 @@ class SensorSource(ABC):
         """Reports completed by `msg` (any message from the vehicle's system); `flying`:
         the vehicle flies its mission now (armed, in the mission mode)."""
 
-    def goal_reached(self, cell: Cell, time_s: float) -> list[Observation]:
-        """The vehicle reached its goal waypoint (in `cell`, at vehicle time `time_s`)."""
-        return []
-
     def at_centre(self, cell: Cell, time_s: float) -> list[Observation]:
         """A lockstep step says the vehicle is over the centre of `cell` at `time_s`, with
         simulated time held: no later position comes until it is acknowledged."""
+        return []
+
+    def goal_reached(self, cell: Cell, time_s: float) -> list[Observation]:
+        """The vehicle reached its goal waypoint (in `cell`, at vehicle time `time_s`)."""
         return []
 
     @property
@@ -192,11 +192,11 @@ class AutoSensor(SensorSource):
         self._held = []
         return out
 
-    def goal_reached(self, cell: Cell, time_s: float) -> list[Observation]:
-        return self.chosen.goal_reached(cell, time_s) if self.chosen is not None else []
-
     def at_centre(self, cell: Cell, time_s: float) -> list[Observation]:
         return self.chosen.at_centre(cell, time_s) if self.chosen is not None else []
+
+    def goal_reached(self, cell: Cell, time_s: float) -> list[Observation]:
+        return self.chosen.goal_reached(cell, time_s) if self.chosen is not None else []
 
     def receiver_stats(self) -> ReceiverStats:
         return self.vehicle.rx.stats

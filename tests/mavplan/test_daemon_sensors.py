@@ -53,6 +53,30 @@ def test_emulated_sensor_is_silent_on_the_ground() -> None:
     assert sensor.on_message(_position(0.0, 0.5, 2.5), False) == []
 
 
+def test_emulated_sensor_reports_a_pass_a_lockstep_step_completes() -> None:
+    """Held at a centre (time stopped), the pass is reported from the step, not from a
+    position that will come only after the acknowledgement; once only."""
+    sensor = EmulatedSensor(SC, agent_id=1, seed=0)
+    step = SPEED / SC.grid.cell_size_m * 0.1
+    # approaching the centre of (2, 6): samples until 0.02 cells short of it, none past it
+    u, t = 1.6, 0.0
+    before: list[Observation] = []
+    while u < 2.48:
+        before += sensor.on_message(_position(t, u, 6.5), True)
+        u += step
+        t += 0.1
+    assert [block_centre([c for c, _ in o.cells], SC.grid) for o in before] == [(1, 6)]
+    held = sensor.at_centre((2, 6), 3.0)
+    assert [(block_centre([c for c, _ in o.cells], SC.grid), o.seq) for o in held] == [
+        ((2, 6), 1)]
+    assert sensor.at_centre((2, 6), 3.0) == []
+    assert sensor.on_message(_position(t, 2.52, 6.5), True) == []
+
+
+def test_vehicle_sensor_ignores_lockstep_centres() -> None:
+    assert VehicleSensor(1, (SC.grid.nx, SC.grid.ny)).at_centre((2, 6), 1.0) == []
+
+
 def _tunnel_report(sysid: int, seq: int) -> Any:
     obs = Observation(sysid, seq, 1000, (((0, 2), False), ((1, 2), False)))
     payload = encode_observation(obs)
@@ -86,26 +110,3 @@ def test_auto_emulates_without_reports_and_replays_the_start() -> None:
     assert [block_centre([c for c, _ in o.cells], SC.grid) for o in obs] == [
         (x, 10) for x in range(8)]                  # from the start cell on
 
-
-def test_emulated_sensor_reports_a_pass_a_lockstep_step_completes() -> None:
-    """Held at a centre (time stopped), the pass is reported from the step, not from a
-    position that will come only after the acknowledgement; once only."""
-    sensor = EmulatedSensor(SC, agent_id=1, seed=0)
-    step = SPEED / SC.grid.cell_size_m * 0.1
-    # approaching the centre of (2, 6): samples until 0.02 cells short of it, none past it
-    u, t = 1.6, 0.0
-    before: list[Observation] = []
-    while u < 2.48:
-        before += sensor.on_message(_position(t, u, 6.5), True)
-        u += step
-        t += 0.1
-    assert [block_centre([c for c, _ in o.cells], SC.grid) for o in before] == [(1, 6)]
-    held = sensor.at_centre((2, 6), 3.0)
-    assert [(block_centre([c for c, _ in o.cells], SC.grid), o.seq) for o in held] == [
-        ((2, 6), 1)]
-    assert sensor.at_centre((2, 6), 3.0) == []
-    assert sensor.on_message(_position(t, 2.52, 6.5), True) == []
-
-
-def test_vehicle_sensor_ignores_lockstep_centres() -> None:
-    assert VehicleSensor(1, (SC.grid.nx, SC.grid.ny)).at_centre((2, 6), 1.0) == []
