@@ -26,6 +26,7 @@ from mavplan.daemon.tracker import TimeRate
 log = logging.getLogger(__name__)
 
 HEARTBEAT_LOST_S = 3.0
+MAX_STRETCH = 10.0   # a slow vehicle clock stretches the HEARTBEAT deadline at most this much
 COMMAND_RETRY_S = 0.5
 
 
@@ -68,6 +69,28 @@ class VehicleState:
     @property
     def heard(self) -> bool:
         return self.last_heartbeat > 0.0
+
+
+def heartbeat_lost(gap_s: float, rate: float) -> bool:
+    """A HEARTBEAT gap of gap_s wall seconds means the vehicle is lost, for a vehicle whose
+    clock runs at `rate` vehicle seconds per wall second.
+
+    A simulator slower than real time (a starved ArduCopter SITL, for one) beats slower
+    too: its deadline stretches (at most MAX_STRETCH times); a faster one keeps the wall
+    deadline (mavplan's SITL beats in wall time).
+
+    Parameters
+    ----------
+    gap_s : float
+        Wall seconds since the last HEARTBEAT.
+    rate : float
+        Vehicle seconds per wall second (TimeRate.rate).
+
+    Returns
+    -------
+    bool
+    """
+    return gap_s * min(1.0, max(rate, 1.0 / MAX_STRETCH)) > HEARTBEAT_LOST_S
 
 
 class VehicleLink:
@@ -159,9 +182,11 @@ class VehicleLink:
 
     @property
     def lost(self) -> bool:
-        """No HEARTBEAT for HEARTBEAT_LOST_S although everything the link held was read."""
+        """No HEARTBEAT for HEARTBEAT_LOST_S of the vehicle's time although everything the
+        link held was read."""
         return (self.state.heard and self.drained
-                and time.monotonic() - self.state.last_heartbeat > HEARTBEAT_LOST_S)
+                and heartbeat_lost(time.monotonic() - self.state.last_heartbeat,
+                                   self.time_rate.rate))
 
     # ------------------------------------------------------------------ sending
 
@@ -200,4 +225,5 @@ class VehicleLink:
             self.tlog.close()
 
 
-__all__ = ["HEARTBEAT_LOST_S", "TlogWriter", "VehicleLink", "VehicleState"]
+__all__ = ["HEARTBEAT_LOST_S", "MAX_STRETCH", "TlogWriter", "VehicleLink", "VehicleState",
+           "heartbeat_lost"]
