@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from mavplan.cli import main
+from mavplan.cli import COMPILE_NOTICE, main
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -173,6 +173,8 @@ def _run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str,
     except SystemExit as exc:  # argparse's own errors
         rc = exc.code if isinstance(exc.code, int) else 1
     out, err = capsys.readouterr()
+    # a fresh install says once that it compiles the search kernels: progress, not an error
+    err = "".join(line for line in err.splitlines(keepends=True) if COMPILE_NOTICE not in line)
     return rc, out, err
 
 
