@@ -236,7 +236,8 @@ def simulate(scenario: Scenario, config: RunConfig,
                 u.searches += choice.searches
 
     def settle(group: list[_Uav]) -> None:
-        """Make the deferred searches of UAVs reaching a centre now (one per danger map)."""
+        """Make the deferred searches of `group` (one per danger map): before its arrival
+        at the origin (the plan keeps its last centre) or after it."""
         waiting = [u for u in group if u.pending is not None]
         by_map: dict[int, list[_Uav]] = {}
         for u in waiting:
@@ -247,7 +248,8 @@ def simulate(scenario: Scenario, config: RunConfig,
             danger = us[0].pending[0]
             reqs = [u.pending[1] for u in us if u.pending is not None]
             for u, choice in zip(us, mp.plan(danger, reqs), strict=True):
-                u.plan = [u.plan[0], *choice.chosen.path]
+                head = [] if u.plan[0] == choice.chosen.path[0] else [u.plan[0]]
+                u.plan = head + choice.chosen.path
                 u.searches += choice.searches
                 u.pending = None
 
@@ -274,7 +276,7 @@ def simulate(scenario: Scenario, config: RunConfig,
             break
         now = min(u.t_next for u in active)
         learned = False
-        settle([u for u in active if u.t_next - now <= SAME_INSTANT_S])
+        arriving = [u for u in active if u.t_next - now <= SAME_INSTANT_S]
         for u in active:
             if u.t_next - now > SAME_INSTANT_S:
                 continue
@@ -293,7 +295,13 @@ def simulate(scenario: Scenario, config: RunConfig,
         if learned:
             group = [u for u in uavs if u.active]
             if group:
-                replan(group, now)
+                replan(group, now)  # replaces the deferred searches of those arriving
+        # the deferred searches still wanted: arrivals with nothing learned now (a search
+        # replaced by this instant's replan, or of a UAV shot down, is never made)
+        for u in arriving:
+            if not u.active:
+                u.pending = None
+        settle([u for u in arriving if u.active])
         for u in uavs:
             if u.active and u.arrived_now:
                 u.t_next = u.t_next + step_length(u.plan[0], u.plan[1]) * cell_m / u.spec.speed_mps
