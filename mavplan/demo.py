@@ -15,19 +15,22 @@ import sys
 import tempfile
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
 
-from mavplan.procs import stop_process
+from mavplan.procs import free_port_blocks, stop_process
 from mavplan.report import table2
 from mission_planner.errors import InputError
 from mission_planner.habitat import Belief
 from mission_planner.metrics import Flight, Visit, evaluate
 from mission_planner.scenario import Scenario
 from mission_planner.simulate import MissionPlanner, RunConfig, fleet_mean, hindsight_paths
+
+MAX_PARALLEL_FLEET = 40  # a free port block (mavplan.procs) holds 40 vehicles
 
 
 @dataclass
@@ -47,6 +50,7 @@ class DemoOptions:
     planner_flags: list[str] = field(default_factory=list)
     autopilot: str = "px4"          # the SITL's --autopilot LIST
     sensor: str = "vehicle"         # "emulated": the SITL sends no reports, the daemon emulates
+    jobs: int | None = None         # configurations flown at once (None: all in lockstep)
 
 
 def _tag(cfg: RunConfig) -> str:
@@ -109,15 +113,53 @@ class _Progress:
         self.stream.flush()
 
 
+def demo_jobs(opts: DemoOptions) -> int:
+    """How many configurations fly at once: all of them in lockstep, where the flights do
+    not depend on timing (each waits for its own daemon), one in real time."""
+    if opts.jobs is not None:
+        return max(1, min(opts.jobs, len(opts.configs)))
+    if not opts.lockstep or len(opts.scenario.fleet.uavs) > MAX_PARALLEL_FLEET:
+        return 1
+    return max(1, len(opts.configs))
+
+
+def port_blocks(opts: DemoOptions, jobs: int) -> list[tuple[int, int]]:
+    """(base port, swarm port) per configuration: the options' for the first, free blocks
+    on 127.0.0.1 for the others when several fly at once."""
+    n = len(opts.scenario.fleet.uavs)
+
+    def ports(block: tuple[int, int]) -> set[int]:
+        b, s = block
+        return {b + i for i in range(n)} | {b - 40 + i for i in range(n)} | {s + i
+                                                                          for i in range(n)}
+
+    blocks = [(opts.base_port, opts.swarm_port)]
+    taken = ports(blocks[0])
+    for _ in opts.configs[1:]:
+        block = blocks[0]
+        if jobs > 1:
+            for _try in range(100):
+                block = free_port_blocks(n)
+                if not ports(block) & taken:
+                    break
+            else:
+                raise InputError("no free block of UDP ports on 127.0.0.1 for the "
+                                 "configurations flown at once (try --jobs 1)")
+            taken |= ports(block)
+        blocks.append(block)
+    return blocks
+
+
 def fly_once(opts: DemoOptions, cfg: RunConfig, work: Path,
-             stream: IO[str]) -> dict[str, Any]:
+             stream: IO[str], ports: tuple[int, int] | None = None) -> dict[str, Any]:
     """One configuration: start both processes, wait for the daemon, stop the SITL."""
     py = [sys.executable, "-m", "mavplan"]
     tag = _tag(cfg)
+    base_port, swarm_port = ports or (opts.base_port, opts.swarm_port)
     logs = opts.out / "logs"
     logs.mkdir(parents=True, exist_ok=True)
     sitl_cmd = py + ["sitl", opts.scenario_ref, "--model", opts.model, "--base-port",
-                     str(opts.base_port), "--seed", str(opts.seed), "--status-every", "5"]
+                     str(base_port), "--seed", str(opts.seed), "--status-every", "5"]
     sitl_cmd += ["--lockstep"] if opts.lockstep else ["--speedup", str(opts.speedup)]
     if opts.lethal:
         sitl_cmd.append("--lethal")
@@ -126,7 +168,7 @@ def fly_once(opts: DemoOptions, cfg: RunConfig, work: Path,
         sitl_cmd.append("--no-sensor")
     report_path = work / f"{tag}.json"
     daemon_cmd = py + ["replan", opts.scenario_ref, "--connect-base",
-                       str(opts.base_port - 40), "--swarm-port", str(opts.swarm_port),
+                       str(base_port - 40), "--swarm-port", str(swarm_port),
                        "--exit-when-done", "--report", str(report_path), "--status-every",
                        "0.5", "--missions-dir", str(opts.out / "missions" / tag),
                        "--tlog-dir", str(opts.out / "tlogs" / tag)]
@@ -140,6 +182,8 @@ def fly_once(opts: DemoOptions, cfg: RunConfig, work: Path,
     t0 = time.monotonic()
     with open(logs / f"sitl_{tag}.log", "w") as sitl_log, \
             open(logs / f"replan_{tag}.log", "w") as daemon_log:
+        sitl_log.write(f"mavplan demo: --base-port {base_port} --swarm-port {swarm_port}\n")
+        sitl_log.flush()
         sitl = subprocess.Popen(sitl_cmd, stdout=sitl_log, stderr=subprocess.STDOUT,
                                 stdin=subprocess.DEVNULL)
         daemon = subprocess.Popen(daemon_cmd, stdout=subprocess.PIPE, stderr=daemon_log,
@@ -227,12 +271,23 @@ def run_demo(opts: DemoOptions, json_out: bool = False, stream: IO[str] = sys.st
     print(f"demo {opts.scenario.name}: {len(opts.scenario.fleet.uavs)} UAVs, SITL "
           f"({opts.model}, {mode}) + replan daemon over UDP on 127.0.0.1", file=info)
     t0 = time.monotonic()
-    with tempfile.TemporaryDirectory(prefix="mavplan-demo-") as tmp:
-        for cfg in opts.configs:
-            report = fly_once(opts, cfg, Path(tmp), info)
-            doc = run_doc(opts, cfg, report)
-            _figures(opts, cfg, doc, report)
-            runs.append(doc)
+    jobs = demo_jobs(opts)
+    blocks = port_blocks(opts, jobs)
+    with tempfile.TemporaryDirectory(prefix="mavplan-demo-") as tmp, \
+            ThreadPoolExecutor(max_workers=jobs) as pool:
+        # the flights run in child processes (threads here only wait for them); the
+        # documents and figures (pyplot: one thread) follow in configuration order
+        flights = [pool.submit(fly_once, opts, cfg, Path(tmp), info, ports)
+                   for cfg, ports in zip(opts.configs, blocks, strict=True)]
+        try:
+            for cfg, flight in zip(opts.configs, flights, strict=True):
+                report = flight.result()
+                doc = run_doc(opts, cfg, report)
+                _figures(opts, cfg, doc, report)
+                runs.append(doc)
+        finally:
+            for f in flights:
+                f.cancel()
     full = {"scenario": opts.scenario.name, "lockstep": opts.lockstep, "model": opts.model,
             "autopilot": opts.autopilot, "sensor": opts.sensor,
             "wall_s": time.monotonic() - t0, "runs": runs}

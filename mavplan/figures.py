@@ -47,10 +47,9 @@ def draw_paths(scenario: Scenario, paths: Mapping[int, Sequence[Cell]], title: s
     fig, ax = plt.subplots(figsize=(8, max(3.0, 8 * aspect)), dpi=110)
     ax.imshow(rings, origin="lower", cmap=cmap, vmin=0, vmax=3, interpolation="nearest",
               extent=(0, g.nx, 0, g.ny))
-    if g.nx <= 120:
-        ax.set_xticks(np.arange(0, g.nx + 1), minor=True)
-        ax.set_yticks(np.arange(0, g.ny + 1), minor=True)
-        ax.grid(which="minor", color="white", linewidth=0.3)
+    if g.nx <= 120:  # cell borders: two line collections (minor ticks cost an artist each)
+        ax.vlines(np.arange(0, g.nx + 1), 0, g.ny, colors="white", linewidth=0.3)
+        ax.hlines(np.arange(0, g.ny + 1), 0, g.nx, colors="white", linewidth=0.3)
     colours = plt.get_cmap("tab10")
     for k, (uid, path) in enumerate(sorted(paths.items())):
         arr = np.asarray(path, dtype=float).reshape(-1, 2) + 0.5

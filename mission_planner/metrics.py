@@ -102,7 +102,7 @@ def evaluate(scenario: Scenario, flights: Sequence[Flight],
     prior: dict[int, float] = {f.uav_id: 0.0 for f in flights}
     for _, uid, k, v in events:
         if k > 0:
-            prior[uid] += float(belief.danger()[v.cell[1], v.cell[0]])
+            prior[uid] += belief.danger_at(v.cell)  # the map entry, to the bit
         belief.observe(v.sensed)
     final = belief.danger()
     p_truth = truth_danger(scenario)

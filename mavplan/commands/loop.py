@@ -119,6 +119,11 @@ def register(sub: Any) -> None:
     p.add_argument("--sensor", choices=("vehicle", "emulated"), default="vehicle",
                    help="vehicle (default): the SITL reports what it senses; emulated: it "
                         "reports nothing and the daemon emulates the sensor from positions")
+    p.add_argument("--jobs", type=int, default=None, metavar="N",
+                   help="configurations flown at once (default: all of them in lockstep, "
+                        "where a flight does not depend on timing; 1 with --no-lockstep). "
+                        "With more than one, the first uses --base-port and --swarm-port, "
+                        "the others free port blocks on 127.0.0.1")
     p.add_argument("--json", action="store_true", help="print report.json instead of the table")
     p.set_defaults(func=cmd_demo, needs_kernels=True)
 
@@ -245,6 +250,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     check_flags(args)
     _positive(args.speedup, "--speedup")
     _positive(args.timeout, "--timeout")
+    if args.jobs is not None and args.jobs < 1:
+        raise InputError(f"--jobs {args.jobs}: must be at least 1")
     _folder(args.out, "--out")
     scenario = load_scenario(args.scenario)
     kinds = [k.strip() for k in args.autopilot.split(",")]
@@ -263,7 +270,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
                        model=args.model, base_port=args.base_port,
                        swarm_port=args.swarm_port, lethal=args.lethal, seed=args.seed,
                        timeout=args.timeout, planner_flags=_flags_of(args),
-                       autopilot=",".join(kinds), sensor=args.sensor)
+                       autopilot=",".join(kinds), sensor=args.sensor, jobs=args.jobs)
     return run_demo(opts, json_out=args.json, stream=sys.stdout)
 
 

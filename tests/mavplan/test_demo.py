@@ -95,3 +95,27 @@ def test_demo_bad_autopilot_list_exits_2() -> None:
                           "px4,betaflight"], capture_output=True, text=True, timeout=60)
     assert res.returncode == 2 and "--autopilot" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
+
+
+def test_demo_bad_jobs_exits_2() -> None:
+    res = subprocess.run([sys.executable, "-m", "mavplan", "demo", "small", "--jobs", "0"],
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2 and "--jobs" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+
+
+def test_concurrent_configurations_get_disjoint_ports() -> None:
+    from mavplan.demo import DemoOptions, demo_jobs, port_blocks
+
+    sc = load_scenario("paper")
+    cfgs = [RunConfig(w=w) for w in (1.0, 0.5, 0.0)] + [RunConfig(bound=1.2)]
+    opts = DemoOptions("paper", sc, cfgs, Path("unused"), base_port=14580, swarm_port=15540)
+    assert demo_jobs(opts) == 4
+    blocks = port_blocks(opts, demo_jobs(opts))
+    assert blocks[0] == (14580, 15540)
+    n = len(sc.fleet.uavs)
+    used = [{b + i for i in range(n)} | {b - 40 + i for i in range(n)} | {s + i for i in range(n)}
+            for b, s in blocks]
+    assert sum(len(u) for u in used) == len(set().union(*used)) == 4 * 3 * n
+    real_time = DemoOptions("paper", sc, cfgs, Path("unused"), lockstep=False)
+    assert demo_jobs(real_time) == 1
