@@ -150,9 +150,11 @@ def port_blocks(opts: DemoOptions, jobs: int) -> list[tuple[int, int]]:
     return blocks
 
 
-def fly_once(opts: DemoOptions, cfg: RunConfig, work: Path,
-             stream: IO[str], ports: tuple[int, int] | None = None) -> dict[str, Any]:
-    """One configuration: start both processes, wait for the daemon, stop the SITL."""
+def fly_once(opts: DemoOptions, cfg: RunConfig, work: Path, stream: IO[str],
+             ports: tuple[int, int] | None = None,
+             abort: threading.Event | None = None) -> dict[str, Any]:
+    """One configuration: start both processes, wait for the daemon, stop the SITL
+    (early, with an error, once `abort` is set)."""
     py = [sys.executable, "-m", "mavplan"]
     tag = _tag(cfg)
     base_port, swarm_port = ports or (opts.base_port, opts.swarm_port)
@@ -198,11 +200,14 @@ def fly_once(opts: DemoOptions, cfg: RunConfig, work: Path,
 
             reader = threading.Thread(target=pump, daemon=True)
             reader.start()
-            try:
-                daemon.wait(timeout=opts.timeout)
-            except subprocess.TimeoutExpired:
-                raise InputError(f"{cfg.label}: not finished within --timeout {opts.timeout:g} "
-                                 f"s (logs in {logs})") from None
+            deadline = time.monotonic() + opts.timeout
+            while daemon.poll() is None:
+                if abort is not None and abort.is_set():  # another configuration failed
+                    raise InputError(f"{cfg.label}: stopped")
+                if time.monotonic() > deadline:
+                    raise InputError(f"{cfg.label}: not finished within --timeout "
+                                     f"{opts.timeout:g} s (logs in {logs})")
+                (abort or threading.Event()).wait(0.2)
             reader.join(timeout=2.0)
             if sitl.poll() is not None:
                 raise InputError(f"{cfg.label}: the SITL exited early (code {sitl.returncode}); "
@@ -277,7 +282,8 @@ def run_demo(opts: DemoOptions, json_out: bool = False, stream: IO[str] = sys.st
             ThreadPoolExecutor(max_workers=jobs) as pool:
         # the flights run in child processes (threads here only wait for them); the
         # documents and figures (pyplot: one thread) follow in configuration order
-        flights = [pool.submit(fly_once, opts, cfg, Path(tmp), info, ports)
+        abort = threading.Event()
+        flights = [pool.submit(fly_once, opts, cfg, Path(tmp), info, ports, abort)
                    for cfg, ports in zip(opts.configs, blocks, strict=True)]
         try:
             for cfg, flight in zip(opts.configs, flights, strict=True):
@@ -285,9 +291,11 @@ def run_demo(opts: DemoOptions, json_out: bool = False, stream: IO[str] = sys.st
                 doc = run_doc(opts, cfg, report)
                 _figures(opts, cfg, doc, report)
                 runs.append(doc)
-        finally:
+        except BaseException:
+            abort.set()  # the other flights stop their processes and end
             for f in flights:
                 f.cancel()
+            raise
     full = {"scenario": opts.scenario.name, "lockstep": opts.lockstep, "model": opts.model,
             "autopilot": opts.autopilot, "sensor": opts.sensor,
             "wall_s": time.monotonic() - t0, "runs": runs}

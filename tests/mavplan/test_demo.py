@@ -119,3 +119,19 @@ def test_concurrent_configurations_get_disjoint_ports() -> None:
     assert sum(len(u) for u in used) == len(set().union(*used)) == 4 * 3 * n
     real_time = DemoOptions("paper", sc, cfgs, Path("unused"), lockstep=False)
     assert demo_jobs(real_time) == 1
+
+
+def test_demo_failing_configuration_exits_2_while_others_fly(tmp_path: Path) -> None:
+    import socket
+
+    base, swarm = free_port_blocks(3)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(("127.0.0.1", swarm))  # the first configuration's daemon cannot bind
+        res = subprocess.run(
+            [sys.executable, "-m", "mavplan", "demo", "small", "--w", "1", "--w", "0.5",
+             "--out", str(tmp_path / "out"), "--base-port", str(base), "--swarm-port",
+             str(swarm)], capture_output=True, text=True, timeout=240)
+    assert res.returncode == 2, res.stdout + res.stderr
+    assert "w=1: the replan daemon failed" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "out" / "report.json").exists()
