@@ -95,3 +95,43 @@ def test_demo_bad_autopilot_list_exits_2() -> None:
                           "px4,betaflight"], capture_output=True, text=True, timeout=60)
     assert res.returncode == 2 and "--autopilot" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
+
+
+def test_demo_bad_jobs_exits_2() -> None:
+    res = subprocess.run([sys.executable, "-m", "mavplan", "demo", "small", "--jobs", "0"],
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2 and "--jobs" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+
+
+def test_concurrent_configurations_get_disjoint_ports() -> None:
+    from mavplan.demo import DemoOptions, demo_jobs, port_blocks
+
+    sc = load_scenario("paper")
+    cfgs = [RunConfig(w=w) for w in (1.0, 0.5, 0.0)] + [RunConfig(bound=1.2)]
+    opts = DemoOptions("paper", sc, cfgs, Path("unused"), base_port=14580, swarm_port=15540)
+    assert demo_jobs(opts) == 4
+    blocks = port_blocks(opts, demo_jobs(opts))
+    assert blocks[0] == (14580, 15540)
+    n = len(sc.fleet.uavs)
+    used = [{b + i for i in range(n)} | {b - 40 + i for i in range(n)} | {s + i for i in range(n)}
+            for b, s in blocks]
+    assert sum(len(u) for u in used) == len(set().union(*used)) == 4 * 3 * n
+    real_time = DemoOptions("paper", sc, cfgs, Path("unused"), lockstep=False)
+    assert demo_jobs(real_time) == 1
+
+
+def test_demo_failing_configuration_exits_2_while_others_fly(tmp_path: Path) -> None:
+    import socket
+
+    base, swarm = free_port_blocks(3)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(("127.0.0.1", swarm))  # the first configuration's daemon cannot bind
+        res = subprocess.run(
+            [sys.executable, "-m", "mavplan", "demo", "small", "--w", "1", "--w", "0.5",
+             "--out", str(tmp_path / "out"), "--base-port", str(base), "--swarm-port",
+             str(swarm)], capture_output=True, text=True, timeout=240)
+    assert res.returncode == 2, res.stdout + res.stderr
+    assert "w=1: the replan daemon failed" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "out" / "report.json").exists()
