@@ -18,7 +18,7 @@ from collections.abc import Callable
 import numpy as np
 
 from mission_planner.comms import CommsLink, Position
-from mission_planner.habitat import Belief, sense_block, truth_danger, truth_occupancy
+from mission_planner.habitat import Belief, truth_danger
 from mission_planner.scenario import Cell, Scenario
 from mission_planner.simulate import (
     SAME_INSTANT_S,
@@ -26,6 +26,7 @@ from mission_planner.simulate import (
     RunConfig,
     RunResult,
     _Uav,
+    block_sensors,
     flight_result,
     step_length,
 )
@@ -52,6 +53,7 @@ class _Mission:
                             for u in scenario.fleet.uavs), key=lambda u: u.spec.id)
         self.by_id = {u.spec.id: u for u in self.uavs}
         self.beliefs = {u.spec.id: Belief.from_scenario(scenario) for u in self.uavs}
+        self.sensors = block_sensors(scenario, config.seed)
         self.dirty: set[int] = set()
         # (time, order, receiver, sender, block): a delivery (or, retry=True, a new try)
         self.queue: list[tuple[float, int, int, int, bool, Block]] = []
@@ -112,8 +114,8 @@ class _Mission:
                 self.receive(receiver, block)
 
     # ------------------------------------------------------------------ flying
-    def sense(self, u: _Uav, cell: Cell, truth: np.ndarray, now: float) -> None:
-        block = tuple(sense_block(cell, truth))
+    def sense(self, u: _Uav, cell: Cell, now: float) -> None:
+        block = tuple(self.sensors[u.spec.id].read(cell))
         u.sensed.append(block)
         if self.beliefs[u.spec.id].observe(block):
             self.dirty.add(u.spec.id)
@@ -182,7 +184,6 @@ def simulate_with_comms(scenario: Scenario, config: RunConfig,
     """
     t_wall = time.perf_counter()
     m = _Mission(scenario, config)
-    truth = truth_occupancy(scenario.grid, scenario.threat)
     p_truth = truth_danger(scenario)
     rng = np.random.default_rng(config.seed)
     uavs = m.uavs
@@ -193,7 +194,7 @@ def simulate_with_comms(scenario: Scenario, config: RunConfig,
     m.replan(uavs, 0.0, count=False)
     initial = {u.spec.id: list(u.plan) for u in uavs}
     for u in uavs:  # take-off: every UAV senses its start block at t = 0
-        m.sense(u, u.spec.start, truth, 0.0)
+        m.sense(u, u.spec.start, 0.0)
     m.deliver_due(0.0)
     m.replan_dirty(0.0)
     for u in uavs:
@@ -215,7 +216,7 @@ def simulate_with_comms(scenario: Scenario, config: RunConfig,
             u.prior.append(float(m.beliefs[u.spec.id].danger()[cell[1], cell[0]]))
             if config.lethal and u.shot_down(rng, p_truth, now):
                 continue
-            m.sense(u, cell, truth, now)
+            m.sense(u, cell, now)
             if cell == u.spec.goal:
                 u.arrived = True
         if events > limit:

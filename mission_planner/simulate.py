@@ -23,13 +23,12 @@ from mission_planner.habitat import (
     Belief,
     FloatMap,
     path_danger,
-    sense_block,
     truth_danger,
-    truth_occupancy,
     uniform_psi,
 )
 from mission_planner.scenario import Cell, Scenario, UavSpec
 from mission_planner.search import SQRT2
+from mission_planner.sensing import BlockSensor, noise_rng
 from mission_planner.sweep import PlanChoice, Planner, PlanRequest, budget_for, l_min
 
 log = logging.getLogger(__name__)
@@ -186,6 +185,13 @@ class MissionPlanner:
                                    search=self.config.search)
 
 
+def block_sensors(scenario: Scenario, seed: int) -> dict[int, BlockSensor]:
+    """Each UAV's 3 x 3 sensor, with the scenario's `[sensor]` noise seeded as the SITL's
+    (run seed, system id = position in the fleet + 1): perfect when no rate is set."""
+    return {u.id: BlockSensor(scenario, noise_rng(seed, i + 1))
+            for i, u in enumerate(scenario.fleet.uavs)}
+
+
 def simulate(scenario: Scenario, config: RunConfig,
              progress: Callable[[float, int, int], None] | None = None,
              max_events: int | None = None) -> RunResult:
@@ -199,10 +205,10 @@ def simulate(scenario: Scenario, config: RunConfig,
     t_wall = time.perf_counter()
     grid = scenario.grid
     belief = Belief.from_scenario(scenario)
-    truth = truth_occupancy(grid, scenario.threat)
     p_truth = truth_danger(scenario)
     mp = MissionPlanner(scenario, config)
     rng = np.random.default_rng(config.seed)
+    sensors = block_sensors(scenario, config.seed)
     cell_m = grid.cell_size_m
 
     uavs = sorted((_Uav(spec=u, plan=[u.start], l_min=l_min(u.start, u.goal))
@@ -257,7 +263,7 @@ def simulate(scenario: Scenario, config: RunConfig,
     # take-off: every UAV senses its start block at t = 0
     learned = False
     for u in uavs:
-        block = sense_block(u.spec.start, truth)
+        block = sensors[u.spec.id].read(u.spec.start)
         u.sensed.append(tuple(block))
         learned |= bool(belief.observe(block))
     if learned:
@@ -283,7 +289,7 @@ def simulate(scenario: Scenario, config: RunConfig,
             u.prior.append(belief.danger_at(cell))
             if config.lethal and u.shot_down(rng, p_truth, now):
                 continue
-            block = sense_block(cell, truth)
+            block = sensors[u.spec.id].read(cell)
             u.sensed.append(tuple(block))
             learned |= bool(belief.observe(block))
             if cell == u.spec.goal:

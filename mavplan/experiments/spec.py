@@ -45,6 +45,8 @@ FACTORS: dict[str, tuple[str, str]] = {
     "comm_latency_s": ("nonneg", "link latency per hop, seconds"),
     "comm_loss": ("prob", "probability that a hop loses a message"),
     "comm_recovery": ("bool", "resend lost messages until they get through"),
+    "sensor_false_positive": ("prob", "probability that an empty cell is sensed occupied"),
+    "sensor_false_negative": ("prob", "probability that an occupied cell is sensed empty"),
 }
 TOP_FIELDS = {"name", "description", "seeds", "scenario", "generator", "factors"}
 

@@ -26,7 +26,8 @@ METRICS: dict[str, str] = {
     "arrived": "arrived", "replans": "replans", "safety_truth": "safety (truth)",
 }
 DESIGN_COLUMNS = ("source", "planner", "w_step", "criterion", "cost", "lethal", "comm_range_m",
-                  "comm_relay", "comm_latency_s", "comm_loss", "comm_recovery")
+                  "comm_relay", "comm_latency_s", "comm_loss", "comm_recovery",
+                  "sensor_false_positive", "sensor_false_negative")
 
 # two-sided 95% Student t quantiles, t_{0.975, df}
 _T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306,

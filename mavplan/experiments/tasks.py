@@ -25,11 +25,13 @@ from mission_planner.sweep import l_min
 
 __all__ = ["ROW_COLUMNS", "Task", "configure", "expand", "run_batch", "run_task"]
 
-TASK_VERSION = 1  # bump when a task's rows would change for the same inputs
+TASK_VERSION = 2  # bump when a task's rows would change for the same inputs
 
 COMM_FACTORS = {"comm_range_m": "range_m", "comm_relay": "relay",
                 "comm_latency_s": "latency_s", "comm_loss": "loss",
                 "comm_recovery": "recovery"}
+SENSOR_FACTORS = {"sensor_false_positive": "false_positive",
+                  "sensor_false_negative": "false_negative"}
 
 # column -> arrow type name; every row has all of them (results.py builds the schema)
 ROW_COLUMNS: dict[str, str] = {
@@ -38,6 +40,7 @@ ROW_COLUMNS: dict[str, str] = {
     "criterion": "string", "cost": "string", "lethal": "bool_",
     "comms": "bool_", "comm_range_m": "float64", "comm_relay": "bool_",
     "comm_latency_s": "float64", "comm_loss": "float64", "comm_recovery": "bool_",
+    "sensor_false_positive": "float64", "sensor_false_negative": "float64",
     "uav": "int64", "arrived": "bool_", "lost": "bool_", "survived": "bool_",
     "prior_danger_sum": "float64", "posterior_danger_sum": "float64",
     "distance_cells": "float64", "distance_m": "float64", "l_min": "float64",
@@ -104,12 +107,16 @@ def _scenario(task: Task) -> Scenario:
 
 
 def configure(task: Task) -> tuple[Scenario, RunConfig]:
-    """The scenario (with the task's link model) and run settings of a task."""
+    """The scenario (with the task's link model and sensor noise) and run settings of a
+    task."""
     sc = _scenario(task)
     comm = {COMM_FACTORS[k]: v for k, v in task.levels if k in COMM_FACTORS}
     if comm:
         sc = dataclasses.replace(sc, comms=dataclasses.replace(sc.comms or CommsConfig(),
                                                                **comm))
+    noise = {SENSOR_FACTORS[k]: v for k, v in task.levels if k in SENSOR_FACTORS}
+    if noise:
+        sc = dataclasses.replace(sc, sensor=dataclasses.replace(sc.sensor, **noise))
     over: dict[str, Any] = {k: v for k, v in task.levels
                             if k in ("w_step", "criterion", "cost", "lethal")}
     base = RunConfig.from_scenario(sc, **over)
@@ -132,6 +139,8 @@ def run_task(task: Task) -> list[dict[str, Any]]:
         "criterion": cfg.criterion, "cost": cfg.cost, "lethal": cfg.lethal,
         "comms": sc.comms is not None, "comm_range_m": c.range_m, "comm_relay": c.relay,
         "comm_latency_s": c.latency_s, "comm_loss": c.loss, "comm_recovery": c.recovery,
+        "sensor_false_positive": sc.sensor.false_positive,
+        "sensor_false_negative": sc.sensor.false_negative,
     }
     rows = []
     for u in result.uavs:

@@ -104,3 +104,24 @@ def test_block_centre_at_borders() -> None:
     truth = np.zeros((sc.grid.ny, sc.grid.nx), dtype=bool)
     for cell in [(0, 0), (15, 11), (0, 5), (7, 11), (7, 6)]:
         assert block_centre([c for c, _ in sense_block(cell, truth)], sc.grid) == cell
+
+
+def test_sensor_noise_reads_as_the_sitl_sensor() -> None:
+    """[sensor] rates apply in process, drawn as a SITL vehicle draws them (run seed and
+    system id), so the same cells read the same way in both."""
+    import dataclasses
+
+    from mission_planner.scenario import SensorConfig
+    from mission_planner.sensing import BlockSensor, noise_rng
+
+    sc = load_scenario("small")
+    noisy = dataclasses.replace(sc, sensor=SensorConfig(false_positive=0.2, false_negative=0.3))
+    run = simulate(noisy, RunConfig(w=0.5, seed=4))
+    differs = False
+    for i, u in enumerate(noisy.fleet.uavs):
+        sitl_like = BlockSensor(noisy, noise_rng(4, i + 1))
+        clean = BlockSensor(sc, noise_rng(4, i + 1))
+        for _, cell, sensed in run.visits[u.id]:
+            assert list(sensed) == sitl_like.read(cell)
+            differs |= list(sensed) != clean.read(cell)
+    assert differs

@@ -26,6 +26,8 @@ def _fails(capsys: pytest.CaptureFixture[str], args: list[str], needle: str,
     ("comm_latency_s = [-1.0]", "factors.comm_latency_s[0]: must be >= 0"),
     ("comm_loss = [0.1, 0.1]", "factors.comm_loss: lists a level twice"),
     ("criterion = [\"safest\"]", "factors.criterion[0]: must be one of"),
+    ("sensor_false_negative = [1.5]", "factors.sensor_false_negative[0]: must be <= 1"),
+    ("sensor_false_positive = [-0.1]", "factors.sensor_false_positive[0]: must be >= 0"),
 ])
 def test_bad_factor_is_named(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                              factors: str, needle: str) -> None:
