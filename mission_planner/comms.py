@@ -8,13 +8,18 @@ probability `loss`. Without `recovery` a lost (or out of range) message is gone;
 the sender tries that receiver again every `retry_s` seconds until it gets through, as
 the daemon's digests do.
 
-Positions are metres in the grid frame; the model draws from its own seeded generator,
-so the lethal-mode draws of a run are the same with and without a link model.
+Positions are metres in the grid frame. A message's fate is one draw keyed by (run seed,
+sender, the sender's message number, receiver, attempt), not a stream: it does not depend
+on the order in which messages are sent, so the daemon's lockstep loop, whose agents send
+concurrently, draws exactly what the in-process simulation draws (mavplan/daemon/
+comms_link.py), and the lethal-mode draws of a run are the same with and without a link.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
+import struct
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -22,7 +27,7 @@ import numpy as np
 
 from mission_planner.scenario import CommsConfig
 
-__all__ = ["Attempt", "CommsLink", "hop_counts"]
+__all__ = ["Attempt", "CommsLink", "fate_draw", "hop_counts"]
 
 Position = tuple[float, float]
 
@@ -76,17 +81,55 @@ def hop_counts(sender: int, positions: Mapping[int, Position], range_m: float,
     return {ids[k]: int(h) for k, h in enumerate(hops) if h > 0}
 
 
+_KEY = struct.Struct("<qqqqq")
+
+
+def fate_draw(seed: int, sender: int, message: int, receiver: int, attempt: int) -> float:
+    """The uniform [0, 1) draw that decides whether one attempt of one message is lost.
+
+    Parameters
+    ----------
+    seed : the run's seed
+    sender, receiver : UAV ids
+    message : the sender's message number (its n-th sensor report, from 0)
+    attempt : 0 for the first try, then 1, 2, ... (with recovery)
+
+    Returns
+    -------
+    float
+        a draw in [0, 1), the same for the same arguments on every machine.
+    """
+    digest = hashlib.blake2b(_KEY.pack(seed, sender, message, receiver, attempt),
+                             digest_size=8, person=b"mavplan-comms").digest()
+    return int.from_bytes(digest, "little") / 2.0 ** 64
+
+
 class CommsLink:
     """Seeded delivery decisions for one run."""
 
     def __init__(self, config: CommsConfig, seed: int) -> None:
         self.config = config
-        # a stream of its own: lethal draws (seeded by `seed` alone) stay as without comms
-        self.rng = np.random.default_rng([seed, 0x636F6D6D])
+        self.seed = seed
 
     def send(self, now: float, sender: int, receivers: list[int],
-             positions: Mapping[int, Position]) -> list[Attempt]:
-        """Try to deliver one message from `sender` to each receiver (in id order)."""
+             positions: Mapping[int, Position], message: int = 0,
+             attempt: int = 0) -> list[Attempt]:
+        """Try to deliver one message from `sender` to each receiver (in id order).
+
+        Parameters
+        ----------
+        now : the send time, seconds
+        sender : the sending UAV's id
+        receivers : the UAVs to reach
+        positions : every UAV in the swarm at `now`, id -> (x, y) metres
+        message : the sender's message number (keys the loss draws)
+        attempt : which try this is (keys the loss draws)
+
+        Returns
+        -------
+        list of Attempt
+            one per receiver, in id order.
+        """
         c = self.config
         hops = hop_counts(sender, positions, c.range_m, c.relay)
         out: list[Attempt] = []
@@ -95,7 +138,8 @@ class CommsLink:
             if h is None:
                 out.append(Attempt(r, False, math.inf))
                 continue
-            ok = c.loss <= 0.0 or bool(self.rng.random() >= 1.0 - (1.0 - c.loss) ** h)
+            ok = c.loss <= 0.0 or (fate_draw(self.seed, sender, message, r, attempt)
+                                   >= 1.0 - (1.0 - c.loss) ** h)
             out.append(Attempt(r, ok, now + h * c.latency_s if ok else math.inf))
         return out
 

@@ -55,14 +55,20 @@ class _Mission:
         self.beliefs = {u.spec.id: Belief.from_scenario(scenario) for u in self.uavs}
         self.sensors = block_sensors(scenario, config.seed)
         self.dirty: set[int] = set()
-        # (time, order, receiver, sender, block): a delivery (or, retry=True, a new try)
-        self.queue: list[tuple[float, int, int, int, bool, Block]] = []
+        # (time, order, receiver, sender, retry, message, attempt, block): a delivery (or,
+        # retry=True, a new try)
+        self.queue: list[tuple[float, int, int, int, bool, int, int, Block]] = []
         self._order = 0
 
     # ------------------------------------------------------------------ the link
     def position(self, u: _Uav, now: float) -> Position:
-        """Metres in the grid frame, on the edge being flown."""
+        """Metres in the grid frame, on the edge being flown (a UAV that reaches a centre
+        at this instant is there, whether or not its arrival was handled yet)."""
         (x0, y0) = u.plan[0]
+        if (u.active and len(u.plan) > 1 and not u.arrived_now and u.times
+                and u.t_next > u.times[-1] and u.t_next - now <= SAME_INSTANT_S):
+            (cx, cy) = u.plan[1]
+            return ((cx + 0.5) * self.cell_m, (cy + 0.5) * self.cell_m)
         if u.active and len(u.plan) > 1 and u.t_next - now > SAME_INSTANT_S and u.times:
             (x1, y1) = u.plan[1]
             t0 = u.times[-1]
@@ -76,25 +82,29 @@ class _Mission:
         # lost UAVs are out of the swarm; finished ones still relay (as the daemon's do)
         return {u.spec.id: self.position(u, now) for u in self.uavs if not u.lost}
 
-    def broadcast(self, now: float, sender: int, block: Block,
-                  receivers: list[int] | None = None) -> None:
+    def broadcast(self, now: float, sender: int, message: int, block: Block,
+                  receivers: list[int] | None = None, attempt: int = 0) -> None:
+        """Send the sender's `message`-th report (try number `attempt`)."""
         if receivers is None:
             receivers = [u.spec.id for u in self.uavs if u.active and u.spec.id != sender]
         if not receivers:
             return
-        for a in self.link.send(now, sender, receivers, self._positions(now)):
+        for a in self.link.send(now, sender, receivers, self._positions(now), message,
+                                attempt):
             if a.delivered and a.arrival_s - now <= SAME_INSTANT_S:
                 self.receive(a.receiver, block)
             elif a.delivered:
-                self._push(a.arrival_s, a.receiver, sender, False, block)
+                self._push(a.arrival_s, a.receiver, sender, False, message, attempt, block)
             else:
                 again = self.link.retry_at(now)
                 if again is not None:
-                    self._push(again, a.receiver, sender, True, block)
+                    self._push(again, a.receiver, sender, True, message, attempt + 1, block)
 
-    def _push(self, t: float, receiver: int, sender: int, retry: bool, block: Block) -> None:
+    def _push(self, t: float, receiver: int, sender: int, retry: bool, message: int,
+              attempt: int, block: Block) -> None:
         self._order += 1
-        heapq.heappush(self.queue, (t, self._order, receiver, sender, retry, block))
+        heapq.heappush(self.queue, (t, self._order, receiver, sender, retry, message, attempt,
+                                    block))
 
     def receive(self, uav_id: int, block: Block) -> None:
         if self.by_id[uav_id].active and self.beliefs[uav_id].observe(block):
@@ -105,11 +115,11 @@ class _Mission:
 
     def deliver_due(self, now: float) -> None:
         while self.queue and self.queue[0][0] - now <= SAME_INSTANT_S:
-            _, _, receiver, sender, retry, block = heapq.heappop(self.queue)
+            _, _, receiver, sender, retry, message, attempt, block = heapq.heappop(self.queue)
             if not self.by_id[receiver].active:
                 continue
             if retry:
-                self.broadcast(now, sender, block, [receiver])
+                self.broadcast(now, sender, message, block, [receiver], attempt)
             else:
                 self.receive(receiver, block)
 
@@ -119,7 +129,7 @@ class _Mission:
         u.sensed.append(block)
         if self.beliefs[u.spec.id].observe(block):
             self.dirty.add(u.spec.id)
-        self.broadcast(now, u.spec.id, block)
+        self.broadcast(now, u.spec.id, len(u.sensed) - 1, block)
 
     def replan(self, group: list[_Uav], now: float, count: bool = True) -> None:
         """Plan each UAV on its own belief; UAVs that believe the same plan together."""

@@ -127,3 +127,17 @@ def test_comms_table_is_read() -> None:
 def test_bad_comms_field_is_named(line: str, field: str) -> None:
     with pytest.raises(ScenarioError, match=f"c.toml: {field}"):
         parse_scenario(tomllib.loads(SMALL_TOML + "[comms]\n" + line + "\n"), "c.toml")
+
+
+def test_a_messages_fate_does_not_depend_on_what_was_sent_before() -> None:
+    from mission_planner.comms import CommsLink
+
+    pos = {1: (0.0, 0.0), 2: (50.0, 0.0), 3: (100.0, 0.0)}
+    cfg = CommsConfig(loss=0.5)
+    alone = CommsLink(cfg, seed=7).send(1.0, 1, [2, 3], pos, message=5)
+    busy = CommsLink(cfg, seed=7)
+    for m in range(5):
+        busy.send(0.5, 2, [1, 3], pos, message=m)
+    assert busy.send(1.0, 1, [2, 3], pos, message=5) == alone
+    fates = {a.delivered for m in range(40) for a in busy.send(1.0, 1, [2, 3], pos, message=m)}
+    assert fates == {True, False}
