@@ -9,7 +9,7 @@ danger) and then the sensing.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 from mission_planner.habitat import Belief, truth_danger
@@ -34,6 +34,16 @@ class Flight:
     visits: list[Visit] = field(default_factory=list)
     lost: bool = False
     replans: int = 0
+
+
+@dataclass(frozen=True)
+class Heard:
+    """Another UAV's report that reached a UAV over a limited link (a `[comms]` table)."""
+
+    time_s: float     # when it arrived
+    sent_s: float     # when its sender sensed it
+    sender: int       # the sender's UAV id
+    sensed: tuple[ObservedCell, ...] = ()
 
 
 def block_centre(cells: Sequence[Cell], grid: Grid) -> Cell | None:
@@ -72,13 +82,45 @@ def model_times(scenario: Scenario, flight: Flight) -> list[float]:
     return times
 
 
+def _own_priors(scenario: Scenario, flight: Flight, times: list[float],
+                heard: Sequence[Heard], tolerance_s: float) -> float:
+    """A UAV's prior danger sum from its own belief: its own sensing and what it heard.
+
+    At an instant a UAV enters its cell before the reports due then arrive, except those
+    sent at that very instant, without delay, by a UAV of lower id (the simulation
+    handles one instant's arrivals in increasing UAV id)."""
+    belief = Belief.from_scenario(scenario)
+    pending = sorted(heard, key=lambda h: (h.time_s, h.sent_s, h.sender))
+    total = 0.0
+    for k, v in enumerate(flight.visits):
+        t = times[k]
+        keep: list[Heard] = []
+        for h in pending:
+            same = abs(h.time_s - t) <= tolerance_s
+            if h.time_s < t - tolerance_s or (same and h.time_s - h.sent_s <= tolerance_s
+                                               and h.sender < flight.uav_id):
+                belief.observe(h.sensed)
+            else:
+                keep.append(h)
+        pending = keep
+        if k > 0:
+            total += float(belief.danger()[v.cell[1], v.cell[0]])
+        belief.observe(v.sensed)
+    return total
+
+
 def evaluate(scenario: Scenario, flights: Sequence[Flight],
-             use_model_times: bool = False) -> list[UavResult]:
+             use_model_times: bool = False,
+             heard: Mapping[int, Sequence[Heard]] | None = None,
+             heard_tolerance_s: float = SAME_INSTANT_S) -> list[UavResult]:
     """Per-UAV metrics, exactly as the in-process simulation computes them.
 
     With `use_model_times` the visit times are recomputed from the path (the `ideal`
     flight model in lockstep flies at docs/model.md#timing; its clock agrees to about a
-    millisecond, which is not enough to order simultaneous events)."""
+    millisecond, which is not enough to order simultaneous events). With `heard` (UAV id
+    -> the reports it received over a limited link) each UAV's prior danger comes from
+    its own belief, as with a `[comms]` table; arrival times within `heard_tolerance_s`
+    of a visit count as that instant."""
     belief = Belief.from_scenario(scenario)
     events: list[tuple[float, int, int, Visit]] = []
     for f in flights:
@@ -108,6 +150,11 @@ def evaluate(scenario: Scenario, flights: Sequence[Flight],
     p_truth = truth_danger(scenario)
     out = []
     for f in sorted(flights, key=lambda f: f.uav_id):
+        if heard is not None:
+            times = model_times(scenario, f) if use_model_times else [v.time_s
+                                                                       for v in f.visits]
+            prior[f.uav_id] = _own_priors(scenario, f, times, heard.get(f.uav_id, ()),
+                                          heard_tolerance_s)
         cells = [v.cell for v in f.visits]
         arrived = bool(cells) and cells[-1] == scenario.uav(f.uav_id).goal and not f.lost
         out.append(flight_result(scenario, f.uav_id, cells, prior[f.uav_id], final, p_truth,

@@ -559,7 +559,7 @@ class Agent:
         st = self.step
         if st is None or st.step <= self.step_acked:
             return self.finished
-        if self.store.total < st.total_reports:
+        if not self._step_complete(st):
             now = time.monotonic()
             if self._step_wait_since is None:
                 self._step_wait_since = now
@@ -582,6 +582,13 @@ class Agent:
                                           ls.PAYLOAD_TYPE_LOCKSTEP, n, data)
         self.step_acked = st.step
         return False
+
+    def _step_complete(self, st: ls.Step) -> bool:
+        """This agent holds every report the step counts (over a `[comms]` link model:
+        every one due to it by the step's simulated time)."""
+        if self.swarm.comms is not None:
+            return self.swarm.comms.step_ready(self.agent_id, st, self.store)
+        return self.store.total >= st.total_reports
 
     def _stay_in_swarm(self) -> None:
         """The vehicle is done (or lost), but this agent stays in the swarm: it keeps

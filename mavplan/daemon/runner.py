@@ -16,9 +16,11 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from mavlink_bridge import lockstep as ls
 from mavlink_bridge.link import LinkConfig
 from mavlink_bridge.signing import SigningConfig
 from mavplan.daemon.agent import Agent, AgentOptions
+from mavplan.daemon.comms_link import LockstepComms
 from mission_planner.errors import InputError
 from mission_planner.scenario import Scenario
 from mission_planner.simulate import RunConfig
@@ -100,12 +102,37 @@ def swarm_plan(opts: DaemonOptions) -> SwarmPlan:
     return SwarmPlan(binds, members)
 
 
+def _step_listener(comms: LockstepComms, agent: Agent) -> Callable[[Any], None]:
+    """Hands every lockstep STEP of the agent's vehicle to the link model."""
+    def on_message(msg: Any) -> None:
+        if msg.get_type() != "TUNNEL" or int(msg.payload_type) != ls.PAYLOAD_TYPE_LOCKSTEP:
+            return
+        try:
+            m = ls.decode(bytes(msg.payload)[:int(msg.payload_length)])
+        except ValueError:
+            return
+        if isinstance(m, ls.Step) and m.sysid == agent.agent_id:
+            comms.post_step(agent.agent_id, m)
+    return on_message
+
+
 class FleetDaemon:
     def __init__(self, opts: DaemonOptions) -> None:
         self.opts = opts
         plan = swarm_plan(opts)
         self.agents: list[Agent] = []
         uavs = opts.scenario.fleet.uavs
+        self.comms: LockstepComms | None = None
+        if opts.scenario.comms is not None:
+            if not opts.lockstep:
+                log.warning("the scenario's [comms] link applies in lockstep (--lockstep) "
+                            "and in simulate; this real-time run ignores it")
+            elif len(plan.binds) != len(uavs):
+                raise InputError("--uav: a scenario with a [comms] table runs in lockstep "
+                                 "with every UAV in one process (the link model needs "
+                                 "every position)")
+            else:
+                self.comms = LockstepComms(opts.scenario, opts.seed)
         for i, bind in plan.binds.items():
             self.agents.append(Agent(AgentOptions(
                 scenario=opts.scenario, index=i, run=opts.run,
@@ -117,6 +144,10 @@ class FleetDaemon:
                 state_dir=opts.state_dir, missions_dir=opts.missions_dir,
                 tlog_dir=opts.tlog_dir, autopilot=opts.autopilot, sensor=opts.sensor,
                 seed=opts.seed, ready_timeout=opts.ready_timeout)))
+        if self.comms is not None:
+            for a in self.agents:
+                a.swarm.attach_comms(self.comms)
+                a.vehicle.on_own_message(_step_listener(self.comms, a))
         self.threads: list[threading.Thread] = []
         self.started = 0.0
 
@@ -192,8 +223,19 @@ class FleetDaemon:
                 "receiver": {"vehicle": asdict(a.sensor.receiver_stats()),
                              "swarm": asdict(a.swarm_rx.stats)},
             })
+            if self.comms is not None:
+                uavs[-1]["heard"] = [
+                    {"t": d.arrival_s, "sent": d.sent_s,
+                     "from": _uav_id(self.opts.scenario, d.sender), "seq": d.seq,
+                     "sensed": [[x, y, int(o)] for (x, y), o in d.cells]}
+                    for d in self.comms.heard(a.agent_id)]
         return {"scenario": self.opts.scenario.name, "lockstep": self.opts.lockstep,
                 "wall_s": time.monotonic() - self.started, "uavs": uavs}
+
+
+def _uav_id(scenario: Scenario, agent_id: int) -> int:
+    """The UAV id of swarm agent `agent_id` (its position in the fleet + 1)."""
+    return scenario.fleet.uavs[agent_id - 1].id
 
 
 def write_json_atomic(path: Path, doc: dict[str, Any]) -> None:

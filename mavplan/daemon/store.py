@@ -44,6 +44,10 @@ class ObservationStore:
         self.total += 1
         return True
 
+    def has(self, observer: int, seq: int) -> bool:
+        per = self._by.get(observer)
+        return per is not None and seq in per.seqs
+
     def contiguous(self, observer: int) -> int:
         per = self._by.get(observer)
         return per.prefix if per else 0

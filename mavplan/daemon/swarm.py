@@ -2,7 +2,9 @@
 
 Optionally through the fake link (mavlink_bridge.link.LinkModel, one per peer and
 direction): a message is then dropped, delayed, duplicated or reordered as configured,
-with deliveries kept in a small timer heap that every read and write flushes.
+with deliveries kept in a small timer heap that every read and write flushes. In a
+lockstep run of a scenario with a `[comms]` table, observations go through that link
+model instead, on simulated time (comms_link.py).
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import heapq
 import select
 import socket
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from mavlink_bridge import lockstep as ls
@@ -26,6 +29,7 @@ from mavlink_bridge.observations import (
     tunnel_payload,
 )
 from mavlink_bridge.signing import SigningConfig
+from mavplan.daemon.comms_link import LockstepComms
 from mission_planner.errors import InputError
 
 
@@ -62,6 +66,7 @@ class SwarmTransport:
                 for k, p in enumerate(self.peers)}
         self._pending: list[tuple[float, int, tuple[str, int], bytes]] = []
         self._counter = 0
+        self.on_flush: Callable[[], None] | None = None   # more to send at every flush
 
     def now(self) -> float:
         return time.monotonic()
@@ -76,6 +81,14 @@ class SwarmTransport:
         while self._pending and self._pending[0][0] <= now:
             _, _, addr, data = heapq.heappop(self._pending)
             self._send(addr, data)
+        if self.on_flush is not None:
+            self.on_flush()
+
+    def send_now(self, peer: tuple[str, int], data: bytes) -> None:
+        """To one peer, past the fake link (the caller's link model decided already)."""
+        self.stats.sent_packets += 1
+        self.stats.sent_bytes += len(data)
+        self._send(peer, data)
 
     def write(self, data: bytes) -> None:
         """To every peer."""
@@ -140,29 +153,51 @@ class SwarmLink:
                  agent_id: int, component_id: int, signing: SigningConfig | None) -> None:
         self.transport = transport
         self.peers = dict(peers)
+        self.agent_id = agent_id
         self.conn = MavConnection(transport, system_id=agent_id, component_id=component_id,
                                   signing=signing)
         self.sender = ObservationSender(self.conn.mav, observer=agent_id)
+        self.comms: LockstepComms | None = None
+
+    def attach_comms(self, comms: LockstepComms) -> None:
+        """Send observations over the scenario's link model (lockstep, simulated time)."""
+        self.comms = comms
+        self.transport.on_flush = self._release
 
     def share(self, obs: Observation) -> None:
         """An observation to every peer, as the same (observer, seq)."""
+        if self.comms is not None:
+            self.comms.share(self.agent_id, obs)
+            return
         self.sender.send_observation(
             Observation(obs.observer, obs.seq, obs.time_ms, obs.cells, KIND_SHARED))
 
     def resend(self, peer: int, observations: list[Observation]) -> None:
-        """Observations to one peer only (packed and signed as every other message)."""
+        """Observations to one peer only (packed and signed as every other message).
+        Over a `[comms]` link model nothing is resent: the model decides what gets
+        through (its recovery included)."""
         addr = self.peers.get(peer)
-        if addr is None:
+        if addr is None or self.comms is not None:
             return
-        mav = self.conn.mav
         for obs in observations:
-            payload = encode_observation(
-                Observation(obs.observer, obs.seq, obs.time_ms, obs.cells, KIND_SHARED))
-            msg = mav.tunnel_encode(0, 0, PAYLOAD_TYPE_OBSERVATION, len(payload),
-                                    tunnel_payload(payload))
-            buf = msg.pack(mav)
-            mav.seq = (mav.seq + 1) % 256
-            self.transport.write_to(addr, buf)
+            self.transport.write_to(addr, self._pack(obs))
+
+    def _pack(self, obs: Observation) -> bytes:
+        mav = self.conn.mav
+        payload = encode_observation(
+            Observation(obs.observer, obs.seq, obs.time_ms, obs.cells, KIND_SHARED))
+        msg = mav.tunnel_encode(0, 0, PAYLOAD_TYPE_OBSERVATION, len(payload),
+                                tunnel_payload(payload))
+        buf: bytes = msg.pack(mav)
+        mav.seq = (mav.seq + 1) % 256
+        return buf
+
+    def _release(self) -> None:
+        assert self.comms is not None
+        for receiver, obs in self.comms.release(self.agent_id):
+            addr = self.peers.get(receiver)
+            if addr is not None:
+                self.transport.send_now(addr, self._pack(obs))
 
     def send_digest(self, digest: ls.Digest) -> None:
         for payload in ls.encode_digests(digest):

@@ -1,0 +1,52 @@
+"""The lockstep loop over a scenario's `[comms]` link (range, latency, loss on simulated
+time between the agents): the same flights and Table 2 rows as `simulate`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from mavplan.daemon.comms_link import CLOCK_TOLERANCE_S
+from mavplan.demo import flights_from_report
+from mission_planner.metrics import Heard, evaluate
+from mission_planner.scenario import load_scenario
+from mission_planner.simulate import RunConfig, simulate
+from tests.mavplan.loop_helpers import Loop, wait_daemon
+
+pytestmark = pytest.mark.slow
+
+
+def _heard(report: dict[str, Any]) -> dict[int, list[Heard]]:
+    return {int(u["id"]): [Heard(float(h["t"]), float(h["sent"]), int(h["from"]),
+                                 tuple(((int(x), int(y)), bool(o)) for x, y, o in h["sensed"]))
+                           for h in u["heard"]]
+            for u in report["uavs"]}
+
+
+def _lockstep_with_comms(tmp_path: Path, comms: str) -> tuple[list[Any], list[Any]]:
+    small = (Path(__file__).parents[2] / "mission_planner" / "scenarios" / "small.toml")
+    scenario = tmp_path / "small-comms.toml"
+    scenario.write_text(small.read_text() + "\n[comms]\n" + comms + "\n")
+    lp = Loop(str(scenario), tmp_path, n=3)
+    try:
+        lp.start_sitl("--lockstep")
+        d = lp.start_daemon("--exit-when-done", "--lockstep", "--w", "0.5")
+        wait_daemon(d, 240, lp)
+        rep = lp.report()
+    finally:
+        lp.close()
+    assert all(u["done"] and not u["lost"] for u in rep["uavs"]), lp.logs()
+    sc = load_scenario(str(scenario))
+    flown = evaluate(sc, flights_from_report(rep), use_model_times=True, heard=_heard(rep),
+                     heard_tolerance_s=CLOCK_TOLERANCE_S)
+    sim = simulate(sc, RunConfig(w=0.5))
+    assert [u.path for u in sim.uavs] != [u.path for u in
+                                          simulate(load_scenario("small"), RunConfig(w=0.5)).uavs]
+    return [u.to_json() for u in flown], [u.to_json() for u in sim.uavs]
+
+
+def test_lockstep_with_latency_equals_simulate(tmp_path: Path) -> None:
+    flown, sim = _lockstep_with_comms(tmp_path, "latency_s = 1.3")
+    assert flown == sim
