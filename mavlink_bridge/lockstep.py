@@ -16,6 +16,7 @@ Byte layouts are in docs/protocol.md; all integers little-endian.
 
 from __future__ import annotations
 
+import math
 import struct
 from dataclasses import dataclass
 
@@ -35,6 +36,7 @@ STATE_GROUND = 4     # not flying a mission yet
 
 _STEP = struct.Struct("<BBIdBhhhhIB")
 _ACK = struct.Struct("<BBI")
+_ACK_WAKE = struct.Struct("<BBId")
 _DIGEST_HEAD = struct.Struct("<BBBB")
 _DIGEST_ENTRY = struct.Struct("<BII")
 DIGEST_MAX_ENTRIES = (128 - _DIGEST_HEAD.size) // _DIGEST_ENTRY.size
@@ -60,6 +62,9 @@ class Step:
 @dataclass(frozen=True)
 class Ack:
     step: int
+    wake_s: float = math.inf
+    """Also stop simulated time once it reaches this (a message due then, on a simulated
+    link); inf: only at the next event."""
 
 
 @dataclass(frozen=True)
@@ -78,6 +83,8 @@ def encode_step(s: Step) -> bytes:
 
 
 def encode_ack(a: Ack) -> bytes:
+    if math.isfinite(a.wake_s):
+        return _ACK_WAKE.pack(VERSION, KIND_ACK, a.step, a.wake_s)
     return _ACK.pack(VERSION, KIND_ACK, a.step)
 
 
@@ -106,6 +113,9 @@ def decode(payload: bytes) -> Step | Ack | Digest:
             return Step(step, t, state, (cx, cy), (nx, ny), total, sysid)
         if kind == KIND_ACK and len(data) == _ACK.size:
             return Ack(_ACK.unpack(data)[2])
+        if kind == KIND_ACK and len(data) == _ACK_WAKE.size:
+            _, _, step_no, wake = _ACK_WAKE.unpack(data)
+            return Ack(step_no, wake if math.isfinite(wake) else math.inf)
         if kind in (KIND_DIGEST, KIND_DIGEST_FINISHED) and len(data) >= _DIGEST_HEAD.size:
             _, _, sender, n = _DIGEST_HEAD.unpack_from(data, 0)
             if len(data) != _DIGEST_HEAD.size + n * _DIGEST_ENTRY.size:

@@ -225,6 +225,7 @@ class Fleet:
         self._ls_msgs: dict[int, ls.Step] = {}
         self._ls_sent = 0.0
         self._ls_hb = 0.0
+        self._ls_wake = math.inf   # an agent asked for a step at this simulated time
         for i, v in enumerate(self.vehicles):
             v.on_lockstep_ack = self._ack_handler(i)
             v.nav.pause_on_event = opts.lockstep
@@ -369,6 +370,8 @@ class Fleet:
                     self._ls_centre.add(v.sysid - 1)
                 if (v.obs_seq, v.nav.goal_reached, v.nav.complete) != before[k] or not v.alive:
                     self._ls_event = True
+            if self.t >= self._ls_wake - 1e-9:
+                self._ls_event = True   # an agent's message is due: a step of its own
         self.stats.ticks += 1
         if not alive:
             return
@@ -382,6 +385,8 @@ class Fleet:
             if step == self.ls_step and i in self.ls_waiting:
                 self.ls_waiting.discard(i)
                 v = self.vehicles[i]
+                if v.lockstep_wake_s > self.t:
+                    self._ls_wake = min(self._ls_wake, v.lockstep_wake_s)
                 state = v.lockstep_state(False)[0]
                 if state in (ls.STATE_DONE, ls.STATE_LOST):  # acknowledged: out of the loop
                     self._ls_finished.add(i)
@@ -391,10 +396,12 @@ class Fleet:
         """Freeze simulated time: tell every vehicle's agent where it is, wait for acks.
 
         A step is issued at t = 0 and after every physics step in which a vehicle reported
-        a cell, reached its goal, completed its mission or was shot down. Agents of
-        vehicles that are done or lost (once told) are not waited for."""
+        a cell, reached its goal, completed its mission or was shot down, or that reached
+        the wake-up time an agent's ACK asked for. Agents of vehicles that are done or
+        lost (once told) are not waited for."""
         self.ls_step += 1
         self._ls_event = False
+        self._ls_wake = math.inf
         total = sum(v.obs_seq for v in self.vehicles)
         self.ls_waiting = set()
         for i, v in enumerate(self.vehicles):

@@ -208,6 +208,7 @@ class Vehicle:
         self._ll_ref: tuple[float, ...] | None = None
         self.urgent = False  # output that should not wait for the next periodic flush
         self.on_lockstep_ack: Callable[[int], None] | None = None
+        self.lockstep_wake_s = math.inf   # the last ACK's wake-up time
         self.last_report_time = 0.0
         self._forced: list[bytes] = []
 
@@ -312,6 +313,7 @@ class Vehicle:
             self.stats.tunnel_malformed += 1
             return
         if isinstance(m, ls.Ack) and self.on_lockstep_ack is not None:
+            self.lockstep_wake_s = m.wake_s
             self.on_lockstep_ack(m.step)
 
     # ------------------------------------------------------------------ lockstep

@@ -14,6 +14,7 @@ plan (tracker.py), and swarm sync (sync.py over swarm.py's link).
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from collections import deque
@@ -571,13 +572,16 @@ class Agent:
                     self._send_digest()
                 return False
         self._step_wait_since = None
-        if self.dirty and not self.finished:
+        at_goal = st.cell == self.spec.goal and st.state != ls.STATE_FLYING
+        if self.dirty and not self.finished and not at_goal:   # arrived: nothing to plan
             self.dirty = False
             if not self.replan(self.dirty_trigger):
                 self.dirty = True
                 return False
         self.dirty = False
-        n, data = ls.tunnel_fields(ls.encode_ack(ls.Ack(st.step)))
+        comms = self.swarm.comms
+        wake = math.inf if comms is None else comms.next_instant(st.time_s)
+        n, data = ls.tunnel_fields(ls.encode_ack(ls.Ack(st.step, wake)))
         self.vehicle.conn.mav.tunnel_send(self.vehicle.sysid, mavlink.MAV_COMP_ID_AUTOPILOT1,
                                           ls.PAYLOAD_TYPE_LOCKSTEP, n, data)
         self.step_acked = st.step

@@ -11,7 +11,9 @@ instant, so they do not depend on thread timing. The link model needs everyone's
 so every agent of such a run lives in one process (`mavplan replan` without `--uav`).
 
 An agent acknowledges a STEP once `step_ready` holds: every report the fleet issued so far
-was decided, and it holds every report due to it by the STEP's time.
+was decided, and it holds every report due to it by the STEP's time. Its ACK names the
+next arrival (`next_instant`), and the SITL holds time there as well, so a report is acted
+on when it arrives (to the SITL's 20 ms physics step), not at the next cell centre.
 """
 
 from __future__ import annotations
@@ -155,6 +157,16 @@ class LockstepComms:
                 return False
             return all(store.has(d.sender, d.seq) for d in self._due[agent]
                        if d.arrival_s <= horizon)
+
+    def next_instant(self, after: float) -> float:
+        """The first simulated time after `after` at which a report arrives or is tried
+        again (inf: none known): the SITL stops time there too, so that a receiver acts
+        on a report when it arrives, as in the simulation."""
+        with self._lock:
+            times = [item[0] for heap in self._outgoing.values() for item in heap]
+            times += [s.time_s for s in self._undecided]
+            later = [t for t in times if t > after + CLOCK_TOLERANCE_S]
+            return min(later, default=math.inf)
 
     def heard(self, agent: int) -> list[Delivery]:
         """Every report delivered to `agent`, in arrival order."""
