@@ -153,7 +153,13 @@ class LockstepComms:
             if len(self._shared) < step.total_reports:
                 return False
             horizon = step.time_s + CLOCK_TOLERANCE_S
-            if self._undecided and self._undecided[0].time_s <= horizon:
+            # an attempt of this instant still open because a flying UAV's agent has not
+            # seen this STEP yet: wait for it. One open because a UAV left a centre in
+            # this physics step (where it flies next is known only at the next STEP) is
+            # decided then: that receiver is between centres, so acting on the report at
+            # the next STEP gives the same flight.
+            if (self._undecided and self._undecided[0].time_s <= horizon
+                    and self._lagging()):
                 return False
             return all(store.has(d.sender, d.seq) for d in self._due[agent]
                        if d.arrival_s <= horizon)
@@ -178,6 +184,13 @@ class LockstepComms:
     def _clock(self, agent: int) -> float:
         st = self._tracks[agent].step
         return -math.inf if st is None else st.time_s
+
+    def _lagging(self) -> bool:
+        """A flying UAV's agent has not posted the latest STEP yet."""
+        latest = max((tr.step.step for tr in self._tracks.values() if tr.step is not None),
+                     default=-1)
+        return any(tr.step is None or tr.step.step < latest for tr in self._tracks.values()
+                   if min(tr.finished_s, tr.lost_s) == math.inf)
 
     def _known_until(self, t: float) -> bool:
         """Every UAV still flying at t has reported a STEP at or after t."""

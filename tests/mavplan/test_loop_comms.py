@@ -3,6 +3,7 @@ time between the agents): the same flights and Table 2 rows as `simulate`."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -11,7 +12,7 @@ import pytest
 from mavplan.daemon.comms_link import CLOCK_TOLERANCE_S
 from mavplan.demo import flights_from_report
 from mission_planner.metrics import Heard, evaluate
-from mission_planner.scenario import load_scenario
+from mission_planner.scenario import CommsConfig, load_scenario
 from mission_planner.simulate import RunConfig, simulate
 from tests.mavplan.loop_helpers import Loop, wait_daemon
 
@@ -47,6 +48,19 @@ def _lockstep_with_comms(tmp_path: Path, comms: str) -> tuple[list[Any], list[An
     return [u.to_json() for u in flown], [u.to_json() for u in sim.uavs]
 
 
+def _simulated(comms: dict[str, Any]) -> list[Any]:
+    sc = dataclasses.replace(load_scenario("small"), comms=CommsConfig(**comms))
+    return [u.to_json() for u in simulate(sc, RunConfig(w=0.5)).uavs]
+
+
 def test_lockstep_with_latency_equals_simulate(tmp_path: Path) -> None:
     flown, sim = _lockstep_with_comms(tmp_path, "latency_s = 1.3")
+    assert flown == sim    # paths, prior and posterior sums, replans: every Table 2 field
+
+
+def test_lockstep_with_range_relay_and_loss_equals_simulate(tmp_path: Path) -> None:
+    flown, sim = _lockstep_with_comms(
+        tmp_path, "range_m = 200.0\nrelay = true\nlatency_s = 0.9\nloss = 0.2")
     assert flown == sim
+    # range and loss mattered: the same latency over a perfect link flies otherwise
+    assert sim != _simulated({"latency_s": 0.9})
