@@ -15,6 +15,8 @@ def test_step_round_trip_keeps_exact_time() -> None:
 
 def test_ack_round_trip() -> None:
     assert ls.decode(ls.encode_ack(ls.Ack(42))) == ls.Ack(42)
+    assert len(ls.encode_ack(ls.Ack(42))) == 6   # without a wake-up time: as before
+    assert ls.decode(ls.encode_ack(ls.Ack(42, 12.25))) == ls.Ack(42, 12.25)
 
 
 def test_digest_splits_and_round_trips() -> None:

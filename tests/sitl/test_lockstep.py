@@ -26,8 +26,8 @@ def _steps(gcs: Gcs, timeout: float = 5.0) -> Any:
     return None if m is None else ls.decode(bytes(m.payload)[:m.payload_length])
 
 
-def _ack(gcs: Gcs, step: int) -> None:
-    n, data = ls.tunnel_fields(ls.encode_ack(ls.Ack(step)))
+def _ack(gcs: Gcs, step: int, wake_s: float = math.inf) -> None:
+    n, data = ls.tunnel_fields(ls.encode_ack(ls.Ack(step, wake_s)))
     gcs.send(M.MAVLink_tunnel_message(1, 1, ls.PAYLOAD_TYPE_LOCKSTEP, n, data))
 
 
@@ -90,6 +90,43 @@ def test_lockstep_holds_time_and_reports_each_centre(small: Scenario, gcs: Gcs) 
     flying = [s for s in seen if s.state == ls.STATE_AT_CENTRE]
     for s, nxt in zip(flying, PATH[1:], strict=False):
         assert s.next_cell == nxt  # where it flies next
+
+
+def test_ack_wake_time_gets_a_step_of_its_own(small: Scenario, gcs: Gcs) -> None:
+    """An ACK naming a wake-up time (a swarm message due then): the next step comes at the
+    first physics step at or after it, between two centres."""
+    sc = dataclasses.replace(small, fleet=dataclasses.replace(small.fleet,
+                                                              uavs=small.fleet.uavs[:1]))
+    f = Fleet(sc, FleetOptions(lockstep=True, local_ports=(0,), remote_ports=(gcs.port,),
+                               telemetry_cap_hz=1.0, lockstep_resend_s=0.1))
+    gcs.peer = ("127.0.0.1", f.local_ports[0])
+    with f:
+        s0 = _steps(gcs)
+        assert isinstance(s0, ls.Step)
+        assert gcs.upload(1, build_mission(sc, 1, PATH).items).type == 0
+        assert gcs.command(1, 400, 1.0).result == 0
+        assert gcs.command(1, 176, 1, 4, 4).result == 0
+        _ack(gcs, 0)
+        first = None
+        deadline = time.monotonic() + 30.0
+        while first is None and time.monotonic() < deadline:  # the first centre reached
+            st = _steps(gcs)
+            if isinstance(st, ls.Step) and st.step > 0:
+                if st.state == ls.STATE_AT_CENTRE:
+                    first = st
+                else:
+                    _ack(gcs, st.step)
+        assert first is not None
+        wake = first.time_s + 1.0   # a centre is 40 m / 12 m/s = 3.3 s away
+        _ack(gcs, first.step, wake)
+        nxt = None
+        while nxt is None and time.monotonic() < deadline:
+            st = _steps(gcs)
+            if isinstance(st, ls.Step) and st.step > first.step:
+                nxt = st
+    assert nxt is not None
+    assert nxt.state == ls.STATE_FLYING
+    assert wake <= nxt.time_s <= wake + f.opts.dt + 1e-9
 
 
 def test_lockstep_cli_flag_prints_lockstep(tmp_path: Any) -> None:
