@@ -21,11 +21,12 @@ from typing import IO, Any
 
 import numpy as np
 
+from mavplan.daemon.comms_link import CLOCK_TOLERANCE_S
 from mavplan.procs import stop_process
 from mavplan.report import table2
 from mission_planner.errors import InputError
 from mission_planner.habitat import Belief
-from mission_planner.metrics import Flight, Visit, evaluate
+from mission_planner.metrics import Flight, Heard, Visit, evaluate
 from mission_planner.scenario import Scenario
 from mission_planner.simulate import MissionPlanner, RunConfig, fleet_mean, hindsight_paths
 
@@ -62,6 +63,16 @@ def flights_from_report(report: dict[str, Any]) -> list[Flight]:
         out.append(Flight(int(u["id"]), visits, lost=bool(u["lost"]),
                           replans=len(u["replans"])))
     return out
+
+
+def heard_from_report(report: dict[str, Any]) -> dict[int, list[Heard]] | None:
+    """What each UAV heard over a `[comms]` link (None: the link was perfect)."""
+    if not any("heard" in u for u in report["uavs"]):
+        return None
+    return {int(u["id"]): [Heard(float(h["t"]), float(h["sent"]), int(h["from"]),
+                                 tuple(((int(x), int(y)), bool(o)) for x, y, o in h["sensed"]))
+                           for h in u.get("heard", [])]
+            for u in report["uavs"]}
 
 
 def latency_summary(report: dict[str, Any]) -> dict[str, float]:
@@ -177,7 +188,8 @@ def fly_once(opts: DemoOptions, cfg: RunConfig, work: Path,
 def run_doc(opts: DemoOptions, cfg: RunConfig, report: dict[str, Any]) -> dict[str, Any]:
     sc = opts.scenario
     results = evaluate(sc, flights_from_report(report),
-                       use_model_times=opts.lockstep and opts.model == "ideal")
+                       use_model_times=opts.lockstep and opts.model == "ideal",
+                       heard=heard_from_report(report), heard_tolerance_s=CLOCK_TOLERANCE_S)
     mp = MissionPlanner(sc, cfg)
     doc: dict[str, Any] = {
         "w": cfg.w, "bound": cfg.bound, "psi": mp.psi, "criterion": cfg.criterion,

@@ -10,20 +10,13 @@ from typing import Any
 import pytest
 
 from mavplan.daemon.comms_link import CLOCK_TOLERANCE_S
-from mavplan.demo import flights_from_report
-from mission_planner.metrics import Heard, evaluate
+from mavplan.demo import flights_from_report, heard_from_report
+from mission_planner.metrics import evaluate
 from mission_planner.scenario import CommsConfig, load_scenario
 from mission_planner.simulate import RunConfig, simulate
 from tests.mavplan.loop_helpers import Loop, wait_daemon
 
 pytestmark = pytest.mark.slow
-
-
-def _heard(report: dict[str, Any]) -> dict[int, list[Heard]]:
-    return {int(u["id"]): [Heard(float(h["t"]), float(h["sent"]), int(h["from"]),
-                                 tuple(((int(x), int(y)), bool(o)) for x, y, o in h["sensed"]))
-                           for h in u["heard"]]
-            for u in report["uavs"]}
 
 
 def _lockstep_with_comms(tmp_path: Path, comms: str) -> tuple[list[Any], list[Any]]:
@@ -40,8 +33,8 @@ def _lockstep_with_comms(tmp_path: Path, comms: str) -> tuple[list[Any], list[An
         lp.close()
     assert all(u["done"] and not u["lost"] for u in rep["uavs"]), lp.logs()
     sc = load_scenario(str(scenario))
-    flown = evaluate(sc, flights_from_report(rep), use_model_times=True, heard=_heard(rep),
-                     heard_tolerance_s=CLOCK_TOLERANCE_S)
+    flown = evaluate(sc, flights_from_report(rep), use_model_times=True,
+                     heard=heard_from_report(rep), heard_tolerance_s=CLOCK_TOLERANCE_S)
     sim = simulate(sc, RunConfig(w=0.5))
     assert [u.path for u in sim.uavs] != [u.path for u in
                                           simulate(load_scenario("small"), RunConfig(w=0.5)).uavs]
