@@ -133,13 +133,17 @@ class LockstepComms:
         out: list[tuple[int, Observation]] = []
         with self._lock:
             heap = self._outgoing[sender]
+            if not heap:
+                return out
+            latest = max(self._clock(a) for a in self._tracks) + CLOCK_TOLERANCE_S
             keep: list[tuple[float, int, Delivery, Observation]] = []
-            while heap:
+            while heap and heap[0][0] <= latest:   # later ones: no receiver is there yet
                 item = heapq.heappop(heap)
                 d = item[2]
-                if d.arrival_s <= self._clock(d.receiver) + CLOCK_TOLERANCE_S:
+                clock = self._clock(d.receiver)
+                if d.arrival_s <= clock + CLOCK_TOLERANCE_S:
                     out.append((d.receiver, item[3]))
-                else:
+                elif not self._done(d.receiver):   # a finished receiver's clock stays
                     keep.append(item)
             for item in keep:
                 heapq.heappush(heap, item)
@@ -169,7 +173,8 @@ class LockstepComms:
         again (inf: none known): the SITL stops time there too, so that a receiver acts
         on a report when it arrives, as in the simulation."""
         with self._lock:
-            times = [item[0] for heap in self._outgoing.values() for item in heap]
+            times = [item[0] for heap in self._outgoing.values() for item in heap
+                     if not self._done(item[2].receiver)]
             times += [s.time_s for s in self._undecided]
             later = [t for t in times if t > after + CLOCK_TOLERANCE_S]
             return min(later, default=math.inf)
@@ -184,6 +189,10 @@ class LockstepComms:
     def _clock(self, agent: int) -> float:
         st = self._tracks[agent].step
         return -math.inf if st is None else st.time_s
+
+    def _done(self, agent: int) -> bool:
+        tr = self._tracks[agent]
+        return min(tr.finished_s, tr.lost_s) < math.inf
 
     def _lagging(self) -> bool:
         """A flying UAV's agent has not posted the latest STEP yet."""
