@@ -3,6 +3,8 @@ before any socket is opened."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from mavplan.cli import main
@@ -41,3 +43,13 @@ def test_unknown_choice_exits_2(flag: str, capsys: pytest.CaptureFixture[str]) -
         main(["replan", "small", flag, "betaflight"])
     assert exc.value.code == 2
     assert flag in capsys.readouterr().err
+
+
+def test_comms_scenario_in_lockstep_needs_every_uav_here(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    small = Path(__file__).parents[2] / "mission_planner" / "scenarios" / "small.toml"
+    sc = tmp_path / "comms.toml"
+    sc.write_text(small.read_text() + "\n[comms]\nlatency_s = 1.0\n")
+    assert main(["replan", str(sc), "--lockstep", "--uav", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--uav" in err and "[comms]" in err, err
