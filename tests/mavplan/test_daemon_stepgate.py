@@ -35,3 +35,11 @@ def test_a_finished_agent_stops_waiting() -> None:
     assert not g.decide(st, held=8, finished=True, now=0.0).act
     assert not g.decide(st, held=8, finished=False, now=FINISHED_WAIT_S + 1).act
     assert g.decide(st, held=8, finished=True, now=FINISHED_WAIT_S + 1).act
+
+
+def test_over_a_comms_link_the_caller_says_when_the_step_is_complete() -> None:
+    g = StepGate()
+    st = step(2, 6)
+    # not every report reaches every agent: what is due counts, not the fleet's total
+    assert g.decide(st, held=2, finished=False, now=0.0, complete=True).act
+    assert not g.decide(st, held=6, finished=False, now=0.0, complete=False).act
