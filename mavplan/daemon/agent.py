@@ -16,6 +16,7 @@ and swarm sync (sync.py over swarm.py's link).
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from dataclasses import dataclass
@@ -224,7 +225,9 @@ class Agent:
         if st is None or not self.gate.pending(st):
             return self.finished
         now = time.monotonic()
-        decision = self.gate.decide(st, self.store.total, self.finished, now)
+        comms = self.swarm.comms   # over a [comms] link: every report due by then
+        complete = None if comms is None else comms.step_ready(self.agent_id, st, self.store)
+        decision = self.gate.decide(st, self.store.total, self.finished, now, complete)
         if not decision.act:
             # wait for the swarm; once a report seems lost, ask for what is missing
             # more often than the periodic digest does
@@ -232,13 +235,15 @@ class Agent:
                 self._send_digest()
             return False
         kn = self.knowledge
-        if kn.dirty and not self.finished:
+        at_goal = st.cell == self.spec.goal and st.state != ls.STATE_FLYING
+        if kn.dirty and not self.finished and not at_goal:   # arrived: nothing to plan
             kn.dirty = False
             if not self.replanner.replan(kn.dirty_trigger):
                 kn.dirty = True
                 return False
         kn.dirty = False
-        n, data = ls.tunnel_fields(ls.encode_ack(ls.Ack(st.step)))
+        wake = math.inf if comms is None else comms.next_instant(st.time_s)
+        n, data = ls.tunnel_fields(ls.encode_ack(ls.Ack(st.step, wake)))
         self.vehicle.conn.mav.tunnel_send(self.vehicle.sysid, mavlink.MAV_COMP_ID_AUTOPILOT1,
                                           ls.PAYLOAD_TYPE_LOCKSTEP, n, data)
         self.gate.acknowledged(st)

@@ -30,7 +30,8 @@ class StepGate:
         """A step not acknowledged yet."""
         return step is not None and step.step > self.acked
 
-    def decide(self, step: ls.Step, held: int, finished: bool, now: float) -> GateDecision:
+    def decide(self, step: ls.Step, held: int, finished: bool, now: float,
+               complete: bool | None = None) -> GateDecision:
         """Whether the pending step can be acted on with held reports in the store.
 
         Parameters
@@ -43,12 +44,16 @@ class StepGate:
             Its vehicle is done, lost or failed (it waits at most FINISHED_WAIT_S).
         now : float
             Monotonic seconds.
+        complete : bool, optional
+            Every report due is held, as the caller knows it (over a `[comms]` link not
+            every report reaches every agent: mavplan/daemon/comms_link.py); by default,
+            held >= step.total_reports.
 
         Returns
         -------
         GateDecision
         """
-        if held >= step.total_reports:
+        if (held >= step.total_reports) if complete is None else complete:
             self._wait_since = None
             return GateDecision(act=True)
         if self._wait_since is None:
