@@ -29,11 +29,17 @@ from mavlink_bridge.observations import PAYLOAD_TYPE_OBSERVATION, Observation, O
 from mavlink_bridge.signing import SigningConfig
 from mavplan.daemon.autopilots import AutopilotAdapter, StartError, adapter_for
 from mavplan.daemon.sensors import POSITION_INTERVAL_S, SensorSource, make_sensor
-from mavplan.daemon.store import ObservationStore, StateLog, obs_from_record, obs_record
+from mavplan.daemon.store import (
+    ObservationStore,
+    StateLog,
+    StateLogError,
+    obs_from_record,
+    obs_record,
+)
 from mavplan.daemon.swarm import SwarmLink, SwarmTransport
 from mavplan.daemon.sync import SwarmSync
 from mavplan.daemon.tracker import PlanTracker, waypoint_ahead
-from mavplan.daemon.vehicle import VehicleLink
+from mavplan.daemon.vehicle import HEARTBEAT_LOST_S, VehicleLink
 from mission_planner.geodesy import georef_for
 from mission_planner.habitat import Belief
 from mission_planner.metrics import Flight, Visit, block_centre
@@ -51,6 +57,7 @@ LOCKSTEP_DIGEST_S = 0.1    # then digests this often until they are recovered
 FINISHED_WAIT_S = 2.0      # a finished agent does not wait longer than this for the last step
 FINAL_SYNC_S = 5.0         # at the end, how long to wait for the peers' digests to match
 UPLOAD_ATTEMPTS = 3
+VEHICLE_BACK_S = 10.0      # a silent vehicle (restarting?) is taken as lost after this
 STORAGE_RETRY_S = 1.0      # mission storage not ready (NO_SPACE after boot): retry after this
 ATTITUDE_INTERVAL_US = 1_000_000
 POSITION_INTERVAL_US = 200_000
@@ -101,6 +108,7 @@ class AgentReport:
     replans: list[ReplanRecord] = field(default_factory=list)
     uploads: int = 0
     upload_failures: int = 0
+    vehicle_restarts: int = 0
     belief_state: list[list[int]] = field(default_factory=list)
 
 
@@ -134,8 +142,11 @@ class Agent:
         self._latencies: deque[float] = deque([0.1], maxlen=5)  # s, replan + upload
         self.adapter: AutopilotAdapter | None = None
         self.started = False
+        self._silent_since: float | None = None
+        self._boots_seen = 0
 
         self.statelog: StateLog | None = None
+        self.log_error = ""    # the state log could not be written: stop acting
         self.resumed = False
         if opts.state_dir is not None:
             path = opts.state_dir / f"uav{self.uav_id}.jsonl"
@@ -184,8 +195,13 @@ class Agent:
                           self.store.total, len(visits))
 
     def _persist(self, record: dict[str, Any]) -> None:
-        if self.statelog is not None:
+        if self.statelog is None or self.log_error:
+            return
+        try:
             self.statelog.append(record)
+        except StateLogError as exc:
+            # what could not be recorded is not acted on: the main loop stops this agent
+            self.log_error = str(exc)
 
     # ------------------------------------------------------------------ messages
 
@@ -311,6 +327,8 @@ class Agent:
     def replan(self, trigger: str, first: bool = False) -> bool:
         """Plan from the current belief; upload if the path changed. True if the vehicle
         holds a valid mission for the current belief afterwards."""
+        if self.log_error:
+            return False
         t0 = time.monotonic()
         since = self.dirty_since if self.dirty_since else t0   # the triggering observation
         origin, flown_at, head = self._origin()
@@ -438,9 +456,50 @@ class Agent:
             self.log.warning("mission complete at the goal; %d cells without a sensor report "
                              "filled in from the plan", filled)
             self.report.done = True
-        if self.vehicle.lost and not self.report.done:
+        if self.report.done or not self.vehicle.lost:
+            self._silent_since = None
+        elif self.opts.lockstep or not self.started:
             self.report.lost = True
             self.log.warning("vehicle %d lost: no heartbeat", self.vehicle.sysid)
+        elif self._silent_since is None:
+            self._silent_since = time.monotonic()
+            self.log.warning("vehicle %d silent; waiting up to %g s for it to come back",
+                             self.vehicle.sysid, VEHICLE_BACK_S)
+        elif time.monotonic() - self._silent_since > VEHICLE_BACK_S:
+            self.report.lost = True
+            self.log.warning("vehicle %d lost: no heartbeat for %g s", self.vehicle.sysid,
+                             VEHICLE_BACK_S + HEARTBEAT_LOST_S)
+
+    @property
+    def vehicle_restarted(self) -> bool:
+        """The vehicle rebooted in flight (its boot time went back): it is on the ground
+        again, without the mission."""
+        return (not self.opts.lockstep and self.started and not self.finished
+                and self.vehicle.state.boots > self._boots_seen)
+
+    def _fly_again(self) -> bool:
+        """After a vehicle restart: from the cell it is in now, plan, upload and start the
+        rest of the trip as at take-off. Everything observed so far is kept."""
+        self._boots_seen = self.vehicle.state.boots
+        self.report.vehicle_restarts += 1
+        self.started = False
+        self.mission = None
+        self.mission_items = []
+        self.sensor.vehicle_restarted()
+        self.log.warning("vehicle %d restarted in flight; planning the rest of the trip from "
+                         "where it is", self.vehicle.sysid)
+        self._ask_for_telemetry()
+        pos = self._grid_position()
+        if pos is not None:
+            cell = self.tracker.clamp(pos)
+            flown = self.tracker.flown
+            self.tracker = PlanTracker(cell, (self.opts.scenario.grid.nx,
+                                              self.opts.scenario.grid.ny))
+            self.tracker.flown = flown
+            visits = self.report.flight.visits
+            if not visits or visits[-1].cell != cell:
+                self._add_visit(Visit(self.vehicle.state.position_time_s or 0.0, cell, ()))
+        return self._take_off()
 
     def _at_goal(self) -> bool:
         pos = self._grid_position()
@@ -460,6 +519,10 @@ class Agent:
                              f"{self.vehicle.sysid}): {reason}")
         self.log.error("%s", self.report.error)
 
+    def _fail_on_log(self) -> None:
+        self._fail(f"{self.log_error}; this agent stopped, its vehicle flies on with its "
+                   "last mission")
+
     def _connect(self) -> bool:
         """Wait for the vehicle's HEARTBEAT, pick its adapter, ask for telemetry."""
         end = time.monotonic() + self.opts.ready_timeout
@@ -473,6 +536,14 @@ class Agent:
         self.adapter = adapter_for(self.opts.autopilot, self.vehicle.state)
         self.report.autopilot = self.adapter.flavour
         self.report.sysid = self.vehicle.sysid
+        self._boots_seen = self.vehicle.state.boots
+        self._ask_for_telemetry()
+        self.log.info("vehicle system %d on %s: %s autopilot, %s sensor", self.vehicle.sysid,
+                      self.vehicle.url, self.adapter.flavour, self.sensor.name)
+        return True
+
+    def _ask_for_telemetry(self) -> None:
+        assert self.adapter is not None
         position_us = (round(POSITION_INTERVAL_S * 1e6) if self.sensor.wants_positions
                        else POSITION_INTERVAL_US)
         # the agent needs positions and progress, not a 50 Hz attitude stream
@@ -480,9 +551,6 @@ class Agent:
                                           position_us)
         self.vehicle.set_message_interval(mavlink.MAVLINK_MSG_ID_ATTITUDE, ATTITUDE_INTERVAL_US)
         self.adapter.request_telemetry(self.vehicle)
-        self.log.info("vehicle system %d on %s: %s autopilot, %s sensor", self.vehicle.sysid,
-                      self.vehicle.url, self.adapter.flavour, self.sensor.name)
-        return True
 
     def _take_off(self) -> bool:
         assert self.adapter is not None
@@ -494,6 +562,9 @@ class Agent:
             return False
         while not self.stop_event.is_set() and not (self.replan("initial", first=True)
                                                      and self._read_back()):
+            if self.log_error:
+                self._fail_on_log()
+                return False
             self.log.error("initial upload failed; retrying")
             self._pump_for(0.5)
         try:
@@ -541,7 +612,12 @@ class Agent:
             return
         while not self.stop_event.is_set():
             self._pump(0.01)
+            if self.log_error:
+                self._fail_on_log()
+                break
             self._check_done()
+            if self.vehicle_restarted and not self._fly_again():
+                break
             if self.finished and not self.opts.lockstep:
                 break
             if self.opts.lockstep:

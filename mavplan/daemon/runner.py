@@ -182,12 +182,15 @@ class FleetDaemon:
                 "id": r.uav_id, "sysid": r.sysid, "done": r.done, "lost": r.lost,
                 "error": r.error, "autopilot": r.autopilot, "sensor": r.sensor,
                 "uploads": r.uploads, "upload_failures": r.upload_failures,
+                "vehicle_restarts": r.vehicle_restarts,
                 "replans": [asdict(x) for x in r.replans],
                 "visits": [{"t": v.time_s, "cell": list(v.cell),
                             "sensed": [[x, y, int(o)] for (x, y), o in v.sensed]}
                            for v in r.flight.visits],
                 "belief": r.belief_state,
                 "swarm": asdict(a.swarm.transport.stats),
+                # what the swarm port dropped: forged, unsigned, replayed, garbled packets
+                "swarm_link": asdict(a.swarm.conn.stats),
                 "observations_held": a.store.total,
                 "receiver": {"vehicle": asdict(a.sensor.receiver_stats()),
                              "swarm": asdict(a.swarm_rx.stats)},

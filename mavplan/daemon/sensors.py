@@ -55,6 +55,11 @@ class SensorSource(ABC):
         """The vehicle reached its goal waypoint (in `cell`, at vehicle time `time_s`)."""
         return []
 
+    def vehicle_restarted(self) -> None:
+        """The vehicle rebooted: what it reports next continues this agent's numbering
+        (a sensor that numbers its own readings, as the emulated one, has nothing to do)."""
+        return None
+
     @property
     def wants_positions(self) -> bool:
         """True if it needs GLOBAL_POSITION_INT at POSITION_INTERVAL_S."""
@@ -80,6 +85,14 @@ class VehicleSensor(SensorSource):
         super().__init__(agent_id, first_seq)
         self.rx = ObservationReceiver(grid_size=grid_size)
         self.reports = 0
+        self._grid_size = grid_size
+        self._offset = 0     # a rebooted vehicle numbers its reports from 0 again
+
+    def vehicle_restarted(self) -> None:
+        stats = self.rx.stats
+        self.rx = ObservationReceiver(grid_size=self._grid_size)
+        self.rx.stats = stats
+        self._offset = self.next_seq
 
     def receiver_stats(self) -> ReceiverStats:
         return self.rx.stats
@@ -92,8 +105,9 @@ class VehicleSensor(SensorSource):
             return []
         self.reports += 1
         # the vehicle numbers its reports; as the agent's observer id they keep that order
-        self.next_seq = max(self.next_seq, obs.seq + 1)
-        return [Observation(self.agent_id, obs.seq, obs.time_ms, obs.cells, obs.kind)]
+        seq = self._offset + obs.seq
+        self.next_seq = max(self.next_seq, seq + 1)
+        return [Observation(self.agent_id, seq, obs.time_ms, obs.cells, obs.kind)]
 
 
 class EmulatedSensor(SensorSource):
@@ -185,6 +199,10 @@ class AutoSensor(SensorSource):
 
     def goal_reached(self, cell: Cell, time_s: float) -> list[Observation]:
         return self.chosen.goal_reached(cell, time_s) if self.chosen is not None else []
+
+    def vehicle_restarted(self) -> None:
+        self.vehicle.vehicle_restarted()
+        self.emulated.next_seq = max(self.emulated.next_seq, self.vehicle.next_seq)
 
     def receiver_stats(self) -> ReceiverStats:
         return self.vehicle.rx.stats

@@ -9,6 +9,8 @@ everything it knew.
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import json
 import logging
 import os
@@ -18,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from mavlink_bridge.observations import Observation
+from mission_planner.errors import InputError
 
 log = logging.getLogger(__name__)
 
@@ -82,21 +85,48 @@ class ObservationStore:
                 yield per.seqs[seq]
 
 
+class StateLogError(Exception):
+    """The state log cannot be written (a full or read-only disk): the agent stops acting
+    on what it could not record."""
+
+
 class StateLog:
-    """Append-only JSON lines with fsync; replayed on start."""
+    """Append-only JSON lines with fsync; replayed on start.
+
+    A record is written whole or not at all: a write that fails (a full disk) is cut back
+    to the last whole record before StateLogError is raised, so the log never holds half
+    a record and a restart resumes from everything acknowledged before.
+    """
 
     def __init__(self, path: Path) -> None:
         self.path = path
-        path.parent.mkdir(parents=True, exist_ok=True)
-        self._fh = open(path, "a", encoding="utf-8")  # noqa: SIM115 - held open for appends
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            self._fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise InputError(f"--state {path.parent}: cannot write {path.name}: "
+                             f"{exc.strerror or exc}") from None
+        self._size = os.fstat(self._fd).st_size
+        self.records = 0
 
     def append(self, record: dict[str, Any]) -> None:
-        self._fh.write(json.dumps(record, separators=(",", ":")) + "\n")
-        self._fh.flush()
-        os.fsync(self._fh.fileno())
+        data = (json.dumps(record, separators=(",", ":")) + "\n").encode("utf-8")
+        try:
+            written = os.write(self._fd, data)
+            if written != len(data):
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+            os.fsync(self._fd)
+        except OSError as exc:
+            with contextlib.suppress(OSError):
+                os.ftruncate(self._fd, self._size)   # no half-written record
+            raise StateLogError(f"state log {self.path}: {exc.strerror or exc} (after "
+                                f"{self.records} records of this run)") from None
+        self._size += written
+        self.records += 1
 
     def close(self) -> None:
-        self._fh.close()
+        with contextlib.suppress(OSError):
+            os.close(self._fd)
 
     @staticmethod
     def replay(path: Path) -> list[dict[str, Any]]:

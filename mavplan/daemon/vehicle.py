@@ -26,6 +26,7 @@ from mavplan.daemon.tracker import TimeRate
 log = logging.getLogger(__name__)
 
 HEARTBEAT_LOST_S = 3.0
+REBOOT_BACKSTEP_S = 1.0     # the vehicle's boot time went back this far: it restarted
 COMMAND_RETRY_S = 0.5
 
 
@@ -64,6 +65,8 @@ class VehicleState:
     position_e7: tuple[int, int] | None = None
     position_time_s: float | None = None  # vehicle boot time of the last position
     status_text: str = ""
+    boots: int = 0
+    """Restarts seen (its boot time went backwards) since the link opened."""
 
     @property
     def heard(self) -> bool:
@@ -129,8 +132,15 @@ class VehicleLink:
         elif kind == "STATUSTEXT" and int(msg.severity) <= mavlink.MAV_SEVERITY_ERROR:
             st.status_text = str(msg.text).rstrip("\x00")   # e.g. "PreArm: ..."
         elif kind == "GLOBAL_POSITION_INT":
+            t = int(msg.time_boot_ms) / 1000.0
+            if st.position_time_s is not None and t < st.position_time_s - REBOOT_BACKSTEP_S:
+                st.boots += 1
+                st.was_armed = st.armed
+                self.time_rate = TimeRate()
+                log.warning("%s: vehicle %d restarted (boot time %.1f s, was %.1f s)",
+                            self.url, self.sysid, t, st.position_time_s)
             st.position_e7 = (int(msg.lat), int(msg.lon))
-            st.position_time_s = int(msg.time_boot_ms) / 1000.0
+            st.position_time_s = t
             self.time_rate.add(time.monotonic(), st.position_time_s)
         for fn in self._handlers:
             fn(msg)
@@ -200,4 +210,4 @@ class VehicleLink:
             self.tlog.close()
 
 
-__all__ = ["HEARTBEAT_LOST_S", "TlogWriter", "VehicleLink", "VehicleState"]
+__all__ = ["HEARTBEAT_LOST_S", "REBOOT_BACKSTEP_S", "TlogWriter", "VehicleLink", "VehicleState"]
