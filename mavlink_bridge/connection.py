@@ -36,6 +36,8 @@ DEFAULT_GCS_COMPONENT = 190  # MAV_COMP_ID_MISSIONPLANNER
 _URL = re.compile(r"^(udpin|udpout|udp|tcp|tcpin):([A-Za-z0-9_.\-]+|\[[0-9a-fA-F:]+\]):(\d{1,5})$")
 _SERIAL = re.compile(r"^(/dev/[A-Za-z0-9_./\-]+|COM\d+)(?:,(\d{3,7}))?$")
 DEFAULT_BAUD = 57600
+BAD_BURST = 256
+"""Datagrams without a good message that recv() reads on past its deadline."""
 
 
 class Transport(Protocol):
@@ -207,12 +209,19 @@ class MavConnection:
         if self._queue:
             return self._queue.popleft()
         deadline = self.now() + timeout
+        bad = 0
         while True:
             data = self.transport.read(max(0.0, deadline - self.now()))
             if data:
                 self._queue.extend(self.feed(data))
                 if self._queue:
                     return self._queue.popleft()
+                # nothing good in it (forged, unsigned, garbled): read on, also past the
+                # deadline for a while, so that a flood of bad packets cannot starve the
+                # good ones queued behind it
+                bad += 1
+                if self.now() < deadline or bad < BAD_BURST:
+                    continue
             if self.now() >= deadline:
                 return None
 
@@ -231,6 +240,11 @@ class MavConnection:
         out: list[Any] = []
         chunk: bytes = bytes(data)
         mav = self.mav
+        if self.transport.datagram and mav.buf_len() == 0:
+            kind = self.guard.quick_reject(chunk)
+            if kind is not None:
+                setattr(self.stats, kind, getattr(self.stats, kind) + 1)
+                return out
         while True:
             self.guard.before()
             try:

@@ -12,6 +12,7 @@ characters (surrounding whitespace, e.g. a trailing newline, is ignored).
 
 from __future__ import annotations
 
+import hashlib
 import os
 import string
 import struct
@@ -159,6 +160,33 @@ class SignatureGuard:
     def accepted(self, msg: Any) -> None:
         if getattr(msg, "_signed", False):
             self.stats.accepted_signed += 1
+
+    def quick_reject(self, datagram: bytes) -> str | None:
+        """'unsigned' or 'bad_signature' for a datagram that is exactly one MAVLink 2 frame
+        that signing refuses, told from its header and a SHA-256 alone; None: parse it.
+
+        Why: pymavlink computes the frame's CRC in Python before it looks at the signature
+        (about 0.25 ms a frame), so a flood of forged packets would otherwise hold up the
+        good ones behind it. Replays (a valid signature, an old timestamp) still go the
+        parser's way.
+        """
+        s = self.mav.signing
+        if s.secret_key is None or len(datagram) < 12 or datagram[0] != 0xFD:
+            return None
+        signed = datagram[2] & IFLAG_SIGNED
+        if len(datagram) != 12 + datagram[1] + (SIGNATURE_BLOCK_LEN if signed else 0):
+            return None
+        if not signed:
+            msg_id = datagram[7] | datagram[8] << 8 | datagram[9] << 16
+            allow = s.allow_unsigned_callback
+            if allow is not None and allow(self.mav, msg_id):
+                return None
+            self.stats.unsigned += 1
+            return "unsigned"
+        if hashlib.sha256(bytes(s.secret_key) + datagram[:-6]).digest()[:6] != datagram[-6:]:
+            self.stats.bad_signature += 1
+            return "bad_signature"
+        return None
 
 
 def classify_rejection(frame: bytes, streams: dict[tuple[int, int, int], int],

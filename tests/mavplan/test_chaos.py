@@ -25,3 +25,65 @@ def test_sitl_killed_and_restarted_mid_flight_vehicles_finish(loop: Loop) -> Non
     by = {u["id"]: u for u in r.uavs}
     assert by[1]["vehicle_restarts"] == 1, loop.logs()     # in flight at the kill
     assert r.acknowledged and not r.lost, r.summary()
+
+
+def test_swarm_partitioned_then_healed_beliefs_converge(loop: Loop) -> None:
+    r = chaos.partition(loop, speedup=4, after_visits=2, cut_s=4.0, timeout=240,
+                        fail=pytest.fail)
+    assert r.returncodes == [0, 0, 0], loop.logs()
+    assert r.all_done, loop.logs()
+    # converged after the heal (the harness polls every log until each holds everything
+    # any agent held at the heal), and ends with one belief
+    assert r.extra["converge_s"] >= 0
+    assert len({str(sorted(u["belief"])) for u in r.uavs}) == 1, r.summary()
+    assert r.acknowledged and not r.lost, r.summary()
+
+
+def test_half_the_packets_lost_and_200ms_latency_on_every_link_fleet_completes(
+        loop: Loop) -> None:
+    r = chaos.bad_links(loop, speedup=4, loss=0.5, latency_ms=200, seed=7, timeout=400,
+                        fail=pytest.fail)
+    assert r.returncodes == [0], loop.logs()
+    assert r.all_done, loop.logs()
+    assert r.acknowledged and not r.lost, r.summary()
+
+
+def test_state_dir_read_only_is_one_error_line_and_nothing_written(tmp_path: Path) -> None:
+    state = tmp_path / "state"
+    with chaos.read_only_dir(state) as ok:
+        if not ok:
+            pytest.skip("cannot make a read-only directory here (root without chattr)")
+        p = subprocess.run(PY + ["replan", "small", "--state", str(state),
+                                 "--ready-timeout", "1"],
+                           capture_output=True, text=True, timeout=120)
+        listing = sorted(x.name for x in state.iterdir())
+    assert p.returncode == 2, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("mavplan: error: --state ") and str(state) in lines[0]
+    assert "Traceback" not in p.stderr
+    assert listing == []
+
+
+def test_state_dir_on_a_full_disk_fails_clearly_without_half_records(loop: Loop) -> None:
+    state = loop.tmp / "state"
+    with chaos.full_disk(state, size_kb=12) as ok:
+        if not ok:
+            pytest.skip("cannot mount a small tmpfs here (needs root)")
+        r = chaos.full_disk_run(loop, state, speedup=8, timeout=240, fail=pytest.fail)
+        records = chaos.state_records(state)     # raises on half a record
+    log = (loop.tmp / "replan.log").read_text()
+    errors = [line for line in log.splitlines() if line.startswith("error: uav")]
+    assert r.returncodes == [1] and errors, loop.logs()
+    assert all("No space left on device" in e and "state log" in e for e in errors), errors
+    assert sum(len(v) for v in records.values()) > 0
+    assert not r.lost, r.summary()
+
+
+def test_forged_packet_flood_at_a_signed_swarm_port_rejected_and_counted(loop: Loop) -> None:
+    r = chaos.signed_run(loop, speedup=8, flood_rate=200, timeout=240, fail=pytest.fail)
+    assert r.returncodes == [0], loop.logs()
+    assert r.all_done, loop.logs()
+    assert r.extra["flood_sent"] > 0
+    assert r.extra["unsigned_rejected"] > 0 and r.extra["bad_signature_rejected"] > 0
+    assert r.extra["forged_accepted"] == 0
+    assert r.acknowledged and not r.lost, r.summary()
