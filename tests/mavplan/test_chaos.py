@@ -59,7 +59,8 @@ def test_state_dir_read_only_is_one_error_line_and_nothing_written(tmp_path: Pat
         listing = sorted(x.name for x in state.iterdir())
     assert p.returncode == 2, p.stderr
     lines = p.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("mavplan: error: --state ") and str(state) in lines[0]
+    assert len(lines) == 1 and lines[0].startswith("mavplan: error: --state ")
+    assert str(state) in lines[0]
     assert "Traceback" not in p.stderr
     assert listing == []
 
