@@ -499,12 +499,12 @@ class MissionClient:
         for attempt in range(self.timing.max_retries + 1):
             try:
                 return self._download_once(mission_type, what, progress, pace)
-            except _Restart:
+            except _Restart as exc:
                 self.stats.download_restarts += 1
                 # PX4 aborts when a duplicate of an old request arrives late: leave the
                 # link time to deliver duplicates before asking for the next item
                 pace = min(0.05, max(0.005, 2 * pace))
-                log.debug("%s aborted by the vehicle, restart %d", what, attempt + 1)
+                log.info("%s: %s; restart %d", what, exc.reason, attempt + 1)
         raise MissionTimeout(f"{what}: the vehicle aborted it {self.timing.max_retries + 1} "
                              "times")
 
@@ -529,7 +529,8 @@ class MissionClient:
                 if (count is not None and retry.unanswered >= _RESTART_AFTER
                         and retry.silent_for() >= self.timing.ack_timeout):
                     # e.g. a duplicated ACK ended the vehicle's side: ask again from 0
-                    raise _Restart("the vehicle stopped answering requests")
+                    raise _Restart(f"the vehicle stopped answering requests at item "
+                                   f"{len(items)} of {count}")
                 retry.tick()
                 continue
             kind = msg.get_type()
@@ -542,7 +543,8 @@ class MissionClient:
                 continue
             if kind == "MISSION_ACK":
                 if int(msg.type) != MAV_MISSION_ACCEPTED and count is not None:
-                    raise _Restart(f"vehicle answered {mission_result_name(int(msg.type))}")
+                    raise _Restart(f"vehicle answered {mission_result_name(int(msg.type))} "
+                                   f"at item {len(items)} of {count}")
                 self.stats.stale += 1
                 continue
             if kind == "MISSION_COUNT":
