@@ -171,3 +171,34 @@ def test_bad_key_file_error_names_the_file(tmp_path, content: bytes) -> None:
 def test_missing_key_file_error_names_the_file(tmp_path) -> None:
     with pytest.raises(SigningKeyError, match="nope.key"):
         load_key(tmp_path / "nope.key")
+
+
+def test_forged_single_frame_datagrams_refused_before_parsing(rx, monkeypatch) -> None:
+    """An unsigned or badly signed datagram is refused from its header and hash: the
+    parser never sees it (a flood of them costs no CRC in Python)."""
+    parsed = []
+    real = rx.mav.parse_char
+    monkeypatch.setattr(rx.mav, "parse_char", lambda b: parsed.append(b) or real(b))
+    for key in (None, OTHER):
+        mav, out = sender(key)
+        mav.heartbeat_send(2, 12, 0, 0, 3)
+        assert rx.feed(out.take()) == []
+    assert parsed == [] and rx.stats.unsigned == 1 and rx.stats.bad_signature == 1
+    mav, out = sender(KEY)
+    mav.heartbeat_send(2, 12, 0, 0, 3)
+    assert len(rx.feed(out.take())) == 1 and parsed
+
+
+def test_recv_reads_past_a_run_of_bad_datagrams_to_a_good_one() -> None:
+    sched, a, b = sim_pair()
+    rx = MavConnection(a, 245, 190, signing=SigningConfig(KEY))
+    forger, fout = sender(OTHER)
+    genuine, gout = sender(KEY)
+    for _ in range(50):
+        forger.heartbeat_send(2, 12, 0, 0, 3)
+        b.write(fout.take())
+    genuine.heartbeat_send(2, 12, 0, 0, 3)
+    b.write(gout.take())
+    sched.run_for(0.1)
+    msg = rx.recv(0.0)
+    assert msg is not None and msg.get_type() == "HEARTBEAT" and rx.stats.bad_signature == 50

@@ -85,3 +85,11 @@ def test_auto_emulates_without_reports_and_replays_the_start() -> None:
     assert [o.seq for o in obs] == list(range(8))
     assert [block_centre([c for c, _ in o.cells], SC.grid) for o in obs] == [
         (x, 10) for x in range(8)]                  # from the start cell on
+
+
+def test_a_restarted_vehicle_reports_continue_the_agents_numbering() -> None:
+    sensor = VehicleSensor(agent_id=1, grid_size=(SC.grid.nx, SC.grid.ny))
+    before = [sensor.on_message(_tunnel_report(sysid=1, seq=s), True)[0].seq for s in (0, 1, 2)]
+    sensor.vehicle_restarted()          # the vehicle numbers its reports from 0 again
+    after = [sensor.on_message(_tunnel_report(sysid=1, seq=s), True)[0].seq for s in (0, 1)]
+    assert before == [0, 1, 2] and after == [3, 4]

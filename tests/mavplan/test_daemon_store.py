@@ -75,3 +75,39 @@ def test_cut_last_line_is_skipped(tmp_path: Path) -> None:
         fh.write('{"r": "ob')
     assert StateLog.replay(path) == [{"r": "obs", "i": 1}]
     assert os.path.getsize(path) > 0
+
+
+def test_state_log_failed_write_leaves_whole_records_only(tmp_path: Path, monkeypatch) -> None:
+    import errno
+
+    import pytest
+
+    from mavplan.daemon.store import StateLogError
+
+    path = tmp_path / "uav1.jsonl"
+    log = StateLog(path)
+    log.append(obs_record(obs(1, 0)))
+    real_write = os.write
+
+    def half_then_full(fd: int, data: bytes) -> int:
+        real_write(fd, data[: len(data) // 2])   # the disk filled up mid-record
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(os, "write", half_then_full)
+    with pytest.raises(StateLogError, match="No space left on device"):
+        log.append(obs_record(obs(1, 1)))
+    monkeypatch.undo()
+    log.close()
+    assert path.read_text().count("\n") == 1 and path.read_text().endswith("\n")
+    assert [obs_from_record(r) for r in StateLog.replay(path)] == [obs(1, 0)]
+
+
+def test_state_log_that_cannot_be_created_names_the_state_flag(tmp_path: Path) -> None:
+    import pytest
+
+    from mission_planner.errors import InputError
+
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(InputError, match=r"^--state .*file: cannot write uav1.jsonl"):
+        StateLog(blocker / "uav1.jsonl")
