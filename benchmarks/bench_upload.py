@@ -10,7 +10,12 @@
    Then a 500-item mission through the same link (BENCH_UPLOAD_BIG_TRIALS, default 3;
    target under 20 s), and MAVSDK 4.1's MissionRaw client doing the same 6 + 4 upload and
    verify on the same seeds (BENCH_UPLOAD_MAVSDK_TRIALS, default 20), so that the two
-   clients are measured in the same run.
+   clients are measured in the same run. The 500-item case runs first with the download
+   hold of the RTO alone (`MissionTiming(reorder_hold=0)`, the baseline), then as shipped,
+   on the same seeds: the ratio of the medians is the number to compare across machines.
+3. The same link in virtual time (the fake PX4 vehicle, mavlink_bridge.link.SimScheduler):
+   6 and 500 items, upload + verify, baseline and as shipped, mean over
+   BENCH_UPLOAD_VIRTUAL_SEEDS seeds (default 16): free of the machine's load.
 """
 
 from __future__ import annotations
@@ -133,9 +138,14 @@ class _Sitl:
 
 
 def _ours(gport: int, link: Callable[[int], Any], seeds: range, mission: list,
-          fence: list) -> list[tuple[bool, float, str]]:
+          fence: list, timing: Any = None) -> list[tuple[bool, float, str]]:
     from mavlink_bridge.connection import open_connection
-    from mavlink_bridge.mission_client import MissionClient, MissionError, compare_plans
+    from mavlink_bridge.mission_client import (
+        MissionClient,
+        MissionError,
+        MissionTiming,
+        compare_plans,
+    )
 
     out: list[tuple[bool, float, str]] = []
     conn = open_connection(f"udpin:127.0.0.1:{gport}", 245, 190)
@@ -143,7 +153,7 @@ def _ours(gport: int, link: Callable[[int], Any], seeds: range, mission: list,
         with link(10_000):
             if conn.wait_heartbeat(10.0, system_id=1) is None:
                 raise RuntimeError("SITL vehicle 1 not heard")
-        client = MissionClient(conn, 1, 1)
+        client = MissionClient(conn, 1, 1, timing or MissionTiming())
         for k in seeds:
             with link(k):
                 t0 = time.perf_counter()
@@ -258,9 +268,20 @@ def _lossy() -> None:
             _report("ours", f"uploads + verify of 6 mission + 4 fence items at {label} "
                             f"(target: all, median < 2 s)", rs)
         if big:
-            rs = _ours(gport, link, range(1000, 1000 + big), _mission(N_ITEMS), [])
+            from mavlink_bridge.mission_client import MissionTiming
+
+            seeds = range(1000, 1000 + big)
+            # baseline in the same run: the download hold of the RTO alone
+            before = _ours(gport, link, seeds, _mission(N_ITEMS), [],
+                           MissionTiming(reorder_hold=0.0))
+            _report("ours, hold = RTO (before)", f"uploads + verify of {N_ITEMS} items at "
+                                                 f"{label}", before)
+            rs = _ours(gport, link, seeds, _mission(N_ITEMS), [])
             _report("ours", f"uploads + verify of {N_ITEMS} items at {label} "
                             f"(target < 20 s)", rs)
+            ratio = (statistics.median(t for _, t, _ in rs)
+                     / statistics.median(t for _, t, _ in before))
+            print(f"    ratio of medians, ours / before: {ratio:.2f}")
         if msdk:
             try:
                 rs = asyncio.run(_mavsdk(gport, link, range(msdk), mission, fence))
@@ -274,8 +295,43 @@ def _lossy() -> None:
         sitl.stop()
 
 
+def _virtual() -> None:
+    """The same link in virtual time (mavlink_bridge.link.SimScheduler, the fake PX4
+    vehicle of mavlink_bridge.testing): no process scheduling in the numbers, so the
+    ratio of two timings is the protocol's alone. Baseline in the same run: the download
+    hold of the RTO alone (reorder_hold 0)."""
+    from mavlink_bridge.connection import MavConnection
+    from mavlink_bridge.link import LinkConfig, sim_pair
+    from mavlink_bridge.mission_client import MissionClient, MissionTiming, compare_plans
+    from mavlink_bridge.testing import FakeVehicle
+
+    seeds = range(int(os.environ.get("BENCH_UPLOAD_VIRTUAL_SEEDS", "16")))
+    cfg = dict(LOSSY)
+    for n in (6, N_ITEMS):
+        means = {}
+        for name, timing in (("before", MissionTiming(reorder_hold=0.0)),
+                             ("ours", MissionTiming())):
+            total, restarts = 0.0, 0
+            for seed in seeds:
+                sched, a, b = sim_pair(LinkConfig(seed=seed, **cfg))
+                veh = FakeVehicle(MavConnection(b, 1, 1), capacity=1000)
+                veh.attach_sim(b)
+                client = MissionClient(MavConnection(a, 245, 190), 1, 1, timing)
+                items = _mission(n)
+                t0 = sched.now()
+                client.upload(items)
+                assert not compare_plans(items, client.download())
+                total += sched.now() - t0
+                restarts += client.stats.download_restarts
+            means[name] = total / len(seeds)
+            print(f"virtual time, {n} items upload + verify, {name}: mean {means[name]:.2f} s "
+                  f"over {len(seeds)} seeds, {restarts} download restarts")
+        print(f"    ratio ours / before: {means['ours'] / means['before']:.2f}")
+
+
 def run() -> None:
     _loss_free()
+    _virtual()
     _lossy()
 
 

@@ -136,6 +136,9 @@ class MissionTiming:
     min_timeout: floor of the adaptive re-send timeout.
     ack_timeout: its ceiling, and the unit of the silence budget (max_retries of them).
     max_restarts: whole-transfer restarts after the vehicle gave up on one.
+    reorder_hold: least wait, after the last copy of a re-sent download request, before
+        the next request (MissionClient._hold): longer than the link delays a reordered
+        packet (30 ms on the benchmark's proxy); 0 = the RTO alone.
     """
 
     item_timeout: float = 0.25
@@ -143,6 +146,7 @@ class MissionTiming:
     max_retries: int = 5
     min_timeout: float = 0.03
     max_restarts: int = 3
+    reorder_hold: float = 0.04
 
     def estimator(self) -> RttEstimator:
         return RttEstimator(initial=self.item_timeout, floor=self.min_timeout,
@@ -553,7 +557,7 @@ class MissionClient:
                     continue
                 # a late copy of a re-sent MISSION_REQUEST_LIST would restart the
                 # vehicle's side under our feet: let it arrive first (as for requests)
-                hold = retry.last_send + self.rtt.base - self.conn.now() if retry.resent \
+                hold = retry.last_send + self._hold() - self.conn.now() if retry.resent \
                     else 0.0
                 retry.heard(sample=True)
                 count = int(msg.count)
@@ -575,7 +579,7 @@ class MissionClient:
                 continue
             # copies of a re-sent request may still be on their way; PX4 aborts a download
             # on a request older than the previous item, so let them arrive first
-            hold = retry.last_send + self.rtt.base - self.conn.now() if retry.resent else 0.0
+            hold = retry.last_send + self._hold() - self.conn.now() if retry.resent else 0.0
             retry.heard(sample=True)
             items.append(_item_from_msg(msg, mtype))
             if progress:
@@ -592,6 +596,13 @@ class MissionClient:
             state["last"] = self._requester(len(items), mtype)
             state["last"]()
             retry.sent()
+
+    def _hold(self) -> float:
+        """How long after the last copy of a re-sent request the next request waits: a
+        copy the link delayed (reordered) must reach the vehicle first, or PX4 aborts
+        the download. Karn's rule keeps such late answers out of the RTT estimate, so
+        the RTO alone can be shorter than the delay (MissionTiming.reorder_hold)."""
+        return max(self.rtt.base, self.timing.reorder_hold)
 
     def _requester(self, seq: int, mtype: int) -> Callable[[], None]:
         def send() -> None:
