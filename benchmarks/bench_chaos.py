@@ -118,7 +118,7 @@ def run() -> None:
             for r in results:
                 shown = {k: v for k, v in r.extra.items() if k != "replan_latency_ms"}
                 line = chaos.ChaosResult(r.name, r.uavs, r.returncodes, r.acknowledged,
-                                         r.lost, r.wall_s, shown).summary()
+                                         r.lost, r.wall_s, shown, r.acked_when).summary()
                 print(f"  {line}", flush=True)
             if name == "flood" and len(results) == 2:
                 (qm, q90), (fm, f90) = _latency(results[0]), _latency(results[1])

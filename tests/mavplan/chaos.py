@@ -37,6 +37,7 @@ from tests.mavplan.loop_helpers import Loop, stop
 
 ObsKey = tuple[int, int]          # (observer, seq)
 FORGED_OBSERVER = 3               # forged packets claim to come from a real agent
+_POOL = 500                       # distinct forged observations, sent round and round
 
 
 @dataclass
@@ -51,6 +52,7 @@ class ChaosResult:
     lost: set[ObsKey]
     wall_s: float
     extra: dict[str, Any] = field(default_factory=dict)
+    acked_when: str = "before the fault"
 
     @property
     def all_done(self) -> bool:
@@ -60,7 +62,7 @@ class ChaosResult:
         done = sum(bool(u["done"]) for u in self.uavs)
         extra = ", ".join(f"{k} {v}" for k, v in self.extra.items())
         return (f"{self.name}: {done}/{len(self.uavs)} arrived, {len(self.acknowledged)} "
-                f"observations acknowledged before the fault, {len(self.lost)} of them lost, "
+                f"observations acknowledged {self.acked_when}, {len(self.lost)} of them lost, "
                 f"{self.wall_s:.1f} s" + (f"; {extra}" if extra else ""))
 
 
@@ -193,7 +195,8 @@ def bad_links(lp: Loop, speedup: float, loss: float, latency_ms: float, seed: in
     return ChaosResult("bad-links", uavs, codes, acked,
                        lost_of(acked, state) | watch.dropped(),
                        time.monotonic() - t0,
-                       {"upload_failures": sum(int(u["upload_failures"]) for u in uavs)})
+                       {"upload_failures": sum(int(u["upload_failures"]) for u in uavs)},
+                       "during the run")
 
 
 class Partition:
@@ -298,20 +301,27 @@ class Flood:
         self._thread = threading.Thread(target=self._run, name="chaos-flood", daemon=True)
 
     def _run(self) -> None:
-        period = 1.0 / self.rate
-        seq = 1_000_000
+        # packed beforehand and sent in bursts every 10 ms: the flood costs the sender
+        # little, the agents' ports get `rate` of each kind per second
+        frames = []
+        for k in range(_POOL):
+            obs = Observation(FORGED_OBSERVER, 1_000_000 + k, 0, (((0, 0), True),))
+            self.keys.add((obs.observer, obs.seq))
+            frames += [self.unsigned.frame(obs), self.forged.frame(obs)]
+        addrs = [("127.0.0.1", p) for p in self.ports]
+        tick = 0.01
+        per_tick = max(1, round(self.rate * tick))
+        k = 0
         nxt = time.monotonic()
         while not self._stop.is_set():
-            obs = Observation(FORGED_OBSERVER, seq, 0, (((0, 0), True),))
-            self.keys.add((obs.observer, obs.seq))
-            for packer in (self.unsigned, self.forged):
-                frame = packer.frame(obs)
-                for port in self.ports:
-                    with contextlib.suppress(OSError):
-                        self.sock.sendto(frame, ("127.0.0.1", port))
-                        self.sent += 1
-            seq += 1
-            nxt += period
+            for _ in range(per_tick):
+                for f in (frames[2 * k], frames[2 * k + 1]):
+                    for a in addrs:
+                        with contextlib.suppress(OSError):
+                            self.sock.sendto(f, a)
+                            self.sent += 1
+                k = (k + 1) % _POOL
+            nxt += tick
             self._stop.wait(max(0.0, nxt - time.monotonic()))
 
     def __enter__(self) -> Flood:
@@ -383,11 +393,13 @@ def signed_run(lp: Loop, speedup: float, flood_rate: float, timeout: float,
         "unsigned_rejected": sum(int(u["swarm_link"]["unsigned"]) for u in uavs),
         "bad_signature_rejected": sum(int(u["swarm_link"]["bad_signature"]) for u in uavs),
         "forged_accepted": len(acked & flood.keys) if flood else 0,
-        "replan_latency_ms": sorted(r["latency_ms"] for u in uavs for r in u["replans"]
-                                    if r["uploaded"]),
+        # every replan in flight: from the observation that triggered it to the vehicle
+        # holding the new mission (or to the plan, if the path did not change)
+        "replan_latency_ms": sorted(r["latency_ms"] for u in uavs for r in u["replans"]),
     }
     return ChaosResult("flood" if flood_rate else "quiet", uavs, codes, acked,
-                       lost_of(acked, state) | watch.dropped(), time.monotonic() - t0, extra)
+                       lost_of(acked, state) | watch.dropped(), time.monotonic() - t0, extra,
+                       "during the run")
 
 
 # ---------------------------------------------------------------------- disks
@@ -451,7 +463,7 @@ def full_disk_run(lp: Loop, state: Path, speedup: float, timeout: float,
     return ChaosResult("full-disk", uavs, codes, acked, watch.dropped(),
                        time.monotonic() - t0,
                        {"state_bytes": sum(p.stat().st_size for p in state.glob("*.jsonl")),
-                        "errors": sum(bool(u["error"]) for u in uavs)})
+                        "errors": sum(bool(u["error"]) for u in uavs)}, "during the run")
 
 
 __all__ = ["ChaosResult", "Flood", "Partition", "acknowledged", "bad_links", "full_disk",

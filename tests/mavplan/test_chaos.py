@@ -18,7 +18,7 @@ pytestmark = pytest.mark.slow
 
 
 def test_sitl_killed_and_restarted_mid_flight_vehicles_finish(loop: Loop) -> None:
-    r = chaos.sitl_restart(loop, speedup=8, after_visits=3, down_s=0.5, timeout=240,
+    r = chaos.sitl_restart(loop, speedup=10, after_visits=3, down_s=0.5, timeout=240,
                            fail=pytest.fail)
     assert r.returncodes == [0], loop.logs()
     assert r.all_done, loop.logs()
@@ -28,7 +28,7 @@ def test_sitl_killed_and_restarted_mid_flight_vehicles_finish(loop: Loop) -> Non
 
 
 def test_swarm_partitioned_then_healed_beliefs_converge(loop: Loop) -> None:
-    r = chaos.partition(loop, speedup=4, after_visits=2, cut_s=4.0, timeout=240,
+    r = chaos.partition(loop, speedup=6, after_visits=2, cut_s=3.0, timeout=240,
                         fail=pytest.fail)
     assert r.returncodes == [0, 0, 0], loop.logs()
     assert r.all_done, loop.logs()
@@ -41,7 +41,7 @@ def test_swarm_partitioned_then_healed_beliefs_converge(loop: Loop) -> None:
 
 def test_half_the_packets_lost_and_200ms_latency_on_every_link_fleet_completes(
         loop: Loop) -> None:
-    r = chaos.bad_links(loop, speedup=4, loss=0.5, latency_ms=200, seed=7, timeout=400,
+    r = chaos.bad_links(loop, speedup=10, loss=0.5, latency_ms=200, seed=7, timeout=400,
                         fail=pytest.fail)
     assert r.returncodes == [0], loop.logs()
     assert r.all_done, loop.logs()
@@ -81,7 +81,7 @@ def test_state_dir_on_a_full_disk_fails_clearly_without_half_records(loop: Loop)
 
 
 def test_forged_packet_flood_at_a_signed_swarm_port_rejected_and_counted(loop: Loop) -> None:
-    r = chaos.signed_run(loop, speedup=8, flood_rate=200, timeout=240, fail=pytest.fail)
+    r = chaos.signed_run(loop, speedup=10, flood_rate=200, timeout=240, fail=pytest.fail)
     assert r.returncodes == [0], loop.logs()
     assert r.all_done, loop.logs()
     assert r.extra["flood_sent"] > 0
