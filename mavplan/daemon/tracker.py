@@ -85,6 +85,12 @@ class PlanTracker:
             self._passed.add(self.plan[0])
             self.plan = [cell]
 
+    def restart_at(self, cell: Cell) -> None:
+        """The vehicle restarted and stands in `cell`: the plan starts again there (what
+        was flown stays counted)."""
+        self.plan = [cell]
+        self._passed = set()
+
     def between(self, a: Cell, b: Cell) -> list[Cell]:
         """Cells strictly between two visited centres: along the plan, else a straight line."""
         if max(abs(a[0] - b[0]), abs(a[1] - b[1])) <= 1:
