@@ -190,7 +190,7 @@ class FleetDaemon:
                 "belief": r.belief_state,
                 "swarm": asdict(a.swarm.transport.stats),
                 # what the swarm port dropped: forged, unsigned, replayed, garbled packets
-                "swarm_link": asdict(a.swarm.conn.stats),
+                "swarm_conn": asdict(a.swarm.conn.stats),
                 "observations_held": a.store.total,
                 "receiver": {"vehicle": asdict(a.sensor.receiver_stats()),
                              "swarm": asdict(a.swarm_rx.stats)},

@@ -390,8 +390,8 @@ def signed_run(lp: Loop, speedup: float, flood_rate: float, timeout: float,
     acked = set().union(*watch.seen.values(), acknowledged(state))
     extra: dict[str, Any] = {
         "flood_sent": flood.sent if flood else 0,
-        "unsigned_rejected": sum(int(u["swarm_link"]["unsigned"]) for u in uavs),
-        "bad_signature_rejected": sum(int(u["swarm_link"]["bad_signature"]) for u in uavs),
+        "unsigned_rejected": sum(int(u["swarm_conn"]["unsigned"]) for u in uavs),
+        "bad_signature_rejected": sum(int(u["swarm_conn"]["bad_signature"]) for u in uavs),
         "forged_accepted": len(acked & flood.keys) if flood else 0,
         # every replan in flight: from the observation that triggered it to the vehicle
         # holding the new mission (or to the plan, if the path did not change)
