@@ -206,7 +206,12 @@ class Agent:
             return
         while not self.stop_event.is_set():
             self._pump(0.01)
+            if kn.log_error:
+                self.flight.fail_on_log()
+                break
             self.flight.check_done(bool(self.replanner.mission_items))
+            if self.flight.restarted and not self._fly_again():
+                break
             if self.finished and not self.opts.lockstep:
                 break
             if self.opts.lockstep:
@@ -217,6 +222,14 @@ class Agent:
                 if not self.replanner.replan(kn.dirty_trigger):
                     kn.dirty = True   # retried on the next pass; the old mission stays
         self._stay_in_swarm()
+
+    def _fly_again(self) -> bool:
+        """The vehicle restarted in flight: from the cell it is in now, plan, upload and
+        start the rest of the trip as at take-off. Everything observed so far is kept."""
+        self.flight.restart_flight(self.sensor)
+        self.replanner.mission = None
+        self.replanner.mission_items = []
+        return self.flight.take_off(self.replanner.first_mission)
 
     def _lockstep_pass(self) -> bool:
         """One pass in lockstep: replan and acknowledge the step once every report it

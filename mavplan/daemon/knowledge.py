@@ -12,7 +12,13 @@ from pathlib import Path
 from typing import Any
 
 from mavlink_bridge.observations import Observation
-from mavplan.daemon.store import ObservationStore, StateLog, obs_from_record, obs_record
+from mavplan.daemon.store import (
+    ObservationStore,
+    StateLog,
+    StateLogError,
+    obs_from_record,
+    obs_record,
+)
 from mavplan.daemon.tracker import PlanTracker
 from mission_planner.habitat import Belief
 from mission_planner.metrics import Flight, Visit, block_centre
@@ -53,6 +59,7 @@ class Knowledge:
         self.dirty_since = 0.0
         self.dirty_trigger = ""
         self.statelog: StateLog | None = None
+        self.log_error = ""    # the state log could not be written: stop acting
         if state_path is not None:
             self.restore(StateLog.replay(state_path))
             self.statelog = StateLog(state_path)
@@ -87,8 +94,13 @@ class Knowledge:
                      self.flight.uav_id, self.store.total, len(visits))
 
     def persist(self, record: dict[str, Any]) -> None:
-        if self.statelog is not None:
+        if self.statelog is None or self.log_error:
+            return
+        try:
             self.statelog.append(record)
+        except StateLogError as exc:
+            # what could not be recorded is not acted on: the agent's main loop stops
+            self.log_error = str(exc)
 
     def record_plan(self) -> None:
         """Log the tracker's plan durably (a restart flies on from it)."""
@@ -128,6 +140,13 @@ class Knowledge:
         self.flight.visits.append(visit)
         self.persist({"r": "visit", "t": visit.time_s, "c": list(visit.cell),
                       "s": [[x, y, int(o)] for (x, y), o in visit.sensed]})
+
+    def restart_at(self, cell: Cell, time_s: float) -> None:
+        """The vehicle restarted in `cell`: a visit there, so that its next report does
+        not fill the cells in between from the plan."""
+        visits = self.flight.visits
+        if not visits or visits[-1].cell != cell:
+            self.add_visit(Visit(time_s, cell, ()))
 
     def retime_visit(self, cell: Cell, time_s: float) -> None:
         """The exact simulated time of the last visit, if it is at cell (lockstep steps

@@ -17,7 +17,7 @@ from mavplan.daemon.knowledge import Knowledge
 from mavplan.daemon.report import AgentReport
 from mavplan.daemon.sensors import POSITION_INTERVAL_S, SensorSource
 from mavplan.daemon.tracker import PlanTracker
-from mavplan.daemon.vehicle import VehicleLink
+from mavplan.daemon.vehicle import HEARTBEAT_LOST_S, VehicleLink
 from mission_planner.geodesy import georef_for
 from mission_planner.scenario import Scenario, UavSpec
 
@@ -25,6 +25,7 @@ log = logging.getLogger(__name__)
 
 ATTITUDE_INTERVAL_US = 1_000_000
 POSITION_INTERVAL_US = 200_000
+VEHICLE_BACK_S = 10.0      # a silent vehicle (restarting?) is taken as lost after this
 
 
 class FlightLifecycle:
@@ -72,6 +73,8 @@ class FlightLifecycle:
         self.started = False
         self.step: ls.Step | None = None
         self.log = logging.getLogger(f"{__name__}.uav{spec.id}")
+        self._silent_since: float | None = None
+        self._boots_seen = 0
 
     @property
     def flying(self) -> bool:
@@ -106,6 +109,14 @@ class FlightLifecycle:
         self.adapter = adapter_for(self.autopilot, self.vehicle.state)
         self.report.autopilot = self.adapter.flavour
         self.report.sysid = self.vehicle.sysid
+        self._boots_seen = self.vehicle.state.boots
+        self.ask_for_telemetry(sensor)
+        self.log.info("vehicle system %d on %s: %s autopilot, %s sensor", self.vehicle.sysid,
+                      self.vehicle.url, self.adapter.flavour, sensor.name)
+        return True
+
+    def ask_for_telemetry(self, sensor: SensorSource) -> None:
+        assert self.adapter is not None
         position_us = (round(POSITION_INTERVAL_S * 1e6) if sensor.wants_positions
                        else POSITION_INTERVAL_US)
         # the agent needs positions and progress, not a 50 Hz attitude stream
@@ -113,9 +124,35 @@ class FlightLifecycle:
                                           position_us)
         self.vehicle.set_message_interval(mavlink.MAVLINK_MSG_ID_ATTITUDE, ATTITUDE_INTERVAL_US)
         self.adapter.request_telemetry(self.vehicle)
-        self.log.info("vehicle system %d on %s: %s autopilot, %s sensor", self.vehicle.sysid,
-                      self.vehicle.url, self.adapter.flavour, sensor.name)
-        return True
+
+    @property
+    def restarted(self) -> bool:
+        """The vehicle rebooted in flight (its boot time went back): it is on the ground
+        again, without the mission."""
+        finished = self.report.done or self.report.lost or bool(self.report.error)
+        return (not self.lockstep and self.started and not finished
+                and self.vehicle.state.boots > self._boots_seen)
+
+    def restart_flight(self, sensor: SensorSource) -> None:
+        """After a vehicle restart: ask for telemetry again and plan from the cell it
+        stands in; the caller then takes off again (take_off)."""
+        self._boots_seen = self.vehicle.state.boots
+        self.report.vehicle_restarts += 1
+        self.started = False
+        sensor.vehicle_restarted()
+        self.log.warning("vehicle %d restarted in flight; planning the rest of the trip from "
+                         "where it is", self.vehicle.sysid)
+        self.ask_for_telemetry(sensor)
+        pos = self.grid_position()
+        if pos is not None:
+            cell = self.tracker.clamp(pos)
+            self.tracker.restart_at(cell)
+            self.knowledge.restart_at(cell, self.vehicle.state.position_time_s or 0.0)
+
+    def fail_on_log(self) -> None:
+        """The state log could not be written: this agent stops."""
+        self.fail(f"{self.knowledge.log_error}; this agent stopped, its vehicle flies on "
+                  "with its last mission")
 
     def take_off(self, first_mission: Callable[[], bool]) -> bool:
         """Wait until the vehicle is ready, put the first mission on it (first_mission:
@@ -129,6 +166,9 @@ class FlightLifecycle:
             self.fail(str(exc))
             return False
         while not self.stopped() and not first_mission():
+            if self.knowledge.log_error:
+                self.fail_on_log()
+                return False
             self.log.error("initial upload failed; retrying")
             end = time.monotonic() + 0.5
             while time.monotonic() < end and not self.stopped():
@@ -175,9 +215,19 @@ class FlightLifecycle:
             self.log.warning("mission complete at the goal; %d cells without a sensor report "
                              "filled in from the plan", filled)
             self.report.done = True
-        if self.vehicle.lost and not self.report.done:
+        if self.report.done or not self.vehicle.lost:
+            self._silent_since = None
+        elif self.lockstep or not self.started:
             self.report.lost = True
             self.log.warning("vehicle %d lost: no heartbeat", self.vehicle.sysid)
+        elif self._silent_since is None:
+            self._silent_since = time.monotonic()
+            self.log.warning("vehicle %d silent; waiting up to %g s for it to come back",
+                             self.vehicle.sysid, VEHICLE_BACK_S)
+        elif time.monotonic() - self._silent_since > VEHICLE_BACK_S:
+            self.report.lost = True
+            self.log.warning("vehicle %d lost: no heartbeat for %g s", self.vehicle.sysid,
+                             VEHICLE_BACK_S + HEARTBEAT_LOST_S)
 
     def at_goal(self) -> bool:
         pos = self.grid_position()

@@ -134,7 +134,10 @@ class Replanner:
         -------
         bool
             True if the vehicle holds a valid mission for the current belief afterwards.
+            False, and nothing planned, once the state log could not be written.
         """
+        if self.knowledge.log_error:
+            return False
         t0 = time.monotonic()
         since = self.knowledge.dirty_since or t0   # the triggering observation
         origin, flown_at, head = self._origin()

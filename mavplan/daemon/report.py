@@ -33,6 +33,7 @@ class AgentReport:
     replans: list[ReplanRecord] = field(default_factory=list)
     uploads: int = 0
     upload_failures: int = 0
+    vehicle_restarts: int = 0
     belief_state: list[list[int]] = field(default_factory=list)
 
 
