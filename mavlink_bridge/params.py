@@ -110,8 +110,11 @@ def encode_value(value: float, ptype: int, encoding: str) -> float:
 
 def decode_value(raw: float, ptype: int) -> float:
     """The value a PARAM_SET's param_value carries, read in either encoding (see module
-    docstring); NaN stays NaN for a REAL32."""
-    if ptype != INT32 or (math.isfinite(raw) and raw == int(raw)):
+    docstring). A REAL32 is taken at float32 precision, 7 significant digits, so that 0.2
+    typed at a ground station is 0.2 here; NaN stays NaN."""
+    if ptype != INT32:
+        return float(f"{raw:.7g}") if math.isfinite(raw) else float(raw)
+    if math.isfinite(raw) and raw == int(raw):
         return float(raw)
     try:
         return float(_I32.unpack(_F32.pack(raw))[0])
