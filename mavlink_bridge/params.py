@@ -267,6 +267,8 @@ class ParamServer:
             return Reply(texts=[text], rejected=text)
         spec = self.spec(name)
         ptype = int(msg.param_type)
+        value = math.nan
+        why: str | None
         if ptype != spec.type:
             why = f"type {ptype}, expected {spec.type}"
         else:
