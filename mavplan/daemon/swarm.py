@@ -15,6 +15,7 @@ import time
 from dataclasses import dataclass
 
 from mavlink_bridge import lockstep as ls
+from mavlink_bridge import planner_share
 from mavlink_bridge.connection import MavConnection
 from mavlink_bridge.link import LinkConfig, LinkModel
 from mavlink_bridge.observations import (
@@ -168,6 +169,11 @@ class SwarmLink:
         for payload in ls.encode_digests(digest):
             n, data = ls.tunnel_fields(payload)
             self.conn.mav.tunnel_send(0, 0, ls.PAYLOAD_TYPE_DIGEST, n, data)
+
+    def send_planner(self, settings: planner_share.SharedSettings) -> None:
+        """Fleet-wide planner settings to every peer (docs/parameters.md)."""
+        n, data = ls.tunnel_fields(planner_share.encode(settings))
+        self.conn.mav.tunnel_send(0, 0, planner_share.PAYLOAD_TYPE_PLANNER, n, data)
 
     def close(self) -> None:
         self.conn.close()
