@@ -64,6 +64,11 @@ def register(sub: Any) -> None:
                         "(default 60); the others fly on")
     p.add_argument("--key", type=Path, metavar="FILE",
                    help="sign every link with the 32-byte secret in FILE (MAVLink 2 signing)")
+    p.add_argument("--gcs", action="append", default=[], metavar="URL",
+                   help="ground link (repeatable): udpout:HOST:PORT to a ground station "
+                        "listening there (QGroundControl, MAVProxy: 14550) or one "
+                        "udpin:HOST:PORT; every agent is component 191 of its vehicle's "
+                        "system with the MP_* planner parameters (docs/parameters.md)")
     p.add_argument("--state", type=Path, metavar="DIR",
                    help="durable observation log per agent (fsync'd); restart resumes from it")
     mode = p.add_mutually_exclusive_group()
@@ -125,6 +130,7 @@ def register(sub: Any) -> None:
 
 def cmd_replan(args: argparse.Namespace) -> int:
     from mavlink_bridge.signing import SigningConfig, load_key
+    from mavplan.daemon.ground import parse_gcs_urls
     from mavplan.daemon.runner import DaemonOptions, FleetDaemon, write_json_atomic
 
     check_flags(args)
@@ -136,6 +142,7 @@ def cmd_replan(args: argparse.Namespace) -> int:
     config = _config(scenario, args, args.w, args.bound)
     link = link_config_from_args(args)
     signing = SigningConfig(load_key(args.key)) if args.key else None
+    parse_gcs_urls(args.gcs)
     for flag, port in (("--connect-base", args.connect_base), ("--swarm-port", args.swarm_port)):
         if not 1024 <= port <= 65535 - len(scenario.fleet.uavs):
             raise InputError(f"{flag} {port}: must leave room for {len(scenario.fleet.uavs)} "
@@ -155,7 +162,7 @@ def cmd_replan(args: argparse.Namespace) -> int:
         swarm_link=None if link.perfect else link, state_dir=args.state,
         missions_dir=args.missions_dir, tlog_dir=args.tlog_dir, autopilot=args.autopilot,
         sensor=args.sensor, seed=args.seed, ready_timeout=args.ready_timeout,
-        vehicles=vehicles, uavs=uavs, swarm_bind=bind, peers=peers))
+        vehicles=vehicles, uavs=uavs, swarm_bind=bind, peers=peers, gcs=list(args.gcs)))
     for a in daemon.agents:
         print(f"uav {a.uav_id}: vehicle {a.opts.vehicle_url}, swarm "
               f"{a.opts.swarm_bind[0]}:{a.opts.swarm_bind[1]}", flush=True)

@@ -47,6 +47,7 @@ class DaemonOptions:
     uavs: list[int] = field(default_factory=list)              # run only these (all if empty)
     swarm_bind: tuple[str, int] | None = None                  # first local agent's address
     peers: dict[int, tuple[str, int]] = field(default_factory=dict)  # UAV id -> address
+    gcs: list[str] = field(default_factory=list)               # ground link URLs (--gcs)
 
 
 @dataclass(frozen=True)

@@ -24,6 +24,10 @@ BAD = [
     (["--swarm-bind", "no-such-host.invalid:15540"], "--swarm-bind"),
     (["--swarm-bind", "0.0.0.0:15540"], "--key"),                  # off loopback, unsigned
     (["--ready-timeout", "0"], "--ready-timeout"),
+    (["--gcs", "tcp:127.0.0.1:5760"], "--gcs"),
+    (["--gcs", "udpout:127.0.0.1"], "--gcs"),
+    (["--gcs", "udpin:127.0.0.1:14550", "--gcs", "udpin:127.0.0.1:14551"], "--gcs"),
+    (["--gcs", "udpout:no-such-host.invalid:14550"], "--gcs"),
 ]
 
 
