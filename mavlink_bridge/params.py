@@ -25,7 +25,10 @@ parameter the two never collide (bytewise 1 is a denormal, cast 1 is 1.0).
 Rejections follow PX4: a PARAM_SET of an unknown name changes nothing and is answered with a
 STATUSTEXT; a known name with a bad value (NaN, out of range, not one of an enum's values, a
 param_type other than the parameter's) changes nothing and is answered with a PARAM_VALUE
-carrying the value in force, which is how the sender learns that the set failed.
+carrying the value in force, which is how the sender learns that the set failed. One
+mismatch is taken: a REAL32 write of an INT32 parameter holding a whole number, as ArduPilot
+takes it, because ArduPilot-style senders (pymavlink's ``param_set_send`` default, MAVProxy
+when the system's autopilot is not PX4) give every value as REAL32.
 """
 
 from __future__ import annotations
@@ -269,10 +272,13 @@ class ParamServer:
         ptype = int(msg.param_type)
         value = math.nan
         why: str | None
-        if ptype != spec.type:
+        if ptype != spec.type and not (ptype == REAL32 and spec.type == INT32):
             why = f"type {ptype}, expected {spec.type}"
         else:
-            value = decode_value(float(msg.param_value), spec.type)
+            # a REAL32 write of an INT32 is a cast (ArduPilot-style senders give every value
+            # as REAL32); its value must then be a whole number
+            value = decode_value(float(msg.param_value), spec.type if ptype == spec.type
+                                 else REAL32)
             why = spec.check(value)
             if why is None and self.veto is not None:
                 why = self.veto(ParamChange(name, self._values[name], value))

@@ -26,8 +26,12 @@ from mavlink_bridge.dialect import mavlink
 from mavlink_bridge.link import LinkConfig
 from mavlink_bridge.mission_client import MissionError, compare_plans
 from mavlink_bridge.observations import PAYLOAD_TYPE_OBSERVATION, Observation, ObservationReceiver
+from mavlink_bridge.planner_share import PAYLOAD_TYPE_PLANNER
 from mavlink_bridge.signing import SigningConfig
 from mavplan.daemon.autopilots import AutopilotAdapter, StartError, adapter_for
+from mavplan.daemon.control import ChangeEffect, PlannerControl, SettingsChange, status_line
+from mavplan.daemon.ground import GroundLink
+from mavplan.daemon.planner_params import planner_config, with_planner
 from mavplan.daemon.sensors import POSITION_INTERVAL_S, SensorSource, make_sensor
 from mavplan.daemon.store import ObservationStore, StateLog, obs_from_record, obs_record
 from mavplan.daemon.swarm import SwarmLink, SwarmTransport
@@ -74,6 +78,7 @@ class AgentOptions:
     sensor: str = "auto"
     seed: int = 0
     ready_timeout: float = 60.0
+    ground: GroundLink | None = None
 
 
 @dataclass
@@ -89,6 +94,27 @@ class ReplanRecord:
 
 
 @dataclass
+class ChangeRecord:
+    """One change of the planner settings at this agent and what it did
+    (docs/parameters.md)."""
+
+    t_wall: float                 # when the agent took it (time.time())
+    t_s: float                    # seconds since the agent started
+    source: str                   # "gcs" or "fleet from agent N"
+    fleet: bool
+    description: str              # "w 0.5 -> 0.2"
+    path_before: float | None = None
+    path_after: float | None = None
+    danger_before: float | None = None
+    danger_after: float | None = None
+    plan_ms: float = 0.0
+    upload_ms: float = 0.0
+    uploaded: bool = False
+    mission: int = 0              # the mission count after the change's upload
+    set_to_upload_s: float | None = None   # taken -> uploaded
+
+
+@dataclass
 class AgentReport:
     uav_id: int
     sysid: int
@@ -99,6 +125,7 @@ class AgentReport:
     autopilot: str = ""
     sensor: str = ""
     replans: list[ReplanRecord] = field(default_factory=list)
+    changes: list[ChangeRecord] = field(default_factory=list)
     uploads: int = 0
     upload_failures: int = 0
     belief_state: list[list[int]] = field(default_factory=list)
@@ -121,6 +148,12 @@ class Agent:
         self.stop_event = threading.Event()
         self.fleet_done = threading.Event()   # set by the runner once every agent finished
         self.log = logging.getLogger(f"{__name__}.uav{self.uav_id}")
+        self.started_at = time.monotonic()
+        self.control = PlannerControl(
+            self.agent_id, self.uav_id, planner_config(opts.run),
+            None if opts.ground is None else opts.ground.component(self.agent_id))
+        self._settings: deque[SettingsChange] = deque()
+        self.last_choice: Any = None
 
         self.dirty = False
         self.dirty_since = 0.0
@@ -176,6 +209,12 @@ class Agent:
             elif kind == "plan":
                 plan = [(int(x), int(y)) for x, y in rec["p"]]
                 flown = float(rec["f"])
+            elif kind == "planner":
+                self.control.restore(rec)
+        if self.control.config != planner_config(self.planner.config):
+            self.planner = MissionPlanner(self.opts.scenario,
+                                          with_planner(self.opts.run, self.control.config))
+            self.log.info("resumed planner settings: %s", self.control.config)
         if records:
             self.resumed = True
             visits = self.report.flight.visits
@@ -237,6 +276,11 @@ class Agent:
             obs = self.swarm_rx.handle_message(msg)
             if obs is not None:
                 self._learn(obs, "shared")
+        elif ptype == PAYLOAD_TYPE_PLANNER:
+            ch = self.control.on_shared(bytes(msg.payload)[:int(msg.payload_length)])
+            if ch is not None:
+                self._settings.append(ch)
+                self._persist(self.control.record())
         elif ptype == ls.PAYLOAD_TYPE_DIGEST:
             try:
                 d = ls.decode(bytes(msg.payload)[:int(msg.payload_length)])
@@ -316,6 +360,7 @@ class Agent:
         origin, flown_at, head = self._origin()
         req = self.planner.request(origin, self.spec.goal, self.trip_l_min, flown_at)
         choice = self.planner.plan(self.belief.danger(), [req])[0]
+        self.last_choice = choice
         path = choice.chosen.path
         t1 = time.monotonic()
         changed = self.tracker.replace(head, path) or first
@@ -395,6 +440,15 @@ class Agent:
         for _ in range(PUMP_BATCH):
             if self.swarm.conn.recv(0.0) is None:
                 break
+        changes, shares = self.control.poll()
+        for shared in shares:
+            self.swarm.send_planner(shared)
+        if changes:
+            self._settings.extend(changes)
+            self._persist(self.control.record())
+        again = self.control.resend_due(time.monotonic())
+        if again is not None:
+            self.swarm.send_planner(again)
         if self.sync.digest_due(time.monotonic()):
             self._send_digest()
             self.vehicle.heartbeat()
@@ -471,6 +525,7 @@ class Agent:
                 return False
             self._pump(0.05)
         self.adapter = adapter_for(self.opts.autopilot, self.vehicle.state)
+        self.control.attach_vehicle(self.vehicle.sysid, self.adapter.flavour)
         self.report.autopilot = self.adapter.flavour
         self.report.sysid = self.vehicle.sysid
         position_us = (round(POSITION_INTERVAL_S * 1e6) if self.sensor.wants_positions
@@ -544,6 +599,8 @@ class Agent:
             self._check_done()
             if self.finished and not self.opts.lockstep:
                 break
+            if self._settings:
+                self._apply_settings()
             if self.opts.lockstep:
                 if self._lockstep_pass():
                     break
@@ -552,6 +609,50 @@ class Agent:
                 if not self.replan(self.dirty_trigger):
                     self.dirty = True   # retried on the next pass; the old mission stays
         self._stay_in_swarm()
+
+    # ------------------------------------------------------------------ planner settings
+
+    def _apply_settings(self) -> None:
+        """Fly the planner settings changed since the last pass (docs/parameters.md): the
+        latest wins; while flying, replan and upload at once (in lockstep at the next
+        step), tell the ground station what changed and record it."""
+        changes = list(self._settings)
+        self._settings.clear()
+        change = changes[-1]
+        before = planner_config(self.planner.config)
+        after = change.after
+        if after == before:
+            return
+        change = SettingsChange(before, after, change.source, change.fleet, change.t_wall)
+        old = self.planner
+        self.planner = MissionPlanner(self.opts.scenario, with_planner(self.opts.run, after))
+        rec = ChangeRecord(change.t_wall, time.monotonic() - self.started_at, change.source,
+                           change.fleet, change.description)
+        self.report.changes.append(rec)
+        effect: ChangeEffect | None = None
+        if self.flying and not self.opts.lockstep and self.adapter is not None:
+            origin, flown_at, _ = self._origin()
+            danger = self.belief.danger()
+            was = old.plan(danger, [old.request(origin, self.spec.goal, self.trip_l_min,
+                                                flown_at)])[0].chosen
+            n = len(self.report.replans)
+            ok = self.replan(f"planner change ({change.source})")
+            self.dirty = self.dirty and not ok
+            now = self.last_choice.chosen if self.last_choice is not None else was
+            effect = ChangeEffect(was.length, now.length, was.danger_sum, now.danger_sum)
+            rec.path_before, rec.path_after = was.length, now.length
+            rec.danger_before, rec.danger_after = was.danger_sum, now.danger_sum
+            if len(self.report.replans) > n:
+                r = self.report.replans[-1]
+                rec.plan_ms, rec.upload_ms, rec.uploaded = r.plan_ms, r.upload_ms, r.uploaded
+                rec.mission = self.mission_count
+                if r.uploaded:
+                    rec.set_to_upload_s = time.time() - change.t_wall
+        elif self.flying and self.opts.lockstep:
+            self.dirty, self.dirty_trigger = True, f"planner change ({change.source})"
+        line = status_line(self.uav_id, change, effect)
+        self.log.info("%s (%s)", line, change.source)
+        self.control.announce(line)
 
     def _lockstep_pass(self) -> bool:
         """One pass in lockstep: replan and acknowledge the step once every report it

@@ -122,6 +122,8 @@ class PlannerControl:
                                           mavlink.MAV_SEVERITY_WARNING)
             if out.rejected:
                 log.info("UAV %d: PARAM_SET rejected: %s", self.uav_id, out.rejected)
+            for name, old, new in out.changed:
+                log.info("UAV %d: %s %g -> %g", self.uav_id, name, old, new)
             if out.after is None or out.before is None:
                 continue
             if out.fleet:

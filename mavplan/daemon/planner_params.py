@@ -103,6 +103,8 @@ class ParamOutcome:
     fleet: bool = False
     """The change is to be shared with the fleet (MP_SCOPE = 1)."""
     rejected: str = ""
+    changed: list[tuple[str, float, float]] = field(default_factory=list)
+    """(name, old, new) of the parameter the message set, if it changed one."""
 
 
 class PlannerParams:
@@ -140,6 +142,8 @@ class PlannerParams:
         reply = self.server.handle(msg)
         out = ParamOutcome(list(reply.values), list(reply.texts), rejected=reply.rejected)
         ch = reply.change
+        if ch is not None:
+            out.changed.append((ch.name, ch.old, ch.new))
         if ch is None or ch.name not in PLANNER_PARAMS:
             return out
         change = change_for(ch.name, ch.new)

@@ -19,6 +19,7 @@ from typing import Any
 from mavlink_bridge.link import LinkConfig
 from mavlink_bridge.signing import SigningConfig
 from mavplan.daemon.agent import Agent, AgentOptions
+from mavplan.daemon.ground import GroundLink
 from mission_planner.errors import InputError
 from mission_planner.scenario import Scenario
 from mission_planner.simulate import RunConfig
@@ -105,6 +106,8 @@ class FleetDaemon:
     def __init__(self, opts: DaemonOptions) -> None:
         self.opts = opts
         plan = swarm_plan(opts)
+        # one ground socket for every agent of the process (docs/parameters.md)
+        self.ground = GroundLink(opts.gcs, opts.signing) if opts.gcs else None
         self.agents: list[Agent] = []
         uavs = opts.scenario.fleet.uavs
         for i, bind in plan.binds.items():
@@ -117,7 +120,7 @@ class FleetDaemon:
                 lockstep=opts.lockstep, signing=opts.signing, swarm_link=opts.swarm_link,
                 state_dir=opts.state_dir, missions_dir=opts.missions_dir,
                 tlog_dir=opts.tlog_dir, autopilot=opts.autopilot, sensor=opts.sensor,
-                seed=opts.seed, ready_timeout=opts.ready_timeout)))
+                seed=opts.seed, ready_timeout=opts.ready_timeout, ground=self.ground)))
         self.threads: list[threading.Thread] = []
         self.started = 0.0
 
@@ -126,6 +129,9 @@ class FleetDaemon:
 
         log.info("search kernels ready in %.2f s", warm_up())  # before any agent needs them
         self.started = time.monotonic()
+        if self.ground is not None:
+            self.ground.start()
+            log.info("ground link on %s:%d", *self.ground.address)
         for a in self.agents:
             t = threading.Thread(target=a.run, name=f"agent-uav{a.uav_id}", daemon=True)
             t.start()
@@ -137,6 +143,8 @@ class FleetDaemon:
             a.stop_event.set()
         for t in self.threads:
             t.join(timeout=5.0)
+        if self.ground is not None:
+            self.ground.stop()
 
     @property
     def done(self) -> bool:
@@ -184,6 +192,7 @@ class FleetDaemon:
                 "error": r.error, "autopilot": r.autopilot, "sensor": r.sensor,
                 "uploads": r.uploads, "upload_failures": r.upload_failures,
                 "replans": [asdict(x) for x in r.replans],
+                "changes": [asdict(x) for x in r.changes],
                 "visits": [{"t": v.time_s, "cell": list(v.cell),
                             "sensed": [[x, y, int(o)] for (x, y), o in v.sensed]}
                            for v in r.flight.visits],
@@ -193,8 +202,15 @@ class FleetDaemon:
                 "receiver": {"vehicle": asdict(a.sensor.receiver_stats()),
                              "swarm": asdict(a.swarm_rx.stats)},
             })
-        return {"scenario": self.opts.scenario.name, "lockstep": self.opts.lockstep,
-                "wall_s": time.monotonic() - self.started, "uavs": uavs}
+        doc: dict[str, Any] = {"scenario": self.opts.scenario.name,
+                               "lockstep": self.opts.lockstep,
+                               "wall_s": time.monotonic() - self.started, "uavs": uavs}
+        if self.ground is not None:
+            t = self.ground.transport
+            doc["ground"] = {"sent": t.sent, "received": t.received,
+                             "unaddressed": self.ground.unaddressed,
+                             "parser": asdict(self.ground.stats)}
+        return doc
 
 
 def write_json_atomic(path: Path, doc: dict[str, Any]) -> None:

@@ -77,6 +77,12 @@ def test_int32_goes_out_bytewise_for_px4_and_cast_for_ardupilot():
     assert apm.param_value == 1.0
 
 
+def test_real32_write_of_a_whole_number_sets_an_int32_as_ardupilot_does():
+    srv = ParamServer(SPECS)
+    reply = srv.handle(_set("MODE", 2.0, REAL32))
+    assert srv.get("MODE") == 2 and reply.change is not None
+
+
 def test_set_of_the_special_value_outside_the_range_is_accepted():
     srv = ParamServer(SPECS)
     srv.handle(_set("GAIN", -1.0))
@@ -90,9 +96,9 @@ def test_set_of_the_special_value_outside_the_range_is_accepted():
     ("GAIN", 0.3, INT32),
     ("MODE", 3.0, INT32),
     ("MODE", 1.5, INT32),
-    ("MODE", 2.0, REAL32),
-], ids=["nan", "above", "below", "wrong-type-real", "not-in-enum", "not-integer",
-        "wrong-type-int"])
+    ("MODE", 1.5, REAL32),
+], ids=["nan", "above", "below", "int-type-for-real", "not-in-enum", "not-integer",
+        "real-type-not-whole"])
 def test_bad_set_changes_nothing_and_sends_the_value_in_force(name, value, ptype):
     srv = ParamServer(SPECS)
     before = srv.values()

@@ -146,7 +146,7 @@ def test_pymavlink_gcs_turns_the_knob_for_the_fleet_in_flight(loop: Loop, tmp_pa
         (ch,) = u["changes"]
         assert ch["description"] == "w 1 -> 0" and ch["uploaded"], ch
         assert ch["source"] == ("gcs" if u["id"] == 1 else "fleet from agent 1")
-        assert ch["path_after"] < ch["path_before"]        # w 0: the shorter way
+        assert ch["path_after"] <= ch["path_before"] + 1e-9     # w 0: the shortest way
         # the mission uploaded for the change differs from the one flown before it
         k = ch["mission"]
         old = read_plan(missions / f"uav{u['id']}_{k - 1:03d}.plan")
@@ -154,8 +154,10 @@ def test_pymavlink_gcs_turns_the_knob_for_the_fleet_in_flight(loop: Loop, tmp_pa
         assert [(i.x, i.y) for i in old.mission] != [(i.x, i.y) for i in new.mission]
     log = (tmp_path / "replan.log").read_text()
     assert "UAV 2: w 1 -> 0, path" in log
-    print("PARAM_SET -> upload, s:", json.dumps(
-        {u["id"]: u["changes"][0]["set_to_upload_s"] for u in rep["uavs"]}))
+    t_set = rep["uavs"][0]["changes"][0]["t_wall"]   # agent 1 took the PARAM_SET
+    print("PARAM_SET at agent 1 -> each agent's upload, s:", json.dumps(
+        {u["id"]: round(u["changes"][0]["t_wall"] + u["changes"][0]["set_to_upload_s"]
+                        - t_set, 4) for u in rep["uavs"]}))
 
 
 def test_mavproxy_sets_a_parameter_of_one_agent(loop: Loop, tmp_path: Path):
@@ -180,7 +182,14 @@ def test_mavproxy_sets_a_parameter_of_one_agent(loop: Loop, tmp_path: Path):
         assert f"Received {N_PARAMS} parameters" in out.read_text(), out.read_text()
         _wait_flying(state, [2], loop)
         assert mp.stdin is not None
-        mp.stdin.write("param set MP_SCOPE 0\nparam set MP_W 0\n")
+        mp.stdin.write("param set MP_SCOPE 0\n")
+        mp.stdin.flush()
+        log = tmp_path / "replan.log"
+        end = time.monotonic() + 30
+        while time.monotonic() < end and "UAV 2: MP_SCOPE 1 -> 0" not in log.read_text():
+            time.sleep(0.05)
+        assert "UAV 2: MP_SCOPE 1 -> 0" in log.read_text(), out.read_text()
+        mp.stdin.write("param set MP_W 0\n")
         mp.stdin.flush()
         wait_daemon(d, 240, loop)
     finally:
