@@ -199,3 +199,48 @@ def test_mavproxy_sets_a_parameter_of_one_agent(loop: Loop, tmp_path: Path):
     assert [c["description"] for c in by[2]["changes"]] == ["w 1 -> 0"], (
         out.read_text()[-2000:], loop.logs())
     assert by[1]["changes"] == [] and by[3]["changes"] == []   # MP_SCOPE 0: this UAV only
+
+
+def test_fleet_change_survives_swarm_loss_and_a_restart_with_state(loop: Loop, tmp_path: Path):
+    port = free_port_blocks(1)[0]
+    gcs = _gcs(port)
+    state = tmp_path / "state"
+    gcs_url = f"udpout:127.0.0.1:{port}"
+    loop.start_sitl("--speedup", "2")
+    d1 = loop.start_daemon("--w", "1", "--gcs", gcs_url, "--state", str(state),
+                           "--link-loss", "0.3", report="first.json", log_name="replan1.log")
+    try:
+        assert _recv_until(gcs, lambda m: m.get_type() == "HEARTBEAT"
+                           and m.get_srcSystem() == 2 and m.get_srcComponent() == COMP, 60.0)
+        _wait_flying(state, [1, 2, 3], loop)
+        gcs.mav.param_set_send(2, COMP, b"MP_W", 0.0, REAL32)
+        texts: set[int] = set()
+        _recv_until(gcs, lambda m: len(texts) == 3, 30.0, on=lambda m: texts.add(
+            m.get_srcSystem()) if m.get_type() == "STATUSTEXT"
+            and _text(m).startswith(f"UAV {m.get_srcSystem()}: w 1 -> 0") else None)
+        assert texts == {1, 2, 3}, loop.logs()   # shared although 30 % of the swarm is lost
+        stop_process(d1, signal.SIGKILL)
+        d2 = loop.start_daemon("--w", "1", "--gcs", gcs_url, "--state", str(state),
+                               "--exit-when-done", report="second.json",
+                               log_name="replan2.log")
+        for sysid in (1, 2, 3):   # the restarted agents fly what was in force
+            got: list[Any] = []
+
+            def ask(sysid: int = sysid) -> None:
+                gcs.mav.param_request_read_send(sysid, COMP, b"MP_W", -1)
+
+            end = time.monotonic() + 60
+            while not got and time.monotonic() < end:
+                ask()
+                m = _value_from(gcs, sysid, "MP_W", 1.0)
+                if m is not None:
+                    got.append(m)
+            assert got and got[0].param_value == 0.0, (sysid, loop.logs())
+        wait_daemon(d2, 240, loop)
+    finally:
+        gcs.close()
+    rep = loop.report("second.json")
+    assert all(u["done"] and not u["lost"] for u in rep["uavs"]), loop.logs()
+    assert all(u["replans"] for u in rep["uavs"]), loop.logs()   # at least the restart's
+    assert all(r["w"] == 0.0 for u in rep["uavs"] for r in u["replans"]), loop.logs()
+    assert "resumed planner settings" in (tmp_path / "replan2.log").read_text()
