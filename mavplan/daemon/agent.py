@@ -243,8 +243,9 @@ class Agent:
         changes, shares = self.control.poll()
         for shared in shares:
             self.swarm.send_planner(shared)
-        if changes:
+        if changes or self.control.scope_changed:
             self._settings.extend(changes)
+            self.control.scope_changed = False
             self.knowledge.persist(self.control.record())
         again = self.control.resend_due(time.monotonic())
         if again is not None:

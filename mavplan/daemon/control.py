@@ -88,6 +88,8 @@ class PlannerControl:
         self.component = component
         self.params = PlannerParams(config)
         self.fleet = FleetSettings(agent_id, config)
+        self.scope_changed = False
+        """MP_SCOPE changed since the caller last persisted `record()`."""
 
     @property
     def config(self) -> PlannerConfig:
@@ -125,6 +127,8 @@ class PlannerControl:
             for name, old, new in out.changed:
                 log.info("UAV %d: %s %g -> %g", self.uav_id, name, old, new)
             if out.after is None or out.before is None:
+                if out.changed:   # MP_SCOPE: no new settings, but kept across a restart
+                    self.scope_changed = True
                 continue
             if out.fleet:
                 shares.append(self.fleet.fleet(out.after))
@@ -157,12 +161,14 @@ class PlannerControl:
             self.component.statustext(text, mavlink.MAV_SEVERITY_NOTICE)
 
     def record(self) -> dict[str, Any]:
-        """The state-log record of the settings in force."""
-        return self.fleet.record()
+        """The state-log record of the settings in force (and MP_SCOPE)."""
+        return {**self.fleet.record(), "scope": self.params.scope}
 
     def restore(self, rec: dict[str, Any]) -> None:
         self.fleet.restore(rec)
         self.params.adopt(self.fleet.config)
+        if rec.get("scope") in (0, 1):
+            self.params.server.set_local("MP_SCOPE", float(rec["scope"]))
 
 
 __all__ = ["ChangeEffect", "PlannerControl", "SettingsChange", "status_line"]

@@ -109,3 +109,12 @@ def test_restore_takes_the_recorded_settings_into_the_parameters():
     assert back.config == ctl.config and back.config.bound == 1.4
     assert back.params.server.get("MP_W") == -1.0
     assert back.fleet.key == (1, 3)
+
+
+def test_scope_change_is_flagged_for_the_state_log_and_restored():
+    ctl, comp = _control()
+    comp.inbox.append(_set("MP_SCOPE", 0.0, INT32))
+    assert ctl.poll() == ([], []) and ctl.scope_changed
+    back, _ = _control()
+    back.restore(ctl.record())
+    assert back.params.scope == 0
