@@ -33,7 +33,9 @@ def ring_map(scenario: Scenario) -> np.ndarray:
 
 
 def draw_paths(scenario: Scenario, paths: Mapping[int, Sequence[Cell]], title: str,
-               out: Path) -> Path:
+               out: Path, marks: Sequence[tuple[Cell, str]] = ()) -> Path:
+    """The paths over the rings; `marks` are (cell, label) pairs drawn as white diamonds,
+    e.g. where a planner change took effect (docs/model.md#planner-changes)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -58,6 +60,9 @@ def draw_paths(scenario: Scenario, paths: Mapping[int, Sequence[Cell]], title: s
                 label=f"UAV {uid}")
         ax.plot(arr[0, 0], arr[0, 1], "o", color=colours(k % 10), markersize=4)
         ax.plot(arr[-1, 0], arr[-1, 1], "*", color="black", markersize=8)
+    for k, ((x, y), label) in enumerate(marks):
+        ax.plot(x + 0.5, y + 0.5, "D", markerfacecolor="white", markeredgecolor="black",
+                markersize=7, zorder=5, label=label if k == 0 else None)
     ax.set_xlim(0, g.nx)
     ax.set_ylim(0, g.ny)
     ax.set_title(title)

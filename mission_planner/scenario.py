@@ -13,9 +13,12 @@ import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from mission_planner.errors import ScenarioError
+
+if TYPE_CHECKING:
+    from mission_planner.planner_change import PlannerChange
 
 Cell = tuple[int, int]
 
@@ -143,6 +146,7 @@ class Scenario:
     sensor: SensorConfig = field(default_factory=SensorConfig)
     source: str = "<memory>"
     comms: CommsConfig | None = None  # None: perfect communication
+    schedule: tuple[PlannerChange, ...] = ()  # [[planner.change]], in file order
 
     def uav(self, uav_id: int) -> UavSpec:
         for u in self.fleet.uavs:
@@ -159,7 +163,8 @@ _SCHEMA: dict[str, set[str]] = {
     "grid": {"nx", "ny", "cell_size_m", "origin_lat", "origin_lon", "heading_deg"},
     "threat": {"n_hostile", "firing_strength", "k_o", "k_n1", "k_n2", "agents"},
     "intel": {"occupied", "empty"},
-    "planner": {"w", "bound", "w_step", "criterion", "psi", "cost", "search"},
+    "planner": {"w", "bound", "w_step", "criterion", "psi", "cost", "search", "change"},
+    "planner.change": {"t_s", "uav", "w", "bound", "criterion", "psi", "w_step", "cost"},
     "fleet": {"altitude_m", "speed_mps", "uav", "ending", "max_leg_m"},
     "fleet.uav": {"id", "start", "goal", "speed_mps"},
     "geofence": {"enabled", "n1_ring", "inclusion", "action"},
@@ -390,8 +395,58 @@ def parse_scenario(data: dict[str, Any], src: str) -> Scenario:
         false_negative=se.float_("false_negative", default=0.0, lo=0.0, hi=1.0),
     )
     comms = parse_comms(top.sub("comms")) if top.has("comms") else None
+    schedule = parse_schedule(p, planner, fleet)
     return Scenario(name=name, grid=grid, threat=threat, intel=intel, planner=planner,
-                    fleet=fleet, geofence=geofence, sensor=sensor, source=src, comms=comms)
+                    fleet=fleet, geofence=geofence, sensor=sensor, source=src, comms=comms,
+                    schedule=schedule)
+
+
+def parse_schedule(p: _Reader, planner: PlannerConfig, fleet: Fleet) -> tuple[PlannerChange, ...]:
+    """`[[planner.change]]`: changes of the planner settings in flight
+    (docs/model.md#planner-changes). Each must apply, in time order, to every UAV it reaches."""
+    from mission_planner.planner_change import (
+        PlannerChange,
+        PlannerChangeError,
+        apply_change,
+    )
+
+    raw = p._get("change", [])
+    if not isinstance(raw, list):
+        raise p.fail("change", "must hold [[planner.change]] tables")
+    changes: list[PlannerChange] = []
+    for i, entry in enumerate(raw):
+        if not isinstance(entry, dict):
+            raise p.fail("change", f"entry {i} must be a table")
+        c = _Reader(p.src, entry, f"planner.change[{i}]")
+        kw: dict[str, Any] = {"t_s": c.float_("t_s", lo=0.0, hi=1e9)}
+        if c.has("uav"):
+            kw["uav"] = c.int_("uav", lo=1, hi=250)
+            if kw["uav"] not in {u.id for u in fleet.uavs}:
+                raise c.fail("uav", f"no UAV {kw['uav']} in the fleet")
+        for key in ("w", "bound", "w_step"):
+            if c.has(key):
+                kw[key] = c.float_(key)
+        if c.has("psi"):
+            kw["psi"] = 0.0 if c.table["psi"] == "auto" else c.float_("psi")
+        for key, choices in (("criterion", CRITERIA), ("cost", COST_MODES)):
+            if c.has(key):
+                kw[key] = c.str_(key, choices=choices)
+        try:
+            changes.append(PlannerChange(**kw))
+        except PlannerChangeError as exc:
+            where = c.path if exc.field == "change" else c.where(exc.field)
+            raise ScenarioError(f"{p.src}: {where}: {exc.reason}") from None
+    for u in fleet.uavs:  # every change must make sense where it lands
+        cfg = planner
+        for i, ch in sorted(enumerate(changes), key=lambda ic: ic[1].t_s or 0.0):
+            if not ch.applies_to(u.id):
+                continue
+            try:
+                cfg = apply_change(cfg, ch)
+            except PlannerChangeError as exc:
+                raise ScenarioError(f"{p.src}: planner.change[{i}].{exc.field}: "
+                                    f"{exc.reason}") from None
+    return tuple(changes)
 
 
 def parse_comms(c: _Reader) -> CommsConfig:

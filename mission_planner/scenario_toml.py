@@ -55,6 +55,12 @@ def scenario_to_toml(scenario: Scenario, comment: str = "") -> str:
         out.append(f"bound = {_v(p.bound)}")
     out += [f"w_step = {_v(p.w_step)}", f"criterion = {_v(p.criterion)}",
             f"psi = {_v(p.psi) if p.psi is not None else _v('auto')}", f"cost = {_v(p.cost)}"]
+    for ch in s.schedule:  # docs/model.md#planner-changes
+        out += ["", "[[planner.change]]", f"t_s = {_v(float(ch.t_s or 0.0))}"]
+        if ch.uav is not None:
+            out.append(f"uav = {ch.uav}")
+        out += [f"{k} = {_v(float(v) if isinstance(v, int | float) else v)}"
+                for k, v in ch.settings().items()]
     f = s.fleet
     out += ["", "[fleet]", f"altitude_m = {_v(f.altitude_m)}", f"speed_mps = {_v(f.speed_mps)}",
             f"ending = {_v(f.ending)}", f"max_leg_m = {_v(f.max_leg_m)}"]

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mission_planner.errors import ScenarioError
 from mission_planner.geodesy import georef_for, path_length_m
 from mission_planner.habitat import (
     Belief,
@@ -28,9 +29,11 @@ from mission_planner.habitat import (
     truth_occupancy,
     uniform_psi,
 )
+from mission_planner.planner_change import remaining_budget
 from mission_planner.scenario import Cell, Scenario, UavSpec
+from mission_planner.schedule import ChangeRecord, UavSchedule, planner_of, run_with
 from mission_planner.search import SQRT2
-from mission_planner.sweep import PlanChoice, Planner, PlanRequest, budget_for, l_min
+from mission_planner.sweep import PlanChoice, Planner, PlanRequest, l_min
 
 log = logging.getLogger(__name__)
 
@@ -101,6 +104,7 @@ class RunResult:
     visits: dict[int, list[tuple[float, Cell, tuple[tuple[Cell, bool], ...]]]] = field(
         default_factory=dict)
     searches: int = 0  # goal-tree searches made by all the replans of the run
+    changes: list[ChangeRecord] = field(default_factory=list)  # the schedule, as adopted
 
     def mean(self) -> dict[str, float]:
         return fleet_mean(self.uavs)
@@ -110,7 +114,8 @@ class RunResult:
                 "criterion": self.config.criterion, "cost": self.config.cost,
                 "search": self.config.search, "searches": self.searches,
                 "lethal": self.config.lethal, "seed": self.config.seed,
-                "uavs": [u.to_json() for u in self.uavs], "mean": self.mean()}
+                "uavs": [u.to_json() for u in self.uavs], "mean": self.mean(),
+                "changes": [c.to_json() for c in self.changes]}
 
 
 def step_length(a: Cell, b: Cell) -> float:
@@ -176,9 +181,7 @@ class MissionPlanner:
         self.planner = Planner(self.psi, config.cost)
 
     def request(self, origin: Cell, goal: Cell, trip_l_min: float, flown: float) -> PlanRequest:
-        budget = (budget_for(self.config.bound, trip_l_min, flown)
-                  if self.config.bound is not None else None)
-        return PlanRequest(origin, goal, budget)
+        return PlanRequest(origin, goal, remaining_budget(self.config.bound, trip_l_min, flown))
 
     def plan(self, danger: FloatMap, requests: list[PlanRequest]) -> list[PlanChoice]:
         return self.planner.choose(danger, requests, w=self.config.w,
@@ -192,6 +195,10 @@ def simulate(scenario: Scenario, config: RunConfig,
     """Fly the whole fleet in process; returns the Table 2 metrics per UAV."""
     if scenario.comms is not None:  # a limited swarm link: docs/scenario.md, [comms]
         from mission_planner.comms_mission import simulate_with_comms
+
+        if scenario.schedule:
+            raise ScenarioError(f"{scenario.source}: planner.change: not supported with "
+                                "[comms] yet (docs/scenario.md)")
 
         return simulate_with_comms(scenario, config, progress, max_events)
     import time
@@ -210,6 +217,34 @@ def simulate(scenario: Scenario, config: RunConfig,
     for u in uavs:
         u.entered.append(u.spec.start)
         u.times.append(0.0)
+    # the schedule of planner changes: each UAV's planner, one per distinct setting
+    mps = {u.spec.id: mp for u in uavs}
+    by_run = {config: mp}
+    schedules = {u.spec.id: UavSchedule(u.spec.id, planner_of(config), scenario.schedule)
+                 for u in uavs} if scenario.schedule else {}
+
+    def adopt(u: _Uav, now: float, take_off: bool = False) -> bool:
+        """The UAV reaches a cell centre: the changes due, True if its settings changed."""
+        sch = schedules.get(u.spec.id)
+        if sch is None or not sch.pending or not sch.reach(now, u.pos, take_off):
+            return False
+        run = run_with(config, sch.config)
+        if run not in by_run:
+            by_run[run] = MissionPlanner(scenario, run)
+        mps[u.spec.id] = by_run[run]
+        return True
+
+    def plan_all(danger: FloatMap, items: list[tuple[_Uav, PlanRequest]]) -> list[PlanChoice]:
+        """Plans of (UAV, request) pairs, one call per planner (their order kept)."""
+        out: list[PlanChoice | None] = [None] * len(items)
+        groups: dict[int, list[int]] = {}
+        for k, (u, _) in enumerate(items):
+            groups.setdefault(id(mps[u.spec.id]), []).append(k)
+        for ks in groups.values():
+            choices = mps[items[ks[0]][0].spec.id].plan(danger, [items[k][1] for k in ks])
+            for k, c in zip(ks, choices, strict=True):
+                out[k] = c
+        return [c for c in out if c is not None]
 
     def replan(group: list[_Uav], now: float, count: bool = True) -> None:
         # A UAV between two centres acts on its new plan only at the next centre, and any
@@ -220,10 +255,11 @@ def simulate(scenario: Scenario, config: RunConfig,
         for u in group:
             if len(u.plan) > 1 and u.t_next - now > SAME_INSTANT_S:  # between two centres
                 origin, flown = u.plan[1], u.flown + step_length(u.plan[0], u.plan[1])
-                u.pending = (danger, mp.request(origin, u.spec.goal, u.l_min, flown))
+                u.pending = (danger, mps[u.spec.id].request(origin, u.spec.goal, u.l_min, flown))
             else:
                 u.pending = None
-                due.append((u, mp.request(u.plan[0], u.spec.goal, u.l_min, u.flown)))
+                due.append((u, mps[u.spec.id].request(u.plan[0], u.spec.goal, u.l_min,
+                                                      u.flown)))
             if count:
                 u.replans += 1
         # each deferred search holds its danger map: past a few maps, search the oldest now
@@ -231,7 +267,7 @@ def simulate(scenario: Scenario, config: RunConfig,
         if len(held) > MAX_HELD_MAPS:
             settle([u for u in group if u.pending is not None and u.pending[0] is not danger])
         if due:
-            for (u, _), choice in zip(due, mp.plan(danger, [r for _, r in due]), strict=True):
+            for (u, _), choice in zip(due, plan_all(danger, due), strict=True):
                 u.plan = choice.chosen.path
                 u.searches += choice.searches
 
@@ -245,12 +281,14 @@ def simulate(scenario: Scenario, config: RunConfig,
         for us in by_map.values():
             assert us[0].pending is not None
             danger = us[0].pending[0]
-            reqs = [u.pending[1] for u in us if u.pending is not None]
-            for u, choice in zip(us, mp.plan(danger, reqs), strict=True):
+            reqs = [(u, u.pending[1]) for u in us if u.pending is not None]
+            for u, choice in zip(us, plan_all(danger, reqs), strict=True):
                 u.plan = [u.plan[0], *choice.chosen.path]
                 u.searches += choice.searches
                 u.pending = None
 
+    for u in uavs:
+        adopt(u, 0.0, take_off=True)
     replan(uavs, 0.0, count=False)
     initial = {u.spec.id: list(u.plan) for u in uavs}
 
@@ -288,10 +326,11 @@ def simulate(scenario: Scenario, config: RunConfig,
             learned |= bool(belief.observe(block))
             if cell == u.spec.goal:
                 u.arrived = True
+        changed = {u.spec.id for u in active if u.active and u.arrived_now and adopt(u, u.t_next)}
         if events > limit:
             raise RuntimeError(f"simulation did not finish within {limit} cell steps")
-        if learned:
-            group = [u for u in uavs if u.active]
+        if learned or changed:
+            group = [u for u in uavs if u.active and (learned or u.spec.id in changed)]
             if group:
                 replan(group, now)
         for u in uavs:
@@ -308,7 +347,9 @@ def simulate(scenario: Scenario, config: RunConfig,
     visits = {u.spec.id: list(zip(u.times, u.entered, u.sensed, strict=True)) for u in uavs}
     return RunResult(config=config, psi=mp.psi, uavs=results, final_belief=belief,
                      initial_paths=initial, duration_s=time.perf_counter() - t_wall,
-                     events=events, visits=visits, searches=sum(u.searches for u in uavs))
+                     events=events, visits=visits, searches=sum(u.searches for u in uavs),
+                     changes=sorted((r for sch in schedules.values() for r in sch.records),
+                                    key=lambda r: (r.applied_s, r.uav)))
 
 
 def hindsight_paths(scenario: Scenario, config: RunConfig,

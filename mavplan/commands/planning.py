@@ -30,7 +30,8 @@ from mission_planner.plan_file import read_plan
 from mission_planner.scenario import SEARCHES, Scenario, bundled_names, load_scenario
 
 if TYPE_CHECKING:
-    from mission_planner.simulate import RunConfig
+    from mission_planner.schedule import ChangeRecord
+    from mission_planner.simulate import RunConfig, RunResult
 
 
 def register(sub: Any) -> None:
@@ -274,6 +275,21 @@ class _Progress:
                   flush=True)
 
 
+def change_lines(result: RunResult) -> list[str]:
+    """One line per scheduled change and effect: when it was due, who adopted it, when."""
+    groups: dict[tuple[float, str], list[ChangeRecord]] = {}
+    for c in result.changes:
+        groups.setdefault((c.t_s, c.effect), []).append(c)
+    out = []
+    for (t_s, effect), cs in groups.items():
+        first, last = min(c.applied_s for c in cs), max(c.applied_s for c in cs)
+        ids = ", ".join(str(c.uav) for c in sorted(cs, key=lambda c: c.uav))
+        who = f"UAV {ids}" if len(cs) == 1 else f"UAVs {ids}"
+        out.append(f"change at t = {t_s:g} s ({effect}): {who}, each at its next cell "
+                   f"centre, {first:.1f}-{last:.1f} s")
+    return out
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
     from mission_planner.simulate import RunConfig, hindsight_paths, simulate
 
@@ -298,9 +314,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             tag = cfg.label.replace(" ", "").replace("=", "")
             from mavplan.figures import draw_paths
 
+            then = "".join(f", then at {t:g} s {e}" for t, e in
+                           sorted({(c.t_s, c.effect) for c in result.changes}))
             draw_paths(scenario, {u.id: u.path for u in result.uavs},
-                       f"{scenario.name}: flown paths, {cfg.label}",
-                       args.figures / f"{scenario.name}_{tag}_flown.png")
+                       f"{scenario.name}: flown paths, {cfg.label}{then}",
+                       args.figures / f"{scenario.name}_{tag}_flown.png",
+                       marks=[(c.cell, f"change: {c.effect}") for c in result.changes])
             draw_paths(scenario, hindsight_paths(scenario, cfg, result.final_belief),
                        f"{scenario.name}: paths with final knowledge at take-off, {cfg.label}",
                        args.figures / f"{scenario.name}_{tag}_hindsight.png")
@@ -312,6 +331,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     print(f"scenario {scenario.name}: {len(scenario.fleet.uavs)} UAVs, psi {runs[0].psi:.4g}"
           + (f", lethal (seed {args.seed})" if args.lethal else ""))
     print(table2(doc["runs"], len(scenario.fleet.uavs)))
+    for r in runs:
+        for line in change_lines(r):
+            print(f"{r.config.label}: {line}")
     if args.figures is not None:
         print(f"figures in {args.figures}")
     return 0
