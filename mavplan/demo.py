@@ -183,6 +183,8 @@ def run_doc(opts: DemoOptions, cfg: RunConfig, report: dict[str, Any]) -> dict[s
         "w": cfg.w, "bound": cfg.bound, "psi": mp.psi, "criterion": cfg.criterion,
         "cost": cfg.cost, "lethal": opts.lethal, "seed": opts.seed,
         "uavs": [u.to_json() for u in results]}
+    doc["changes"] = sorted((c for u in report["uavs"] for c in u.get("schedule", [])),
+                            key=lambda c: (c["applied_s"], c["uav"]))
     mean = fleet_mean(results)
     doc["mean"] = mean
     doc["replan_latency_ms"] = latency_summary(report)
@@ -207,7 +209,9 @@ def _figures(opts: DemoOptions, cfg: RunConfig, doc: dict[str, Any],
     tag = _tag(cfg)
     paths = {u["id"]: [tuple(c) for c in u["path"]] for u in doc["uavs"]}
     draw_paths(sc, paths, f"{sc.name}: flown over MAVLink, {cfg.label}",
-               opts.out / f"{sc.name}_{tag}_flown.png")
+               opts.out / f"{sc.name}_{tag}_flown.png",
+               marks=[((c["cell"][0], c["cell"][1]), f"change: {c['effect']}")
+                      for c in doc.get("changes", [])])
     final = Belief.from_scenario(sc)
     final.observe([((c[0], c[1]), bool(c[2])) for u in report["uavs"] for c in u["belief"]])
     hind = hindsight_paths(sc, cfg, final)
