@@ -31,6 +31,7 @@ from mavplan.daemon.knowledge import Knowledge
 from mavplan.daemon.lifecycle import FlightLifecycle
 from mavplan.daemon.replanner import Replanner
 from mavplan.daemon.report import AgentReport, ReplanRecord
+from mavplan.daemon.scheduled import ScheduleFollower
 from mavplan.daemon.sensors import SensorSource, make_sensor
 from mavplan.daemon.stepgate import StepGate
 from mavplan.daemon.store import ObservationStore
@@ -108,6 +109,7 @@ class Agent:
             sc, self.spec, opts.run, self.vehicle, self.flight, self.knowledge, self.tracker,
             self.report, lockstep=opts.lockstep, ready_timeout=opts.ready_timeout,
             pump=self._pump_for, stopped=self.stop_event.is_set, missions_dir=opts.missions_dir)
+        self.schedule = ScheduleFollower(sc, self.spec)   # the scenario's [[planner.change]]
 
     @property
     def store(self) -> ObservationStore:
@@ -137,6 +139,8 @@ class Agent:
         for obs in obs_list:
             if self.knowledge.own_report(obs) is not None:
                 self.swarm.share(obs)   # relay to the swarm once, as the same (observer, seq)
+        if obs_list and not self.opts.lockstep:
+            self._follow_schedule()
 
     def _on_swarm(self, msg: Any) -> None:
         if msg.get_type() != "TUNNEL" or msg.get_srcSystem() == self.agent_id:
@@ -172,6 +176,19 @@ class Agent:
         while time.monotonic() < end and not self.stop_event.is_set():
             self._pump(0.05)
 
+    def _follow_schedule(self) -> None:
+        """At a new cell centre: the scheduled planner changes due there, replanned with
+        what was learned (docs/model.md#planner-changes)."""
+        trigger = self.schedule.at_centre(self.replanner,
+                                          [v.cell for v in self.report.flight.visits])
+        if trigger is None:
+            return
+        kn = self.knowledge
+        if kn.dirty:
+            kn.dirty_trigger = f"{kn.dirty_trigger}, {trigger}"
+        else:
+            kn.dirty, kn.dirty_since, kn.dirty_trigger = True, time.monotonic(), trigger
+
     def _send_digest(self) -> None:
         self.swarm.send_digest(self.sync.digest(time.monotonic(), finished=self.finished))
 
@@ -194,9 +211,13 @@ class Agent:
             kn.dirty = True
             kn.dirty_trigger = "restart"
             self.flight.started = True
-        elif not self.flight.take_off(self.replanner.first_mission):
-            self._stay_in_swarm()
-            return
+            self.schedule.at_take_off(self.replanner)   # and the changes flown through
+            self.schedule.at_centre(self.replanner, [v.cell for v in self.report.flight.visits])
+        else:
+            self.schedule.at_take_off(self.replanner)   # changes at t_s = 0
+            if not self.flight.take_off(self.replanner.first_mission):
+                self._stay_in_swarm()
+                return
         while not self.stop_event.is_set():
             self._pump(0.01)
             self.flight.check_done(bool(self.replanner.mission_items))
@@ -225,6 +246,8 @@ class Agent:
             if decision.ask and self.sync.digest_due(now, LOCKSTEP_DIGEST_S):
                 self._send_digest()
             return False
+        if st.state == ls.STATE_AT_CENTRE and not self.finished:
+            self._follow_schedule()
         kn = self.knowledge
         if kn.dirty and not self.finished:
             kn.dirty = False

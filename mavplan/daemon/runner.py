@@ -183,6 +183,7 @@ class FleetDaemon:
                 "error": r.error, "autopilot": r.autopilot, "sensor": r.sensor,
                 "uploads": r.uploads, "upload_failures": r.upload_failures,
                 "replans": [asdict(x) for x in r.replans],
+                "schedule": [c.to_json() for c in a.schedule.records],
                 "visits": [{"t": v.time_s, "cell": list(v.cell),
                             "sensed": [[x, y, int(o)] for (x, y), o in v.sensed]}
                            for v in r.flight.visits],

@@ -41,6 +41,7 @@ class ScheduleFollower:
         self.spec = spec
         self.cell_m = scenario.grid.cell_size_m
         self._schedule = UavSchedule(spec.id, planner_of(RunConfig()), scenario.schedule)
+        self._centres = 1   # cells flown so far that were looked at (the start: take-off)
 
     @property
     def records(self) -> list[ChangeRecord]:
@@ -68,9 +69,13 @@ class ScheduleFollower:
 
     def at_centre(self, replanner: Reconfigurable, cells: Sequence[Cell]) -> str | None:
         """The vehicle has flown `cells` (from its start) and reached the last one's centre:
-        the changes due there. Returns the replan trigger ("change: w 1 -> 0") if the
-        settings changed (the caller replans), None otherwise, also at the goal."""
-        if not cells or cells[-1] == self.spec.goal:
+        the changes due there (once per centre). Returns the replan trigger
+        ("change: w 1 -> 0") if the settings changed (the caller replans), None otherwise,
+        also at the goal."""
+        if len(cells) <= self._centres:
+            return None     # no new centre (the start is take-off's)
+        self._centres = len(cells)
+        if cells[-1] == self.spec.goal:
             return None
         now_s = model_time_s(cells, self.cell_m, self.spec.speed_mps)
         return self._reach(replanner, now_s, cells[-1], False)
