@@ -122,6 +122,8 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
         s = load_scenario(name)
         mode = (f"bound {s.planner.bound:g}" if s.planner.bound is not None
                 else f"w={s.planner.fixed_w:g}")
+        if s.schedule:
+            mode += f", {len(s.schedule)} change{'s' if len(s.schedule) > 1 else ''} in flight"
         rows.append([name, f"{s.grid.nx} x {s.grid.ny}", f"{s.grid.cell_size_m:g} m",
                      len(s.fleet.uavs), s.threat.n_hostile, mode])
     print(table(["name", "grid", "cell", "UAVs", "hostile", "planner"], rows))

@@ -59,3 +59,9 @@ def test_simulate_prints_and_records_the_change(tmp_path: Path,
     out = capsys.readouterr().out
     assert "change at t = 6 s (bound 1.3 -> w 0): UAVs 1, 2, 3" in out
     assert (tmp_path / "fig" / "small_bound1.3_flown.png").stat().st_size > 0
+
+
+def test_scenarios_lists_paper_late_with_its_change(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["scenarios"]) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith("paper-late"))
+    assert line.endswith("w=1, 1 change in flight")
