@@ -203,12 +203,13 @@ def run_doc(opts: DemoOptions, cfg: RunConfig, report: dict[str, Any]) -> dict[s
 
 def _figures(opts: DemoOptions, cfg: RunConfig, doc: dict[str, Any],
              report: dict[str, Any]) -> None:
-    from mavplan.figures import draw_paths
+    from mavplan.figures import changes_title, draw_paths
 
     sc = opts.scenario
     tag = _tag(cfg)
     paths = {u["id"]: [tuple(c) for c in u["path"]] for u in doc["uavs"]}
-    draw_paths(sc, paths, f"{sc.name}: flown over MAVLink, {cfg.label}",
+    then = changes_title((c["t_s"], c["effect"]) for c in doc.get("changes", []))
+    draw_paths(sc, paths, f"{sc.name}: flown over MAVLink, {cfg.label}{then}",
                opts.out / f"{sc.name}_{tag}_flown.png",
                marks=[((c["cell"][0], c["cell"][1]), f"change: {c['effect']}")
                       for c in doc.get("changes", [])])

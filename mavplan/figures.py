@@ -6,7 +6,7 @@ others grey) and each UAV's path is drawn over them.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +30,11 @@ def ring_map(scenario: Scenario) -> np.ndarray:
     for ax, ay in scenario.threat.agents:
         rings[ay, ax] = 3
     return rings
+
+
+def changes_title(changes: Iterable[tuple[float, str]]) -> str:
+    """", then at 85 s w 1 -> 0" for each distinct (t_s, effect) of a run's changes."""
+    return "".join(f", then at {t:g} s {e}" for t, e in sorted(set(changes)))
 
 
 def draw_paths(scenario: Scenario, paths: Mapping[int, Sequence[Cell]], title: str,

@@ -314,10 +314,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         runs.append(result)
         if args.figures is not None:
             tag = cfg.label.replace(" ", "").replace("=", "")
-            from mavplan.figures import draw_paths
+            from mavplan.figures import changes_title, draw_paths
 
-            then = "".join(f", then at {t:g} s {e}" for t, e in
-                           sorted({(c.t_s, c.effect) for c in result.changes}))
+            then = changes_title((c.t_s, c.effect) for c in result.changes)
             draw_paths(scenario, {u.id: u.path for u in result.uavs},
                        f"{scenario.name}: flown paths, {cfg.label}{then}",
                        args.figures / f"{scenario.name}_{tag}_flown.png",
