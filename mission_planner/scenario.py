@@ -404,11 +404,8 @@ def parse_scenario(data: dict[str, Any], src: str) -> Scenario:
 def parse_schedule(p: _Reader, planner: PlannerConfig, fleet: Fleet) -> tuple[PlannerChange, ...]:
     """`[[planner.change]]`: changes of the planner settings in flight
     (docs/model.md#planner-changes). Each must apply, in time order, to every UAV it reaches."""
-    from mission_planner.planner_change import (
-        PlannerChange,
-        PlannerChangeError,
-        apply_change,
-    )
+    from mission_planner.planner_change import PlannerChange, PlannerChangeError
+    from mission_planner.schedule import check_schedule
 
     raw = p._get("change", [])
     if not isinstance(raw, list):
@@ -436,16 +433,7 @@ def parse_schedule(p: _Reader, planner: PlannerConfig, fleet: Fleet) -> tuple[Pl
         except PlannerChangeError as exc:
             where = c.path if exc.field == "change" else c.where(exc.field)
             raise ScenarioError(f"{p.src}: {where}: {exc.reason}") from None
-    for u in fleet.uavs:  # every change must make sense where it lands
-        cfg = planner
-        for i, ch in sorted(enumerate(changes), key=lambda ic: ic[1].t_s or 0.0):
-            if not ch.applies_to(u.id):
-                continue
-            try:
-                cfg = apply_change(cfg, ch)
-            except PlannerChangeError as exc:
-                raise ScenarioError(f"{p.src}: planner.change[{i}].{exc.field}: "
-                                    f"{exc.reason}") from None
+    check_schedule(changes, [u.id for u in fleet.uavs], planner, p.src)
     return tuple(changes)
 
 

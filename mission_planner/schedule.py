@@ -8,11 +8,11 @@ length at its speed), so that the two fly the same paths and make the same repla
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
-from mission_planner.errors import InputError
+from mission_planner.errors import InputError, ScenarioError
 from mission_planner.planner_change import (
     PlannerChange,
     PlannerChangeError,
@@ -25,7 +25,8 @@ from mission_planner.search import SQRT2
 if TYPE_CHECKING:
     from mission_planner.simulate import RunConfig
 
-__all__ = ["ChangeRecord", "UavSchedule", "model_time_s", "planner_of", "run_with"]
+__all__ = ["ChangeRecord", "UavSchedule", "check_schedule", "model_time_s", "planner_of",
+           "run_with"]
 
 # the simulation's SAME_INSTANT_S: times this close are one instant
 SAME_INSTANT_S = 1e-9
@@ -57,6 +58,34 @@ def run_with(run: RunConfig, planner: PlannerConfig) -> RunConfig:
     return replace(run, w=None if planner.bound is not None else planner.fixed_w,
                    bound=planner.bound, w_step=planner.w_step, criterion=planner.criterion,
                    psi=planner.psi, cost=planner.cost, search=planner.search)
+
+
+def check_schedule(changes: Sequence[PlannerChange], uav_ids: Iterable[int],
+                   config: PlannerConfig, source: str) -> None:
+    """Every change applies, in time order, at every UAV it reaches, starting from `config`.
+
+    Parameters
+    ----------
+    changes : the schedule, in file order.
+    uav_ids : the fleet.
+    config : the settings at take-off (the scenario's, or those of command-line flags).
+    source : the file, named in errors.
+
+    Raises
+    ------
+    ScenarioError : `source: planner.change[i].field: reason`, e.g. w = -1 with no bound.
+    """
+    order = sorted(enumerate(changes), key=lambda ic: ic[1].t_s or 0.0)
+    for uid in uav_ids:
+        cfg = config
+        for i, ch in order:
+            if not ch.applies_to(uid):
+                continue
+            try:
+                cfg = apply_change(cfg, ch)
+            except PlannerChangeError as exc:
+                raise ScenarioError(f"{source}: planner.change[{i}].{exc.field}: "
+                                    f"{exc.reason}") from None
 
 
 def model_time_s(cells: Sequence[Cell], cell_size_m: float, speed_mps: float) -> float:

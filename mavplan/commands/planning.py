@@ -138,9 +138,14 @@ def _config(scenario: Scenario, args: argparse.Namespace, w: float | None,
                             "w_step": args.w_step, "search": args.search}
     base = RunConfig.from_scenario(scenario, **over)
     if w is not None:
-        return RunConfig(**{**base.__dict__, "w": w, "bound": None})
-    if bound is not None:
-        return RunConfig(**{**base.__dict__, "w": None, "bound": bound})
+        base = RunConfig(**{**base.__dict__, "w": w, "bound": None})
+    elif bound is not None:
+        base = RunConfig(**{**base.__dict__, "w": None, "bound": bound})
+    if scenario.schedule:  # the changes in flight must apply on top of these flags too
+        from mission_planner.schedule import check_schedule, planner_of
+
+        check_schedule(scenario.schedule, [u.id for u in scenario.fleet.uavs],
+                       planner_of(base), scenario.source)
     return base
 
 

@@ -15,6 +15,7 @@ import logging
 from collections.abc import Sequence
 from typing import Protocol
 
+from mission_planner.errors import InputError
 from mission_planner.scenario import Cell, Scenario, UavSpec
 from mission_planner.schedule import ChangeRecord, UavSchedule, model_time_s, planner_of, run_with
 from mission_planner.simulate import RunConfig
@@ -55,7 +56,11 @@ class ScheduleFollower:
             return None
         sch.config = planner_of(replanner.config)   # the settings in force, wherever from
         n = len(sch.records)
-        if not sch.reach(now_s, cell, take_off):
+        try:
+            if not sch.reach(now_s, cell, take_off):
+                return None
+        except InputError as exc:   # e.g. "use the bound" after a ground station dropped it
+            log.error("uav %d: scheduled change not applied: %s", self.spec.id, exc)
             return None
         replanner.reconfigure(run_with(replanner.config, sch.config))
         effect = "; ".join(r.effect for r in sch.records[n:])

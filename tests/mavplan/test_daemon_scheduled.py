@@ -60,3 +60,12 @@ def test_nothing_at_the_goal() -> None:
     rp = FakeReplanner(RunConfig(w=1.0))
     assert ScheduleFollower(sc, u).at_centre(rp, [u.start, u.goal]) is None
     assert rp.history == []
+
+
+def test_change_that_cannot_apply_is_logged_and_skipped() -> None:
+    sc = replace(load_scenario("small"), schedule=(PlannerChange(t_s=1.0, w=-1),))
+    u = sc.fleet.uavs[0]
+    rp = FakeReplanner(RunConfig(w=0.5))            # no bound to use (a GCS dropped it)
+    f = ScheduleFollower(sc, u)
+    assert f.at_centre(rp, [u.start, (u.start[0] + 1, u.start[1])]) is None
+    assert rp.config == RunConfig(w=0.5) and rp.history == []

@@ -65,3 +65,13 @@ def test_scenarios_lists_paper_late_with_its_change(capsys: pytest.CaptureFixtur
     assert main(["scenarios"]) == 0
     line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith("paper-late"))
     assert line.endswith("w=1, 1 change in flight")
+
+
+def test_flag_that_breaks_a_later_change_is_refused_before_the_run(tmp_path: Path) -> None:
+    # small flies bound 1.3; "--w 0.5" drops the bound the change at 6 s wants to use
+    f = small_with_change(tmp_path, "[[planner.change]]\nt_s = 6.0\nw = -1\n")
+    r = subprocess.run([sys.executable, "-m", "mavplan", "simulate", str(f), "--w", "0.5"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and r.stdout == ""
+    assert r.stderr.strip().splitlines()[-1].startswith(
+        f"mavplan: error: {f}: planner.change[0].w: -1 (use the bound) needs a bound")
