@@ -30,11 +30,16 @@ bound = 1.5
 """
 
 
-def test_lockstep_with_scheduled_changes_equals_simulate(tmp_path: Path) -> None:
+def scenario_file(tmp_path: Path) -> Path:
     base = resources.files("mission_planner.scenarios").joinpath("small.toml").read_text()
     head, sep, fleet = base.partition("\n[fleet]")
     f = tmp_path / "small-late.toml"
     f.write_text(head + "\n" + SCHEDULE + sep + fleet)
+    return f
+
+
+def test_lockstep_with_scheduled_changes_equals_simulate(tmp_path: Path) -> None:
+    f = scenario_file(tmp_path)
     sc = load_scenario(f)
     sim = simulate(sc, RunConfig.from_scenario(sc))
     assert {c.effect for c in sim.changes} >= {"bound 1.3 -> w 0", "w 0 -> bound 1.5"}
@@ -56,3 +61,24 @@ def test_lockstep_with_scheduled_changes_equals_simulate(tmp_path: Path) -> None
     triggers = [r["trigger"] for u in rep["uavs"] for r in u["replans"]]
     assert sum("change: " in t for t in triggers) == len(
         {(c.uav, c.applied_s) for c in sim.changes})
+
+
+def test_realtime_loop_follows_the_schedule(tmp_path: Path) -> None:
+    """In real time the agents adopt the changes at their cell centres too, and replan."""
+    f = scenario_file(tmp_path)
+    lp = Loop(str(f), tmp_path, n=3)
+    try:
+        lp.start_sitl("--speedup", "20")
+        d = lp.start_daemon("--exit-when-done")
+        wait_daemon(d, 180, lp)
+        rep = lp.report()
+    finally:
+        lp.close()
+    assert all(u["done"] and not u["lost"] for u in rep["uavs"]), lp.logs()
+    for u in rep["uavs"]:
+        fleet_change = [c for c in u["schedule"] if c["t_s"] == 5.0]
+        assert len(fleet_change) == 1 and fleet_change[0]["effect"] == "bound 1.3 -> w 0"
+        assert fleet_change[0]["applied_s"] >= 5.0
+        assert any("change: " in r["trigger"] for r in u["replans"]), u["replans"]
+    by = {u["id"]: u for u in rep["uavs"]}
+    assert [c["effect"] for c in by[2]["schedule"]][-1] == "w 0 -> bound 1.5"
