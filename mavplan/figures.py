@@ -6,7 +6,7 @@ others grey) and each UAV's path is drawn over them.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -32,8 +32,15 @@ def ring_map(scenario: Scenario) -> np.ndarray:
     return rings
 
 
+def changes_title(changes: Iterable[tuple[float, str]]) -> str:
+    """", then at 85 s w 1 -> 0" for each distinct (t_s, effect) of a run's changes."""
+    return "".join(f", then at {t:g} s {e}" for t, e in sorted(set(changes)))
+
+
 def draw_paths(scenario: Scenario, paths: Mapping[int, Sequence[Cell]], title: str,
-               out: Path) -> Path:
+               out: Path, marks: Sequence[tuple[Cell, str]] = ()) -> Path:
+    """The paths over the rings; `marks` are (cell, label) pairs drawn as white diamonds,
+    e.g. where a planner change took effect (docs/model.md#planner-changes)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -58,6 +65,9 @@ def draw_paths(scenario: Scenario, paths: Mapping[int, Sequence[Cell]], title: s
                 label=f"UAV {uid}")
         ax.plot(arr[0, 0], arr[0, 1], "o", color=colours(k % 10), markersize=4)
         ax.plot(arr[-1, 0], arr[-1, 1], "*", color="black", markersize=8)
+    for k, ((x, y), label) in enumerate(marks):
+        ax.plot(x + 0.5, y + 0.5, "D", markerfacecolor="white", markeredgecolor="black",
+                markersize=7, zorder=5, label=label if k == 0 else None)
     ax.set_xlim(0, g.nx)
     ax.set_ylim(0, g.ny)
     ax.set_title(title)

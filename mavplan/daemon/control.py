@@ -152,6 +152,14 @@ class PlannerControl:
         self._send(self.params.adopt(after))
         return SettingsChange(before, after, f"fleet from agent {s.origin}", True, time.time())
 
+    def follow(self, config: PlannerConfig) -> None:
+        """Settings changed by another part of the agent (the scenario's schedule): the
+        parameters read them, ground stations hear of what moved, and a later PARAM_SET
+        applies on top of them. Not shared: every agent follows its own schedule."""
+        if config != self.config:
+            self.fleet.local(config)
+            self._send(self.params.adopt(config))
+
     def resend_due(self, now: float) -> SharedSettings | None:
         return self.fleet.resend_due(now)
 

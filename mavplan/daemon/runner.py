@@ -193,6 +193,7 @@ class FleetDaemon:
                 "uploads": r.uploads, "upload_failures": r.upload_failures,
                 "replans": [asdict(x) for x in r.replans],
                 "changes": [asdict(x) for x in r.changes],
+                "schedule": [c.to_json() for c in a.schedule.records],
                 "visits": [{"t": v.time_s, "cell": list(v.cell),
                             "sensed": [[x, y, int(o)] for (x, y), o in v.sensed]}
                            for v in r.flight.visits],

@@ -118,3 +118,13 @@ def test_scope_change_is_flagged_for_the_state_log_and_restored():
     back, _ = _control()
     back.restore(ctl.record())
     assert back.params.scope == 0
+
+
+def test_follow_takes_settings_changed_elsewhere_and_a_later_set_builds_on_them():
+    ctl, comp = _control()
+    ctl.follow(PlannerConfig(w=0.5, criterion="distance", bound=1.2))
+    assert ctl.params.server.get("MP_W") == -1.0 and ctl.params.server.get("MP_CRIT") == 1
+    assert {a[0] for _, a in comp.sent} == {b"MP_W", b"MP_BOUND", b"MP_CRIT"}
+    comp.inbox.append(_set("MP_BOUND", 1.5))
+    (ch,), _ = ctl.poll()
+    assert ch.after.criterion == "distance" and ch.after.bound == 1.5
