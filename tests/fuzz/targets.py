@@ -259,10 +259,12 @@ class _Transport:
 def fuzz_swarm_port(data: bytes) -> None:
     """What an agent's swarm socket does with a datagram: parse, then decode TUNNELs as
     observations or lockstep/digest payloads. Never raises; bad input is counted."""
-    from mavlink_bridge import lockstep
+    from mavlink_bridge import lockstep, planner_share
     from mavlink_bridge.connection import MavConnection
     from mavlink_bridge.observations import ObservationReceiver
+    from mission_planner.scenario import PlannerConfig
 
+    base = PlannerConfig()
     conn = MavConnection(_Transport(), 2, 1)
     rx = ObservationReceiver(grid_size=(64, 64))
     for d in frames(data, sysid=3, compid=1):
@@ -271,6 +273,36 @@ def fuzz_swarm_port(data: bytes) -> None:
             if msg.get_type() == "TUNNEL" and msg.payload_type == lockstep.PAYLOAD_TYPE_LOCKSTEP:
                 with contextlib.suppress(lockstep.LockstepDecodeError):
                     lockstep.decode(bytes(msg.payload)[:msg.payload_length])
+            if (msg.get_type() == "TUNNEL"
+                    and msg.payload_type == planner_share.PAYLOAD_TYPE_PLANNER):
+                with contextlib.suppress(planner_share.PlannerShareDecodeError):
+                    planner_share.decode(bytes(msg.payload)[:msg.payload_length], base)
+
+
+def fuzz_planner_share_payload(data: bytes) -> None:
+    from mavlink_bridge import planner_share
+    from mission_planner.scenario import PlannerConfig
+
+    with contextlib.suppress(planner_share.PlannerShareDecodeError):
+        s = planner_share.decode(data, PlannerConfig())
+        assert planner_share.decode(planner_share.encode(s), PlannerConfig()) == s
+
+
+def fuzz_ground_port(data: bytes) -> None:
+    """What an agent does with a ground station's datagram: parse, then answer the
+    parameter protocol. Never raises; a rejected write changes no setting."""
+    from mavlink_bridge.connection import MavConnection
+    from mavplan.daemon.planner_params import PlannerParams
+    from mission_planner.scenario import PlannerConfig
+
+    conn = MavConnection(_Transport(), 1, 191)
+    params = PlannerParams(PlannerConfig(w=0.5))
+    for d in frames(data):
+        for msg in conn.feed(d):
+            before = params.config
+            out = params.handle(msg)
+            if out.rejected:
+                assert params.config == before, out.rejected
 
 
 def fuzz_agent_vehicle_link(data: bytes) -> None:
@@ -302,6 +334,8 @@ TARGETS: dict[str, Callable[[bytes], None]] = {
     "sitl_vehicle_port": fuzz_sitl_vehicle_port,
     "agent_vehicle_link": fuzz_agent_vehicle_link,
     "swarm_port": fuzz_swarm_port,
+    "planner_share_payload": fuzz_planner_share_payload,
+    "ground_port": fuzz_ground_port,
 }
 
 
@@ -311,11 +345,16 @@ TARGETS: dict[str, Callable[[bytes], None]] = {
 def _seed_files() -> dict[str, list[bytes]]:
     from importlib import resources
 
-    from mavlink_bridge import lockstep
+    from mavlink_bridge import lockstep, planner_share
     from mavlink_bridge.observations import Observation, encode_observation
     from mission_planner.mission_builder import build_mission
     from mission_planner.plan_file import make_plan, plan_to_json
-    from mission_planner.scenario import BUNDLED_PACKAGE, bundled_names, load_scenario
+    from mission_planner.scenario import (
+        BUNDLED_PACKAGE,
+        PlannerConfig,
+        bundled_names,
+        load_scenario,
+    )
     from mission_planner.wpl_file import format_wpl
 
     s = load_scenario("small")
@@ -335,6 +374,9 @@ def _seed_files() -> dict[str, list[bytes]]:
     seeds["sitl_vehicle_port"] += [bytes(range(64)), bytes(200)]
     seeds["agent_vehicle_link"] += [bytes(range(200)), bytes(64)]
     seeds["swarm_port"] += [bytes(range(128))]
+    seeds["planner_share_payload"] += [planner_share.encode(planner_share.SharedSettings(
+        3, 2, PlannerConfig(bound=1.3, criterion="distance")))]
+    seeds["ground_port"] += [bytes(range(200)), bytes(range(255, 0, -1))]
     return seeds
 
 
