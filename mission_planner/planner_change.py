@@ -23,7 +23,6 @@ from dataclasses import dataclass, fields, replace
 
 from mission_planner.errors import InputError
 from mission_planner.scenario import COST_MODES, CRITERIA, PlannerConfig
-from mission_planner.sweep import budget_for
 
 __all__ = ["USE_BOUND", "NO_BOUND", "AUTO_PSI", "CHANGE_FIELDS", "PlannerChange",
            "PlannerChangeError", "apply_change", "describe_change", "knob_values",
@@ -205,4 +204,9 @@ def remaining_budget(bound: float | None, trip_l_min: float, flown: float) -> fl
     -------
     The budget, or None in fixed-w mode.
     """
-    return None if bound is None else budget_for(bound, trip_l_min, flown)
+    if bound is None:
+        return None
+    # imported here: the scenario loader (hence the SITL fixtures) must not pull in numba
+    from mission_planner.sweep import budget_for
+
+    return budget_for(bound, trip_l_min, flown)

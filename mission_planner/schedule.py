@@ -8,6 +8,7 @@ length at its speed), so that the two fly the same paths and make the same repla
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
@@ -20,7 +21,6 @@ from mission_planner.planner_change import (
     describe_change,
 )
 from mission_planner.scenario import Cell, PlannerConfig
-from mission_planner.search import SQRT2
 
 if TYPE_CHECKING:
     from mission_planner.simulate import RunConfig
@@ -30,6 +30,8 @@ __all__ = ["ChangeRecord", "UavSchedule", "check_schedule", "model_time_s", "pla
 
 # the simulation's SAME_INSTANT_S: times this close are one instant
 SAME_INSTANT_S = 1e-9
+
+_SQRT2 = math.sqrt(2.0)   # a diagonal step (as search.SQRT2; search pulls in numba)
 
 
 @dataclass(frozen=True)
@@ -93,7 +95,7 @@ def model_time_s(cells: Sequence[Cell], cell_size_m: float, speed_mps: float) ->
     summed edge by edge in the simulation's order of operations, so equal to the bit."""
     t = 0.0
     for a, b in zip(cells, cells[1:], strict=False):
-        t = t + (SQRT2 if (a[0] != b[0] and a[1] != b[1]) else 1.0) * cell_size_m / speed_mps
+        t = t + (_SQRT2 if (a[0] != b[0] and a[1] != b[1]) else 1.0) * cell_size_m / speed_mps
     return t
 
 
