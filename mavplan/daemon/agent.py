@@ -19,6 +19,7 @@ import logging
 import math
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -27,11 +28,16 @@ from mavlink_bridge import lockstep as ls
 from mavlink_bridge.dialect import mavlink
 from mavlink_bridge.link import LinkConfig
 from mavlink_bridge.observations import PAYLOAD_TYPE_OBSERVATION, ObservationReceiver
+from mavlink_bridge.planner_share import PAYLOAD_TYPE_PLANNER
 from mavlink_bridge.signing import SigningConfig
+from mavplan.daemon.control import ChangeEffect, PlannerControl, SettingsChange, status_line
+from mavplan.daemon.ground import GroundLink
 from mavplan.daemon.knowledge import Knowledge
 from mavplan.daemon.lifecycle import FlightLifecycle
+from mavplan.daemon.planner_params import planner_config, with_planner
 from mavplan.daemon.replanner import Replanner
-from mavplan.daemon.report import AgentReport, ReplanRecord
+from mavplan.daemon.report import AgentReport, ChangeRecord, ReplanRecord
+from mavplan.daemon.scheduled import ScheduleFollower
 from mavplan.daemon.sensors import SensorSource, make_sensor
 from mavplan.daemon.stepgate import StepGate
 from mavplan.daemon.store import ObservationStore
@@ -68,6 +74,7 @@ class AgentOptions:
     sensor: str = "auto"
     seed: int = 0
     ready_timeout: float = 60.0
+    ground: GroundLink | None = None
 
 
 class Agent:
@@ -109,6 +116,16 @@ class Agent:
             sc, self.spec, opts.run, self.vehicle, self.flight, self.knowledge, self.tracker,
             self.report, lockstep=opts.lockstep, ready_timeout=opts.ready_timeout,
             pump=self._pump_for, stopped=self.stop_event.is_set, missions_dir=opts.missions_dir)
+        self.started_at = time.monotonic()
+        self.control = PlannerControl(
+            self.agent_id, self.uav_id, planner_config(opts.run),
+            None if opts.ground is None else opts.ground.component(self.agent_id))
+        self._settings: deque[SettingsChange] = deque()
+        if self.knowledge.planner_record is not None:   # settings in force before a restart
+            self.control.restore(self.knowledge.planner_record)
+            self.replanner.reconfigure(with_planner(opts.run, self.control.config))
+            self.log.info("resumed planner settings: %s", self.control.config)
+        self.schedule = ScheduleFollower(sc, self.spec)   # the scenario's [[planner.change]]
 
     @property
     def store(self) -> ObservationStore:
@@ -144,6 +161,8 @@ class Agent:
         for obs in obs_list:
             if self.knowledge.own_report(obs) is not None:
                 self.swarm.share(obs)   # relay to the swarm once, as the same (observer, seq)
+        if obs_list and not self.opts.lockstep:
+            self._follow_schedule()
 
     def _on_swarm(self, msg: Any) -> None:
         if msg.get_type() != "TUNNEL" or msg.get_srcSystem() == self.agent_id:
@@ -153,6 +172,11 @@ class Agent:
             obs = self.swarm_rx.handle_message(msg)
             if obs is not None:
                 self.knowledge.learn(obs, "shared")
+        elif ptype == PAYLOAD_TYPE_PLANNER:
+            ch = self.control.on_shared(bytes(msg.payload)[:int(msg.payload_length)])
+            if ch is not None:
+                self._settings.append(ch)
+                self.knowledge.persist(self.control.record())
         elif ptype == ls.PAYLOAD_TYPE_DIGEST:
             try:
                 d = ls.decode(bytes(msg.payload)[:int(msg.payload_length)])
@@ -170,6 +194,7 @@ class Agent:
         for _ in range(PUMP_BATCH):
             if self.swarm.conn.recv(0.0) is None:
                 break
+        self._pump_control()
         if self.sync.digest_due(time.monotonic()):
             self._send_digest()
             self.vehicle.heartbeat()
@@ -178,6 +203,20 @@ class Agent:
         end = time.monotonic() + seconds
         while time.monotonic() < end and not self.stop_event.is_set():
             self._pump(0.05)
+
+    def _follow_schedule(self) -> None:
+        """At a new cell centre: the scheduled planner changes due there, replanned with
+        what was learned (docs/model.md#planner-changes)."""
+        trigger = self.schedule.at_centre(self.replanner,
+                                          [v.cell for v in self.report.flight.visits])
+        if trigger is None:
+            return
+        self.control.follow(planner_config(self.replanner.config))
+        kn = self.knowledge
+        if kn.dirty:
+            kn.dirty_trigger = f"{kn.dirty_trigger}, {trigger}"
+        else:
+            kn.dirty, kn.dirty_since, kn.dirty_trigger = True, time.monotonic(), trigger
 
     def _send_digest(self) -> None:
         self.swarm.send_digest(self.sync.digest(time.monotonic(), finished=self.finished))
@@ -194,6 +233,8 @@ class Agent:
     def _run(self) -> None:
         if not self.flight.connect(self.sensor):
             return
+        if self.flight.adapter is not None:
+            self.control.attach_vehicle(self.vehicle.sysid, self.flight.adapter.flavour)
         kn = self.knowledge
         if kn.resumed and self.vehicle.state.armed:
             # a restart in flight: read back what the vehicle flies, then plan on from here
@@ -201,9 +242,15 @@ class Agent:
             kn.dirty = True
             kn.dirty_trigger = "restart"
             self.flight.started = True
-        elif not self.flight.take_off(self.replanner.first_mission):
-            self._stay_in_swarm()
-            return
+            self.schedule.at_take_off(self.replanner)   # and the changes flown through
+            self.schedule.at_centre(self.replanner, [v.cell for v in self.report.flight.visits])
+            self.control.follow(planner_config(self.replanner.config))
+        else:
+            self.schedule.at_take_off(self.replanner)   # changes at t_s = 0
+            self.control.follow(planner_config(self.replanner.config))
+            if not self.flight.take_off(self.replanner.first_mission):
+                self._stay_in_swarm()
+                return
         while not self.stop_event.is_set():
             self._pump(0.01)
             if kn.log_error:
@@ -214,6 +261,8 @@ class Agent:
                 break
             if self.finished and not self.opts.lockstep:
                 break
+            if self._settings:
+                self._apply_settings()
             if self.opts.lockstep:
                 if self._lockstep_pass():
                     break
@@ -230,6 +279,60 @@ class Agent:
         self.replanner.mission = None
         self.replanner.mission_items = []
         return self.flight.take_off(self.replanner.first_mission)
+    # ------------------------------------------------------------------ planner settings
+
+    def _pump_control(self) -> None:
+        """The ground station's parameter messages, and the fleet change to resend."""
+        changes, shares = self.control.poll()
+        for shared in shares:
+            self.swarm.send_planner(shared)
+        if changes or self.control.scope_changed:
+            self._settings.extend(changes)
+            self.control.scope_changed = False
+            self.knowledge.persist(self.control.record())
+        again = self.control.resend_due(time.monotonic())
+        if again is not None:
+            self.swarm.send_planner(again)
+
+    def _apply_settings(self) -> None:
+        """Fly the planner settings changed since the last pass (docs/parameters.md): the
+        latest wins; while flying, replan and upload at once (in lockstep at the next
+        step), tell the ground station what changed and what it did, record it."""
+        latest = self._settings[-1]
+        self._settings.clear()
+        before = planner_config(self.replanner.config)
+        if latest.after == before:
+            return
+        change = SettingsChange(before, latest.after, latest.source, latest.fleet,
+                                latest.t_wall)
+        old = self.replanner.config
+        self.replanner.reconfigure(with_planner(self.opts.run, change.after))
+        rec = ChangeRecord(change.t_wall, time.monotonic() - self.started_at, change.source,
+                           change.fleet, change.description)
+        self.report.changes.append(rec)
+        effect: ChangeEffect | None = None
+        kn = self.knowledge
+        if self.flight.flying and not self.opts.lockstep:
+            was = self.replanner.preview(old)
+            n = len(self.report.replans)
+            if self.replanner.replan(f"planner change ({change.source})"):
+                kn.dirty = False   # this replan used everything learned so far
+            choice = self.replanner.last_choice
+            now = was if choice is None else choice.chosen
+            effect = ChangeEffect(was.length, now.length, was.danger_sum, now.danger_sum)
+            rec.path_before, rec.path_after = was.length, now.length
+            rec.danger_before, rec.danger_after = was.danger_sum, now.danger_sum
+            if len(self.report.replans) > n:
+                r = self.report.replans[-1]
+                rec.plan_ms, rec.upload_ms, rec.uploaded = r.plan_ms, r.upload_ms, r.uploaded
+                rec.mission = self.replanner.mission_count
+                if r.uploaded:
+                    rec.set_to_upload_s = time.time() - change.t_wall
+        elif self.flight.flying:   # lockstep: the replan comes with the next step
+            kn.dirty, kn.dirty_trigger = True, f"planner change ({change.source})"
+        line = status_line(self.uav_id, change, effect)
+        self.log.info("%s (%s)", line, change.source)
+        self.control.announce(line)
 
     def _lockstep_pass(self) -> bool:
         """One pass in lockstep: replan and acknowledge the step once every report it
@@ -247,6 +350,8 @@ class Agent:
             if decision.ask and self.sync.digest_due(now, LOCKSTEP_DIGEST_S):
                 self._send_digest()
             return False
+        if st.state == ls.STATE_AT_CENTRE and not self.finished:
+            self._follow_schedule()
         kn = self.knowledge
         at_goal = st.cell == self.spec.goal and st.state != ls.STATE_FLYING
         if kn.dirty and not self.finished and not at_goal:   # arrived: nothing to plan
@@ -294,4 +399,4 @@ class Agent:
         self.knowledge.close()
 
 
-__all__ = ["Agent", "AgentOptions", "AgentReport", "ReplanRecord"]
+__all__ = ["Agent", "AgentOptions", "AgentReport", "ChangeRecord", "ReplanRecord"]

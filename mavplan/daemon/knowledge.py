@@ -60,6 +60,7 @@ class Knowledge:
         self.dirty_trigger = ""
         self.statelog: StateLog | None = None
         self.log_error = ""    # the state log could not be written: stop acting
+        self.planner_record: dict[str, Any] | None = None   # the last "planner" record
         if state_path is not None:
             self.restore(StateLog.replay(state_path))
             self.statelog = StateLog(state_path)
@@ -86,6 +87,8 @@ class Knowledge:
             elif kind == "plan":
                 plan = [(int(x), int(y)) for x, y in rec["p"]]
                 flown = float(rec["f"])
+            elif kind == "planner":   # planner settings in force (docs/parameters.md)
+                self.planner_record = rec
         if records:
             self.resumed = True
             visits = self.flight.visits

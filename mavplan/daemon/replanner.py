@@ -24,6 +24,7 @@ from mavplan.daemon.vehicle import VehicleLink
 from mission_planner.mission_builder import MissionBuild, build_mission, home_of
 from mission_planner.mission_items import MissionItem
 from mission_planner.plan_file import make_plan, write_plan
+from mission_planner.plans import PathPlan, PlanChoice
 from mission_planner.scenario import Cell, Scenario, UavSpec
 from mission_planner.simulate import MissionPlanner, RunConfig
 from mission_planner.sweep import l_min
@@ -83,6 +84,7 @@ class Replanner:
         self.mission: MissionBuild | None = None
         self.mission_items: list[MissionItem] = []
         self.mission_count = 0
+        self.last_choice: PlanChoice | None = None   # of the last replan
         self._latencies: deque[float] = deque([0.1], maxlen=5)  # s, replan + upload
         self.log = logging.getLogger(f"{__name__}.uav{spec.id}")
 
@@ -100,6 +102,14 @@ class Replanner:
             The new planner configuration, e.g. ``dataclasses.replace(r.config, w=0.5)``.
         """
         self.planner = MissionPlanner(self.scenario, config)
+
+    def preview(self, config: RunConfig) -> PathPlan:
+        """The path a replan now would choose under `config`, without uploading it (what a
+        change of settings would have flown otherwise)."""
+        origin, flown_at, _ = self._origin()
+        planner = MissionPlanner(self.scenario, config)
+        req = planner.request(origin, self.spec.goal, self.trip_l_min, flown_at)
+        return planner.plan(self.knowledge.belief.danger(), [req])[0].chosen
 
     def _position_now(self) -> tuple[float, float] | None:
         """The grid position for picking the waypoint ahead (none in lockstep: the vehicle
@@ -143,6 +153,7 @@ class Replanner:
         origin, flown_at, head = self._origin()
         req = self.planner.request(origin, self.spec.goal, self.trip_l_min, flown_at)
         choice = self.planner.plan(self.knowledge.belief.danger(), [req])[0]
+        self.last_choice = choice
         path = choice.chosen.path
         t1 = time.monotonic()
         changed = self.tracker.replace(head, path) or first

@@ -21,6 +21,7 @@ from mavlink_bridge.link import LinkConfig
 from mavlink_bridge.signing import SigningConfig
 from mavplan.daemon.agent import Agent, AgentOptions
 from mavplan.daemon.comms_link import LockstepComms
+from mavplan.daemon.ground import GroundLink
 from mission_planner.errors import InputError
 from mission_planner.scenario import Scenario
 from mission_planner.simulate import RunConfig
@@ -49,6 +50,7 @@ class DaemonOptions:
     uavs: list[int] = field(default_factory=list)              # run only these (all if empty)
     swarm_bind: tuple[str, int] | None = None                  # first local agent's address
     peers: dict[int, tuple[str, int]] = field(default_factory=dict)  # UAV id -> address
+    gcs: list[str] = field(default_factory=list)               # ground link URLs (--gcs)
 
 
 @dataclass(frozen=True)
@@ -120,6 +122,8 @@ class FleetDaemon:
     def __init__(self, opts: DaemonOptions) -> None:
         self.opts = opts
         plan = swarm_plan(opts)
+        # one ground socket for every agent of the process (docs/parameters.md)
+        self.ground = GroundLink(opts.gcs, opts.signing) if opts.gcs else None
         self.agents: list[Agent] = []
         uavs = opts.scenario.fleet.uavs
         self.comms: LockstepComms | None = None
@@ -143,7 +147,7 @@ class FleetDaemon:
                 lockstep=opts.lockstep, signing=opts.signing, swarm_link=opts.swarm_link,
                 state_dir=opts.state_dir, missions_dir=opts.missions_dir,
                 tlog_dir=opts.tlog_dir, autopilot=opts.autopilot, sensor=opts.sensor,
-                seed=opts.seed, ready_timeout=opts.ready_timeout)))
+                seed=opts.seed, ready_timeout=opts.ready_timeout, ground=self.ground)))
         if self.comms is not None:
             for a in self.agents:
                 a.swarm.attach_comms(self.comms)
@@ -156,6 +160,9 @@ class FleetDaemon:
 
         log.info("search kernels ready in %.2f s", warm_up())  # before any agent needs them
         self.started = time.monotonic()
+        if self.ground is not None:
+            self.ground.start()
+            log.info("ground link on %s:%d", *self.ground.address)
         for a in self.agents:
             t = threading.Thread(target=a.run, name=f"agent-uav{a.uav_id}", daemon=True)
             t.start()
@@ -167,6 +174,8 @@ class FleetDaemon:
             a.stop_event.set()
         for t in self.threads:
             t.join(timeout=5.0)
+        if self.ground is not None:
+            self.ground.stop()
 
     @property
     def done(self) -> bool:
@@ -215,6 +224,8 @@ class FleetDaemon:
                 "uploads": r.uploads, "upload_failures": r.upload_failures,
                 "vehicle_restarts": r.vehicle_restarts,
                 "replans": [asdict(x) for x in r.replans],
+                "changes": [asdict(x) for x in r.changes],
+                "schedule": [c.to_json() for c in a.schedule.records],
                 "visits": [{"t": v.time_s, "cell": list(v.cell),
                             "sensed": [[x, y, int(o)] for (x, y), o in v.sensed]}
                            for v in r.flight.visits],
@@ -232,8 +243,15 @@ class FleetDaemon:
                      "from": _uav_id(self.opts.scenario, d.sender), "seq": d.seq,
                      "sensed": [[x, y, int(o)] for (x, y), o in d.cells]}
                     for d in self.comms.heard(a.agent_id)]
-        return {"scenario": self.opts.scenario.name, "lockstep": self.opts.lockstep,
-                "wall_s": time.monotonic() - self.started, "uavs": uavs}
+        doc: dict[str, Any] = {"scenario": self.opts.scenario.name,
+                               "lockstep": self.opts.lockstep,
+                               "wall_s": time.monotonic() - self.started, "uavs": uavs}
+        if self.ground is not None:
+            t = self.ground.transport
+            doc["ground"] = {"sent": t.sent, "received": t.received,
+                             "unaddressed": self.ground.unaddressed,
+                             "parser": asdict(self.ground.stats)}
+        return doc
 
 
 def _uav_id(scenario: Scenario, agent_id: int) -> int:
