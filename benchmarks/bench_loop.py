@@ -266,22 +266,18 @@ def solo_plan_ms(scenario: str, repeats: int = 3) -> tuple[float, float]:
     """One agent's replan alone in this process (no other agent, no I/O): (min, median) ms.
 
     The baseline for the daemon's plan_ms, where ten agents share one interpreter."""
+    from mission_planner import load_scenario, plan_fleet
     from mission_planner.habitat import Belief
-    from mission_planner.scenario import load_scenario
     from mission_planner.search import warm_up
-    from mission_planner.simulate import MissionPlanner, RunConfig
-    from mission_planner.sweep import l_min
 
     sc = load_scenario(scenario)
     warm_up()
-    mp = MissionPlanner(sc, RunConfig.from_scenario(sc))
     belief = Belief.from_scenario(sc)
-    u = sc.fleet.uavs[0]
-    req = mp.request(u.start, u.goal, l_min(u.start, u.goal), 0.0)
+    first = [sc.fleet.uavs[0].id]
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        mp.plan(belief.danger(), [req])
+        plan_fleet(sc, belief=belief, uav_ids=first)
         times.append((time.perf_counter() - t0) * 1e3)
     return min(times), float(np.median(times))
 

@@ -11,3 +11,31 @@ from __future__ import annotations
 import os
 
 os.environ["MAVLINK20"] = "1"
+
+from typing import TYPE_CHECKING  # noqa: E402  (after MAVLINK20)
+
+from mission_planner.lazy_exports import install  # noqa: E402
+
+if TYPE_CHECKING:
+    from mavlink_bridge.connection import MavConnection, open_connection
+    from mavlink_bridge.mission_client import (
+        MissionClient,
+        MissionError,
+        MissionTimeout,
+        MissionTransferError,
+        UploadResult,
+    )
+    from mavlink_bridge.signing import SigningConfig
+
+_WHERE = {
+    "MissionClient": "mission_client", "MissionError": "mission_client",
+    "MissionTimeout": "mission_client", "MissionTransferError": "mission_client",
+    "UploadResult": "mission_client",
+    "MavConnection": "connection", "open_connection": "connection",
+    "SigningConfig": "signing",
+}
+
+__all__ = ["MavConnection", "MissionClient", "MissionError", "MissionTimeout",
+           "MissionTransferError", "SigningConfig", "UploadResult", "open_connection"]
+
+__getattr__, __dir__ = install(__name__, _WHERE)

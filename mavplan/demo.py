@@ -24,10 +24,11 @@ import numpy as np
 from mavplan.procs import stop_process
 from mavplan.report import table2
 from mission_planner.errors import InputError
+from mission_planner.fleet_plan import plan_fleet
 from mission_planner.habitat import Belief
 from mission_planner.metrics import Flight, Visit, evaluate
 from mission_planner.scenario import Scenario
-from mission_planner.simulate import MissionPlanner, RunConfig, fleet_mean, hindsight_paths
+from mission_planner.simulate import MissionPlanner, RunConfig, fleet_mean
 
 
 @dataclass
@@ -130,7 +131,8 @@ def fly_once(opts: DemoOptions, cfg: RunConfig, work: Path,
                        "--exit-when-done", "--report", str(report_path), "--status-every",
                        "0.5", "--missions-dir", str(opts.out / "missions" / tag),
                        "--tlog-dir", str(opts.out / "tlogs" / tag)]
-    daemon_cmd += ["--w", str(cfg.w)] if cfg.w is not None else ["--bound", str(cfg.bound)]
+    p = cfg.planner
+    daemon_cmd += ["--w", str(p.w)] if p.w is not None else ["--bound", str(p.bound)]
     daemon_cmd += opts.planner_flags
     daemon_cmd += ["--autopilot", opts.autopilot if "," not in opts.autopilot else "auto",
                    "--sensor", opts.sensor, "--seed", str(opts.seed)]
@@ -179,9 +181,10 @@ def run_doc(opts: DemoOptions, cfg: RunConfig, report: dict[str, Any]) -> dict[s
     results = evaluate(sc, flights_from_report(report),
                        use_model_times=opts.lockstep and opts.model == "ideal")
     mp = MissionPlanner(sc, cfg)
+    p = cfg.planner
     doc: dict[str, Any] = {
-        "w": cfg.w, "bound": cfg.bound, "psi": mp.psi, "criterion": cfg.criterion,
-        "cost": cfg.cost, "lethal": opts.lethal, "seed": opts.seed,
+        "w": p.w, "bound": p.bound, "psi": mp.psi, "criterion": p.criterion,
+        "cost": p.cost, "lethal": opts.lethal, "seed": opts.seed,
         "uavs": [u.to_json() for u in results]}
     mean = fleet_mean(results)
     doc["mean"] = mean
@@ -210,7 +213,7 @@ def _figures(opts: DemoOptions, cfg: RunConfig, doc: dict[str, Any],
                opts.out / f"{sc.name}_{tag}_flown.png")
     final = Belief.from_scenario(sc)
     final.observe([((c[0], c[1]), bool(c[2])) for u in report["uavs"] for c in u["belief"]])
-    hind = hindsight_paths(sc, cfg, final)
+    hind = plan_fleet(sc, cfg, final).paths
     draw_paths(sc, hind, f"{sc.name}: paths with final knowledge at take-off, {cfg.label}",
                opts.out / f"{sc.name}_{tag}_hindsight.png")
 

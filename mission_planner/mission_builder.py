@@ -92,6 +92,29 @@ def build_mission(scenario: Scenario, uav_id: int, path: Sequence[Cell],
     With a takeoff the NAV_TAKEOFF sits at path[0] and the waypoints are the reduced
     path after it; without (a replacement mission uploaded in flight) the first waypoint
     is path[0] itself, so the vehicle first returns to the centre of the cell it is in.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Gives the grid's geo-reference, the altitude, speed and ending of the fleet.
+    uav_id : int
+        The UAV of the fleet the mission is for.
+    path : sequence of cells
+        Neighbouring (x, y) cells, e.g. `plan_fleet(...).paths[uav_id]`.
+    autopilot : {"px4", "ardupilot"}
+        The mission layout (docs/missions.md#mission-layout-the-two-flavours).
+    include_takeoff : bool
+        False for a replacement mission uploaded in flight.
+
+    Returns
+    -------
+    MissionBuild
+        The items (seq from 0), the home position and the waypoint-to-cell map.
+
+    Raises
+    ------
+    ValueError
+        Unknown autopilot, or an empty path.
     """
     if autopilot not in AUTOPILOTS:
         raise ValueError(f"autopilot must be one of {', '.join(AUTOPILOTS)}, got {autopilot!r}")

@@ -205,8 +205,21 @@ def atomic_write_text(path: Path, text: str) -> None:
         raise
 
 
-def write_plan(path: Path, data: PlanData) -> None:
-    """Write `data` atomically; MissionFileError if it cannot be represented."""
+def write_plan(path: Path | str, data: PlanData) -> None:
+    """Write `data` as a QGroundControl `.plan`, atomically (docs/missions.md).
+
+    Parameters
+    ----------
+    path : Path or str
+        Where; replaced whole or not at all.
+    data : PlanData
+        From `make_plan` or `read_plan`.
+
+    Raises
+    ------
+    MissionFileError
+        An item cannot be represented in the format.
+    """
     atomic_write_text(Path(path), plan_to_json(data, str(path)))
 
 
@@ -600,5 +613,23 @@ def read_text(path: Path | str) -> str:
 
 
 def read_plan(path: Path | str, autopilot: str | None = None) -> PlanData:
-    """Read a .plan file (ours or QGroundControl's); MissionFileError names what is wrong."""
+    """Read a .plan file (ours or QGroundControl's).
+
+    Parameters
+    ----------
+    path : Path or str
+        The `.plan` (JSON) file.
+    autopilot : {"px4", "ardupilot"}, optional
+        The flavour to read it as; default: the file's firmwareType.
+
+    Returns
+    -------
+    PlanData
+        The mission, fence and rally items, the home position and the plan metadata.
+
+    Raises
+    ------
+    MissionFileError
+        The file cannot be read, or a field is wrong (the message names it).
+    """
     return parse_plan(read_text(path), str(path), autopilot)

@@ -415,7 +415,24 @@ def bundled_names() -> list[str]:
 
 
 def load_scenario(ref: str | Path) -> Scenario:
-    """A bundled name (`paper`) or a path to a TOML file."""
+    """Read a scenario (docs/scenario.md).
+
+    Parameters
+    ----------
+    ref : str or Path
+        A bundled name (`paper`, `small`, ...; `bundled_names()`) or a path to a TOML file.
+
+    Returns
+    -------
+    Scenario
+        The grid, threat, intel, planner settings and fleet, validated.
+
+    Raises
+    ------
+    ScenarioError
+        No such file or name, malformed TOML, or a field out of range (the message names
+        the file and the field).
+    """
     ref_s = str(ref)
     path = Path(ref_s)
     if path.suffix != ".toml" and ref_s in bundled_names():

@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -28,7 +29,7 @@ from mission_planner.habitat import (
     truth_occupancy,
     uniform_psi,
 )
-from mission_planner.scenario import Cell, Scenario, UavSpec
+from mission_planner.scenario import Cell, PlannerConfig, Scenario, UavSpec
 from mission_planner.search import SQRT2
 from mission_planner.sweep import PlanChoice, Planner, PlanRequest, budget_for, l_min
 
@@ -42,30 +43,26 @@ MAX_HELD_MAPS = 3  # danger maps kept alive by deferred searches (memory on big 
 
 @dataclass(frozen=True)
 class RunConfig:
-    """One run: a fixed w, or a bound (then the w sweep)."""
+    """One run: the planner settings (a fixed w, or a bound and the w sweep), and whether
+    UAVs can be shot down, with which seed."""
 
-    w: float | None = None
-    bound: float | None = None
-    w_step: float = 0.1
-    criterion: str = "risk"
-    psi: float | None = None
-    cost: str = "linear"
-    search: str = "larac"
+    planner: PlannerConfig = PlannerConfig()
     lethal: bool = False
     seed: int = 0
 
     @property
     def label(self) -> str:
-        return f"bound {self.bound:g}" if self.bound is not None else f"w={self.w:g}"
+        p = self.planner
+        return f"bound {p.bound:g}" if p.bound is not None else f"w={p.fixed_w:g}"
 
     @classmethod
-    def from_scenario(cls, scenario: Scenario, **overrides: object) -> RunConfig:
+    def from_scenario(cls, scenario: Scenario, lethal: bool = False, seed: int = 0,
+                      **overrides: Any) -> RunConfig:
+        """The scenario's [planner] with `overrides` (PlannerConfig fields; None: keep)."""
         p = scenario.planner
-        base = cls(w=None if p.bound is not None else p.fixed_w, bound=p.bound,
-                   w_step=p.w_step, criterion=p.criterion, psi=p.psi, cost=p.cost,
-                   search=p.search)
         fields_ = {k: v for k, v in overrides.items() if v is not None}
-        return cls(**{**base.__dict__, **fields_})
+        planner = replace(p, w=None if p.bound is not None else p.fixed_w, **fields_)
+        return cls(planner=planner, lethal=bool(lethal), seed=seed)
 
 
 @dataclass
@@ -106,9 +103,9 @@ class RunResult:
         return fleet_mean(self.uavs)
 
     def to_json(self) -> dict[str, object]:
-        return {"w": self.config.w, "bound": self.config.bound, "psi": self.psi,
-                "criterion": self.config.criterion, "cost": self.config.cost,
-                "search": self.config.search, "searches": self.searches,
+        p = self.config.planner
+        return {"w": p.w, "bound": p.bound, "psi": self.psi, "criterion": p.criterion,
+                "cost": p.cost, "search": p.search, "searches": self.searches,
                 "lethal": self.config.lethal, "seed": self.config.seed,
                 "uavs": [u.to_json() for u in self.uavs], "mean": self.mean()}
 
@@ -171,19 +168,19 @@ class MissionPlanner:
     def __init__(self, scenario: Scenario, config: RunConfig) -> None:
         self.scenario = scenario
         self.config = config
-        self.psi = config.psi if config.psi is not None else uniform_psi(scenario.grid,
-                                                                          scenario.threat)
-        self.planner = Planner(self.psi, config.cost)
+        p = config.planner
+        self.psi = p.psi if p.psi is not None else uniform_psi(scenario.grid, scenario.threat)
+        self.planner = Planner(self.psi, p.cost)
 
     def request(self, origin: Cell, goal: Cell, trip_l_min: float, flown: float) -> PlanRequest:
-        budget = (budget_for(self.config.bound, trip_l_min, flown)
-                  if self.config.bound is not None else None)
+        bound = self.config.planner.bound
+        budget = budget_for(bound, trip_l_min, flown) if bound is not None else None
         return PlanRequest(origin, goal, budget)
 
     def plan(self, danger: FloatMap, requests: list[PlanRequest]) -> list[PlanChoice]:
-        return self.planner.choose(danger, requests, w=self.config.w,
-                                   w_step=self.config.w_step, criterion=self.config.criterion,
-                                   search=self.config.search)
+        p = self.config.planner
+        return self.planner.choose(danger, requests, w=p.w, w_step=p.w_step,
+                                   criterion=p.criterion, search=p.search)
 
 
 def simulate(scenario: Scenario, config: RunConfig,
@@ -309,16 +306,6 @@ def simulate(scenario: Scenario, config: RunConfig,
     return RunResult(config=config, psi=mp.psi, uavs=results, final_belief=belief,
                      initial_paths=initial, duration_s=time.perf_counter() - t_wall,
                      events=events, visits=visits, searches=sum(u.searches for u in uavs))
-
-
-def hindsight_paths(scenario: Scenario, config: RunConfig,
-                    final_belief: Belief) -> dict[int, list[Cell]]:
-    """The paths full final knowledge at take-off would have given (the paper's Figure 3)."""
-    mp = MissionPlanner(scenario, config)
-    uavs = sorted(scenario.fleet.uavs, key=lambda u: u.id)
-    reqs = [mp.request(u.start, u.goal, l_min(u.start, u.goal), 0.0) for u in uavs]
-    choices = mp.plan(final_belief.danger(), reqs)
-    return {u.id: c.chosen.path for u, c in zip(uavs, choices, strict=True)}
 
 
 def flight_result(scenario: Scenario, uav_id: int, cells: list[Cell], prior_sum: float,

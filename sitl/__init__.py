@@ -1,4 +1,22 @@
 """Simulated PX4-style vehicles speaking MAVLink 2 over UDP.
 
-`Fleet` runs one vehicle per UAV of a scenario in one process; see docs/sitl.md.
+`Fleet` runs one vehicle per UAV of a scenario in one process; see docs/sitl.md and
+docs/api.md. Names are imported on first use.
 """
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from mission_planner.lazy_exports import install
+
+if TYPE_CHECKING:
+    from sitl.fleet import Fleet, FleetOptions
+    from sitl.vehicle import Vehicle, VehicleOptions
+
+_WHERE = {"Fleet": "fleet", "FleetOptions": "fleet", "Vehicle": "vehicle",
+          "VehicleOptions": "vehicle"}
+
+__all__ = ["Fleet", "FleetOptions", "Vehicle", "VehicleOptions"]
+
+__getattr__, __dir__ = install(__name__, _WHERE)

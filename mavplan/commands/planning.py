@@ -12,6 +12,7 @@ import shutil
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -135,38 +136,33 @@ def _config(scenario: Scenario, args: argparse.Namespace, w: float | None,
                             "w_step": args.w_step, "search": args.search}
     base = RunConfig.from_scenario(scenario, **over)
     if w is not None:
-        return RunConfig(**{**base.__dict__, "w": w, "bound": None})
+        return replace(base, planner=replace(base.planner, w=w, bound=None))
     if bound is not None:
-        return RunConfig(**{**base.__dict__, "w": None, "bound": bound})
+        return replace(base, planner=replace(base.planner, w=None, bound=bound))
     return base
 
 
 def plan_document(scenario: Scenario, config: RunConfig) -> dict[str, Any]:
     """The `mavplan plan --json` document."""
-    from mission_planner.habitat import Belief
-    from mission_planner.simulate import MissionPlanner
-    from mission_planner.sweep import l_min
+    from mission_planner import plan_fleet
 
-    belief = Belief.from_scenario(scenario)
-    mp = MissionPlanner(scenario, config)
-    uavs = sorted(scenario.fleet.uavs, key=lambda u: u.id)
-    reqs = [mp.request(u.start, u.goal, l_min(u.start, u.goal), 0.0) for u in uavs]
-    choices = mp.plan(belief.danger(), reqs)
-    doc: dict[str, Any] = {"scenario": scenario.name, "psi": mp.psi,
-                           "mode": "bound" if config.bound is not None else "fixed",
-                           "cost": config.cost, "uavs": []}
-    if config.bound is not None:
-        doc["bound"] = config.bound
-        doc["criterion"] = config.criterion
-        doc["search"] = config.search
-    for u, c in zip(uavs, choices, strict=True):
+    fleet_plan = plan_fleet(scenario, config)
+    pc = config.planner
+    doc: dict[str, Any] = {"scenario": scenario.name, "psi": fleet_plan.psi,
+                           "mode": pc.mode, "cost": pc.cost, "uavs": []}
+    if pc.bound is not None:
+        doc["bound"] = pc.bound
+        doc["criterion"] = pc.criterion
+        doc["search"] = pc.search
+    for uid, c in fleet_plan.choices.items():
+        u = scenario.uav(uid)
         p = c.chosen
         entry: dict[str, Any] = {
             "id": u.id, "start": list(u.start), "goal": list(u.goal), "w": p.w,
             "path": [list(cell) for cell in p.path], "length": p.length,
             "danger_sum": p.danger_sum, "cost": p.cost, "safety": p.safety}
-        if config.bound is not None:
-            entry["bound"] = config.bound
+        if pc.bound is not None:
+            entry["bound"] = pc.bound
             entry["budget"] = c.budget
             entry["candidates"] = [cand.w for cand in c.candidates]
             summary = c.summary()
@@ -189,10 +185,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
         json.dump(doc, sys.stdout, indent=2)
         sys.stdout.write("\n")
         return 0
-    mode = f"bound {config.bound:g}, criterion {config.criterion}" if config.bound is not None \
-        else f"fixed w={1.0 if config.w is None else config.w:g}"
+    p = config.planner
+    mode = f"bound {p.bound:g}, criterion {p.criterion}" if p.bound is not None \
+        else f"fixed w={p.fixed_w:g}"
     print(f"scenario {scenario.name}: {len(doc['uavs'])} UAVs, {mode}, psi {doc['psi']:.4g}, "
-          f"cost {config.cost}")
+          f"cost {p.cost}")
     rows = [[u["id"], tuple(u["start"]), tuple(u["goal"]), u["w"], u["length"], u["danger_sum"],
              u["cost"], u["safety"]] for u in doc["uavs"]]
     print(table(["uav", "start", "goal", "w", "length", "danger sum", "cost", "safety"], rows))
@@ -275,7 +272,7 @@ class _Progress:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from mission_planner.simulate import RunConfig, hindsight_paths, simulate
+    from mission_planner import plan_fleet, simulate
 
     check_flags(args)
     if args.figures is not None and args.figures.exists() and not args.figures.is_dir():
@@ -285,8 +282,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     configs += [_config(scenario, args, None, b) for b in args.bound]
     if not configs:
         configs = [_config(scenario, args, None, None)]
-    configs = [RunConfig(**{**c.__dict__, "lethal": args.lethal, "seed": args.seed})
-               for c in configs]
+    configs = [replace(c, lethal=args.lethal, seed=args.seed) for c in configs]
     runs = []
     interactive = sys.stderr.isatty()
     for cfg in configs:
@@ -301,7 +297,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             draw_paths(scenario, {u.id: u.path for u in result.uavs},
                        f"{scenario.name}: flown paths, {cfg.label}",
                        args.figures / f"{scenario.name}_{tag}_flown.png")
-            draw_paths(scenario, hindsight_paths(scenario, cfg, result.final_belief),
+            draw_paths(scenario, plan_fleet(scenario, cfg, result.final_belief).paths,
                        f"{scenario.name}: paths with final knowledge at take-off, {cfg.label}",
                        args.figures / f"{scenario.name}_{tag}_hindsight.png")
     doc: dict[str, Any] = {"scenario": scenario.name, "runs": [r.to_json() for r in runs]}

@@ -114,22 +114,25 @@ def configure(task: Task) -> tuple[Scenario, RunConfig]:
                             if k in ("w_step", "criterion", "cost", "lethal")}
     base = RunConfig.from_scenario(sc, **over)
     if task.level("w") is not None:
-        base = dataclasses.replace(base, w=task.level("w"), bound=None)
+        base = dataclasses.replace(base, planner=dataclasses.replace(
+            base.planner, w=task.level("w"), bound=None))
     elif task.level("bound") is not None:
-        base = dataclasses.replace(base, w=None, bound=task.level("bound"))
+        base = dataclasses.replace(base, planner=dataclasses.replace(
+            base.planner, w=None, bound=task.level("bound")))
     return sc, dataclasses.replace(base, seed=task.seed)
 
 
 def run_task(task: Task) -> list[dict[str, Any]]:
     """The rows of one task: one per UAV, every factor as a column."""
     sc, cfg = configure(task)
+    p = cfg.planner
     result = simulate(sc, cfg)
     c = sc.comms or CommsConfig()
     common: dict[str, Any] = {
         "task": task.id, "source": task.source.label, "scenario": sc.name, "seed": task.seed,
-        "planner": cfg.label, "w": math.nan if cfg.w is None else cfg.w,
-        "bound": math.nan if cfg.bound is None else cfg.bound, "w_step": cfg.w_step,
-        "criterion": cfg.criterion, "cost": cfg.cost, "lethal": cfg.lethal,
+        "planner": cfg.label, "w": math.nan if p.w is None else p.w,
+        "bound": math.nan if p.bound is None else p.bound, "w_step": p.w_step,
+        "criterion": p.criterion, "cost": p.cost, "lethal": cfg.lethal,
         "comms": sc.comms is not None, "comm_range_m": c.range_m, "comm_relay": c.relay,
         "comm_latency_s": c.latency_s, "comm_loss": c.loss, "comm_recovery": c.recovery,
     }

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from mission_planner.plan_file import read_plan
-from mission_planner.scenario import load_scenario
+from mission_planner.scenario import PlannerConfig, load_scenario
 from mission_planner.simulate import RunConfig, simulate
 from tests.mavplan.loop_helpers import free_port_blocks
 
@@ -38,7 +38,8 @@ def test_demo_metrics_equal_simulate(demo: tuple[Path, subprocess.CompletedProce
     out, _ = demo
     doc = json.loads((out / "report.json").read_text())
     sc = load_scenario("small")
-    for run, cfg in zip(doc["runs"], (RunConfig(w=1.0), RunConfig(bound=1.3)), strict=True):
+    configs = (RunConfig(PlannerConfig(w=1.0)), RunConfig(PlannerConfig(bound=1.3)))
+    for run, cfg in zip(doc["runs"], configs, strict=True):
         sim = simulate(sc, cfg).to_json()
         assert run["uavs"] == sim["uavs"]
         assert run["mean"] == sim["mean"]

@@ -127,11 +127,12 @@ def _lockstep_run(loop: Loop, *daemon_args: str) -> dict:
 
 
 def _assert_equals_simulate(rep: dict) -> None:
+    from mission_planner.scenario import PlannerConfig
     from mission_planner.simulate import RunConfig, simulate
 
     sc = load_scenario("small")
     flown = evaluate(sc, flights_from_report(rep), use_model_times=True)
-    sim = simulate(sc, RunConfig(w=0.5))
+    sim = simulate(sc, RunConfig(PlannerConfig(w=0.5)))
     assert [u.to_json() for u in flown] == [u.to_json() for u in sim.uavs]
 
 

@@ -29,12 +29,13 @@ def test_signed_lockstep_loop_completes_and_equals_simulate(loop: Loop, tmp_path
     rep = loop.report()
     assert len(rep["uavs"]) == 3
     assert all(u["done"] and not u["lost"] for u in rep["uavs"]), loop.logs()
+    from mission_planner.scenario import PlannerConfig
     from mission_planner.simulate import RunConfig, simulate
 
     sc = load_scenario("small")
     flown = evaluate(sc, flights_from_report(rep), use_model_times=True)
     assert [u.to_json() for u in flown] == [u.to_json() for u in simulate(
-        sc, RunConfig(w=0.5)).uavs]
+        sc, RunConfig(PlannerConfig(w=0.5))).uavs]
     stop(sitl)
     log = (tmp_path / "sitl.log").read_text()
     assert "signed" in log and "sig-rejected 0" in log.splitlines()[-1], log[-2000:]

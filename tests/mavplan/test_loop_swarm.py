@@ -43,12 +43,13 @@ def test_three_processes_signed_lockstep_equal_simulate(loop: Loop, tmp_path: Pa
     assert all(u["done"] and not u["lost"] for u in uavs), loop.logs()
     assert sum(u["uploads"] for u in uavs) > len(uavs)     # replaced in flight
     assert len({json.dumps(sorted(u["belief"])) for u in uavs}) == 1
+    from mission_planner.scenario import PlannerConfig
     from mission_planner.simulate import RunConfig, simulate
 
     sc = load_scenario("small")
     flown = evaluate(sc, flights_from_report({"uavs": uavs}), use_model_times=True)
     assert [u.to_json() for u in flown] == [u.to_json() for u in simulate(
-        sc, RunConfig(w=0.5)).uavs]
+        sc, RunConfig(PlannerConfig(w=0.5))).uavs]
 
 
 class _NeverReady:

@@ -10,7 +10,13 @@ import pytest
 
 from mission_planner.comms import hop_counts
 from mission_planner.errors import ScenarioError
-from mission_planner.scenario import CommsConfig, Scenario, load_scenario, parse_scenario
+from mission_planner.scenario import (
+    CommsConfig,
+    PlannerConfig,
+    Scenario,
+    load_scenario,
+    parse_scenario,
+)
 from mission_planner.simulate import RunConfig, RunResult, simulate
 
 
@@ -36,8 +42,9 @@ def test_hops_direct_and_relayed() -> None:
     assert hop_counts(1, pos, math.inf, relay=False) == {2: 1, 3: 1, 4: 1}
 
 
-@pytest.mark.parametrize("cfg", [RunConfig(bound=1.3), RunConfig(w=1.0),
-                                 RunConfig(w=0.5, lethal=True, seed=4)])
+@pytest.mark.parametrize("cfg", [RunConfig(PlannerConfig(bound=1.3)),
+                                 RunConfig(PlannerConfig(w=1.0)),
+                                 RunConfig(PlannerConfig(w=0.5), lethal=True, seed=4)])
 def test_infinite_range_no_latency_is_perfect_communication(small: Scenario,
                                                              cfg: RunConfig) -> None:
     assert _rows(simulate(_with(small, range_m=math.inf), cfg)) == _rows(simulate(small, cfg))
@@ -59,21 +66,21 @@ def _solo_flights(sc: Scenario, cfg: RunConfig) -> list[tuple[object, ...]]:
 @pytest.mark.parametrize("kw", [{"range_m": 0.0}, {"loss": 1.0},
                                 {"latency_s": 1e5}])
 def test_nobody_hears_anybody_is_each_uav_alone(small: Scenario, kw: dict[str, float]) -> None:
-    cfg = RunConfig(bound=1.3)
+    cfg = RunConfig(PlannerConfig(bound=1.3))
     got = simulate(_with(small, **kw), cfg)
     assert _flights(got) == _solo_flights(small, cfg)
 
 
 def test_partial_range_is_neither_end(small: Scenario) -> None:
     """Range 0 and infinite range are the two ends; 150 m (about 4 cells) is between."""
-    cfg = RunConfig(w=1.0)
+    cfg = RunConfig(PlannerConfig(w=1.0))
     mid = _flights(simulate(_with(small, range_m=150.0), cfg))
     assert mid != _flights(simulate(small, cfg))
     assert mid != _solo_flights(small, cfg)
 
 
 def test_latency_changes_the_flights(small: Scenario) -> None:
-    cfg = RunConfig(w=1.0)
+    cfg = RunConfig(PlannerConfig(w=1.0))
     late = simulate(_with(small, latency_s=20.0), cfg)
     assert _rows(late) != _rows(simulate(small, cfg))
     assert _rows(late) == _rows(simulate(_with(small, latency_s=20.0), cfg))
@@ -81,9 +88,9 @@ def test_latency_changes_the_flights(small: Scenario) -> None:
 
 def test_loss_with_recovery_is_seeded(small: Scenario) -> None:
     sc = _with(small, loss=0.5, recovery=True, retry_s=2.0)
-    a = simulate(sc, RunConfig(w=1.0, seed=3))
-    assert _rows(a) == _rows(simulate(sc, RunConfig(w=1.0, seed=3)))
-    lossy = simulate(_with(small, loss=0.5), RunConfig(w=1.0, seed=3))
+    a = simulate(sc, RunConfig(PlannerConfig(w=1.0), seed=3))
+    assert _rows(a) == _rows(simulate(sc, RunConfig(PlannerConfig(w=1.0), seed=3)))
+    lossy = simulate(_with(small, loss=0.5), RunConfig(PlannerConfig(w=1.0), seed=3))
     assert _rows(a) != _rows(lossy)
 
 

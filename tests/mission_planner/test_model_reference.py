@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from mission_planner.scenario import load_scenario
+from mission_planner.scenario import PlannerConfig, load_scenario
 from mission_planner.simulate import RunConfig, simulate
 from tests.mission_planner import reference_model as ref
 
@@ -82,7 +82,7 @@ def _load(tmp_path: Path, text: str, name: str):
 
 def test_hand_computed_line_scenario(tmp_path: Path) -> None:
     sc = _load(tmp_path, LINE, "line")
-    (u,) = simulate(sc, RunConfig(w=0.0)).uavs
+    (u,) = simulate(sc, RunConfig(PlannerConfig(w=0.0))).uavs
     # w = 0: the straight row is the only path of length 4 (any diagonal step is longer)
     assert u.path == [(0, 1), (1, 1), (2, 1), (3, 1), (4, 1)]
     # Take-off at (0, 1) senses x 0..1, y 0..2: six cells, all empty, so
@@ -121,7 +121,7 @@ def _compare(result_uavs, rows: dict[int, ref.Row]) -> None:
 
 def test_same_instant_sensing_is_seen_in_uav_id_order(tmp_path: Path) -> None:
     sc = _load(tmp_path, PARALLEL, "parallel")
-    run = simulate(sc, RunConfig(w=0.0))
+    run = simulate(sc, RunConfig(PlannerConfig(w=0.0)))
     paths = {u.id: u.path for u in run.uavs}
     assert paths[1] == [(x, 1) for x in range(7)] and paths[2] == [(x, 3) for x in range(7)]
     rows = ref.table2(ref.world_from_toml(PARALLEL), paths)
@@ -131,7 +131,9 @@ def test_same_instant_sensing_is_seen_in_uav_id_order(tmp_path: Path) -> None:
     assert u1.safety_truth != pytest.approx(u1.safety_final, abs=1e-6)
 
 
-@pytest.mark.parametrize("config", [RunConfig(w=1.0), RunConfig(w=0.5), RunConfig(bound=1.3)],
+@pytest.mark.parametrize("config", [RunConfig(PlannerConfig(w=1.0)),
+                                    RunConfig(PlannerConfig(w=0.5)),
+                                    RunConfig(PlannerConfig(bound=1.3))],
                          ids=["w1", "w0.5", "bound1.3"])
 def test_small_scenario_table2_matches_the_reference(config: RunConfig) -> None:
     sc = load_scenario("small")
@@ -145,7 +147,7 @@ def test_small_scenario_table2_matches_the_reference(config: RunConfig) -> None:
 
 def test_fleet_mean_is_the_plain_average() -> None:
     sc = load_scenario("small")
-    run = simulate(sc, RunConfig(w=0.5))
+    run = simulate(sc, RunConfig(PlannerConfig(w=0.5)))
     mean = run.mean()
     for key in ("prior_danger_sum", "posterior_danger_sum", "distance_cells",
                 "time_ratio", "safety_final", "safety_truth"):

@@ -4,15 +4,15 @@ from __future__ import annotations
 
 import pytest
 
-from mission_planner.scenario import load_scenario
+from mission_planner.scenario import PlannerConfig, load_scenario
 from mission_planner.search import octile
-from mission_planner.simulate import RunConfig, RunResult, hindsight_paths, simulate
+from mission_planner.simulate import RunConfig, RunResult, simulate
 
 
 @pytest.fixture(scope="module")
 def paper_runs() -> dict[float, RunResult]:
     sc = load_scenario("paper")
-    return {w: simulate(sc, RunConfig(w=w)) for w in (1.0, 0.5, 0.0)}
+    return {w: simulate(sc, RunConfig(PlannerConfig(w=w))) for w in (1.0, 0.5, 0.0)}
 
 
 def test_paper_trend_distance_falls_danger_rises(paper_runs: dict[float, RunResult]) -> None:
@@ -46,7 +46,7 @@ def test_uavs_replan_in_flight(paper_runs: dict[float, RunResult]) -> None:
 def test_bound_mode_whole_trip_fits() -> None:
     sc = load_scenario("paper")
     for bound in (1.05, 1.2):
-        r = simulate(sc, RunConfig(bound=bound))
+        r = simulate(sc, RunConfig(PlannerConfig(bound=bound)))
         for u in r.uavs:
             lm = octile(sc.uav(u.id).start, sc.uav(u.id).goal)
             assert u.distance_cells <= bound * lm + 1e-6
@@ -55,11 +55,12 @@ def test_bound_mode_whole_trip_fits() -> None:
 
 def test_same_seed_same_output_lethal() -> None:
     sc = load_scenario("paper")
-    a = simulate(sc, RunConfig(w=0.0, lethal=True, seed=7)).to_json()
-    b = simulate(sc, RunConfig(w=0.0, lethal=True, seed=7)).to_json()
+    a = simulate(sc, RunConfig(PlannerConfig(w=0.0), lethal=True, seed=7)).to_json()
+    b = simulate(sc, RunConfig(PlannerConfig(w=0.0), lethal=True, seed=7)).to_json()
     assert a == b
-    lost = [sum(u["lost"] for u in simulate(sc, RunConfig(w=0.0, lethal=True, seed=s))
-                .to_json()["uavs"]) for s in range(4)]
+    lost = [sum(u["lost"] for u in simulate(
+        sc, RunConfig(PlannerConfig(w=0.0), lethal=True, seed=s)).to_json()["uavs"])
+        for s in range(4)]
     assert max(lost) > 0   # w = 0 crosses the rows of agents: some UAVs are shot down
 
 
@@ -68,13 +69,6 @@ def test_metrics_consistent(paper_runs: dict[float, RunResult]) -> None:
     for u in paper_runs[1.0].uavs:
         assert u.distance_m == pytest.approx(u.distance_cells * sc.grid.cell_size_m, rel=1e-3)
         assert 0.0 < u.safety_truth <= 1.0 and 0.0 < u.safety_final <= 1.0
-
-
-def test_hindsight_paths_reach_goals(paper_runs: dict[float, RunResult]) -> None:
-    sc = load_scenario("paper")
-    paths = hindsight_paths(sc, paper_runs[1.0].config, paper_runs[1.0].final_belief)
-    assert set(paths) == {u.id for u in sc.fleet.uavs}
-    assert all(p[-1] == sc.uav(i).goal for i, p in paths.items())
 
 
 def test_small_scenario_deterministic() -> None:

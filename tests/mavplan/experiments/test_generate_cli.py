@@ -9,7 +9,7 @@ import pytest
 
 from mavplan.cli import main
 from mission_planner.generator import generate, parse_generator
-from mission_planner.scenario import load_scenario
+from mission_planner.scenario import PlannerConfig, load_scenario
 from mission_planner.simulate import RunConfig, simulate
 
 GEN = """[generator]
@@ -33,7 +33,7 @@ def test_generate_writes_a_scenario_that_reads_back(tmp_path: Path) -> None:
     expected = generate(parse_generator(tomllib.loads(GEN)["generator"], "gen.toml"), 7)
     back = load_scenario(out)
     assert dataclasses.replace(back, source=expected.source) == expected
-    assert simulate(back, RunConfig(w=1.0)).uavs[0].arrived
+    assert simulate(back, RunConfig(PlannerConfig(w=1.0))).uavs[0].arrived
 
 
 def test_generate_from_a_bundled_spec(tmp_path: Path) -> None:
