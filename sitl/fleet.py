@@ -45,11 +45,11 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
-from mavlink_bridge import lockstep as ls
 from mavlink_bridge.link import LinkConfig, LinkModel
 from mission_planner.geodesy import georef_for
 from mission_planner.scenario import Scenario
 from sitl.flight_models import MODELS, ModelParams
+from sitl.lockstep import FleetLockstep
 from sitl.personality import AUTOPILOT_NAMES
 from sitl.vehicle import Vehicle, VehicleOptions
 
@@ -216,17 +216,9 @@ class Fleet:
         self._dseq = 0
         self._wall0 = 0.0
         self._sim0 = 0.0
-        # lockstep: the current step, who has still to ack it, who is out of the loop
-        self.ls_step = -1
-        self.ls_waiting: set[int] = set()
-        self._ls_finished: set[int] = set()
-        self._ls_event = False
-        self._ls_centre: set[int] = set()
-        self._ls_msgs: dict[int, ls.Step] = {}
-        self._ls_sent = 0.0
-        self._ls_hb = 0.0
+        self.lockstep = FleetLockstep(self.vehicles, opts.lockstep_resend_s)
         for i, v in enumerate(self.vehicles):
-            v.on_lockstep_ack = self._ack_handler(i)
+            self.lockstep.attach(i, v)
             v.nav.pause_on_event = opts.lockstep
 
     # ------------------------------------------------------------------ lifecycle
@@ -273,14 +265,13 @@ class Fleet:
         a reboot). Call from the loop thread (call_soon)."""
         old = self.vehicles[i]
         v = Vehicle(self.scenario, old.uav, old.sysid, old.opts)
-        v.on_lockstep_ack = self._ack_handler(i)
         v.nav.pause_on_event = self.opts.lockstep
         for mtype, plan in old.server.plans.items():
             v.server.plans[mtype] = plan
             if plan.items:
                 v.on_plan(plan, 0)
         self.vehicles[i] = v
-        self._ls_finished.discard(i)
+        self.lockstep.attach(i, v)
         return v
 
     # ------------------------------------------------------------------ the loop
@@ -292,6 +283,7 @@ class Fleet:
             sel.register(s, selectors.EVENT_READ, i)
         opts = self.opts
         dt = opts.dt
+        lockstep = self.lockstep
         self._wall0 = time.perf_counter()
         self._sim0 = self.t
         self.stats.wall_started, self.stats.sim_started = self._wall0, self.t
@@ -304,9 +296,9 @@ class Fleet:
                     self.stats.samples.append((now, self.t))
                     next_sample = now + 0.5
                 if opts.lockstep:
-                    target = math.inf if not self.ls_waiting else self.t
-                    if self.ls_step < 0:
-                        self._issue_step(now)  # step 0: everyone on the ground
+                    target = math.inf if not lockstep.waiting else self.t
+                    if lockstep.step < 0:
+                        lockstep.issue(now, self.t)  # step 0: everyone on the ground
                         target = self.t
                 else:
                     target = self._sim0 + (now - self._wall0) * opts.speedup
@@ -317,16 +309,16 @@ class Fleet:
                 while self.t + dt <= target + 1e-9:
                     self._tick(now)
                     n += 1
-                    if opts.lockstep and self._ls_event:
-                        self._issue_step(now)
+                    if opts.lockstep and lockstep.event:
+                        lockstep.issue(now, self.t)
                         break
                     # serve the sockets at least every few ms, however far behind we are
                     if (n >= opts.max_steps_per_batch
                             or time.perf_counter() - now > opts.max_batch_wall_s):
                         behind = True
                         break
-                if opts.lockstep and self.ls_waiting:
-                    self._lockstep_keepalive(now)
+                if opts.lockstep and lockstep.waiting:
+                    lockstep.keepalive(now)
                 self._run_calls()
                 if now - last_flush >= opts.flush_interval_s:
                     self._flush(now, True)
@@ -341,7 +333,7 @@ class Fleet:
                 if max_wall_s is not None and now - self._wall0 >= max_wall_s:
                     break
                 if opts.lockstep:
-                    wait = 0.05 if self.ls_waiting else 0.0
+                    wait = 0.05 if lockstep.waiting else 0.0
                 else:
                     wait = 0.0 if behind else max(
                         0.0, (self.t + dt - target) / opts.speedup)
@@ -359,71 +351,18 @@ class Fleet:
         t, dt = self.t, self.opts.dt
         alive = [v for v in self.vehicles if v.alive]
         if self.opts.lockstep:
-            before = [(v.obs_seq, v.nav.goal_reached, v.nav.complete) for v in alive]
+            before = self.lockstep.before_tick(alive)
         for v in alive:
             v.step(t, dt, proto)
         self.t = t + dt
         if self.opts.lockstep:
-            for k, v in enumerate(alive):
-                if v.obs_seq != before[k][0]:
-                    self._ls_centre.add(v.sysid - 1)
-                if (v.obs_seq, v.nav.goal_reached, v.nav.complete) != before[k] or not v.alive:
-                    self._ls_event = True
+            self.lockstep.after_tick(alive, before)
         self.stats.ticks += 1
         if not alive:
             return
         for v in alive:
             la, lo = v.latlon_fast()
-            v.telemetry(la, lo)
-
-    # ------------------------------------------------------------------ lockstep
-    def _ack_handler(self, i: int) -> Callable[[int], None]:
-        def on_ack(step: int) -> None:
-            if step == self.ls_step and i in self.ls_waiting:
-                self.ls_waiting.discard(i)
-                v = self.vehicles[i]
-                state = v.lockstep_state(False)[0]
-                if state in (ls.STATE_DONE, ls.STATE_LOST):  # acknowledged: out of the loop
-                    self._ls_finished.add(i)
-        return on_ack
-
-    def _issue_step(self, now: float) -> None:
-        """Freeze simulated time: tell every vehicle's agent where it is, wait for acks.
-
-        A step is issued at t = 0 and after every physics step in which a vehicle reported
-        a cell, reached its goal, completed its mission or was shot down. Agents of
-        vehicles that are done or lost (once told) are not waited for."""
-        self.ls_step += 1
-        self._ls_event = False
-        total = sum(v.obs_seq for v in self.vehicles)
-        self.ls_waiting = set()
-        for i, v in enumerate(self.vehicles):
-            if i in self._ls_finished:
-                continue
-            centre = i in self._ls_centre
-            state, cell, nxt = v.lockstep_state(centre)
-            t = v.last_report_time if centre else self.t
-            step = ls.Step(self.ls_step, t, state, cell, nxt, total, v.sysid)
-            v.send_step(step)
-            self._ls_msgs[i] = step
-            if state == ls.STATE_LOST:
-                self._ls_finished.add(i)  # it cannot hear an ack any more
-            else:
-                self.ls_waiting.add(i)
-        self._ls_centre = set()
-        self._ls_sent = now
-
-    def _lockstep_keepalive(self, now: float) -> None:
-        """While time is held: re-send the pending STEP (lost, or the agent not up yet),
-        and keep HEARTBEATs going in wall time so that no client declares a timeout."""
-        if now - self._ls_sent >= self.opts.lockstep_resend_s:
-            self._ls_sent = now
-            for i in self.ls_waiting:
-                self.vehicles[i].send_step(self._ls_msgs[i])
-        if now - self._ls_hb >= 0.5:
-            self._ls_hb = now
-            for v in self.vehicles:
-                v.heartbeat_now()
+            v.streams.emit_due(la, lo)
 
     def _run_calls(self) -> None:
         if not self._calls:
@@ -438,7 +377,7 @@ class Fleet:
 
     def _flush(self, now: float, all_: bool = True) -> None:
         for i, v in enumerate(self.vehicles):
-            if not (all_ or v.urgent):
+            if not (all_ or v.out.urgent):
                 continue
             dgrams = v.take_datagrams()
             if not dgrams:

@@ -18,6 +18,7 @@ pymavlink flaw, docs/protocol.md#4-signing) and that counts what it rejects.
 from __future__ import annotations
 
 import hashlib
+import math
 import struct
 import time
 import zlib
@@ -247,3 +248,139 @@ def plan_crc32(items: Iterable[Any]) -> int:
                                        (it.param1, it.param2, it.param3, it.param4),
                                        it.x, it.y, it.z), crc)
     return crc
+
+
+# --------------------------------------------------------------------------- sending
+
+MAX_DATAGRAM = 1400  # bytes of frames packed into one UDP datagram, as PX4 packs its output
+
+
+class Outbox:
+    """Frames packed into datagrams of at most MAX_DATAGRAM bytes. `urgent` says that
+    something waits that should not wait for the next periodic flush."""
+
+    def __init__(self, stats: Any) -> None:
+        self.stats = stats  # has tx_messages / tx_datagrams counters
+        self.urgent = False
+        self._cur: list[bytes] = []
+        self._cur_len = 0
+        self._dgrams: list[bytes] = []
+        self._forced: list[bytes] = []
+
+    def add(self, frame: bytes, messages: int = 1) -> None:
+        """One frame (or several MAVLink messages in one bytes) to the current datagram."""
+        if self._cur_len + len(frame) > MAX_DATAGRAM and self._cur:
+            self._dgrams.append(b"".join(self._cur))
+            self._cur, self._cur_len = [], 0
+        self._cur.append(frame)
+        self._cur_len += len(frame)
+        self.stats.tx_messages += messages
+
+    def force(self, frame: bytes) -> None:
+        """A frame sent even when the sender is silenced (`take(silent=True)`)."""
+        self._forced.append(frame)
+        self.urgent = True
+
+    def drop(self) -> None:
+        """Forget what waits (the vehicle went silent)."""
+        self._cur, self._cur_len, self._dgrams = [], 0, []
+
+    def take(self, silent: bool = False) -> list[bytes]:
+        """The datagrams to send now (only the forced ones when `silent`)."""
+        self.urgent = False
+        if self._cur:
+            self._dgrams.append(b"".join(self._cur))
+            self._cur, self._cur_len = [], 0
+        out, self._dgrams = ([] if silent else self._dgrams), []
+        if self._forced:
+            out, self._forced = out + self._forced, []
+        self.stats.tx_datagrams += len(out)
+        return out
+
+
+def i16(v: float) -> int:
+    """An int16 field, saturated."""
+    return max(-32768, min(32767, int(v)))
+
+
+_M = mavlink
+_GPI = _M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+_ATT = _M.MAVLINK_MSG_ID_ATTITUDE
+_HDR = struct.Struct("<BBBBBBBHB").pack  # magic, len, flags x2, seq, sys, comp, id (3 bytes)
+_GPI_FULL = struct.Struct(
+    "<BBBBBBBHB" + _M.MAVLink_global_position_int_message.unpacker.format[1:]).pack
+_ATT_FULL = struct.Struct("<BBBBBBBHB" + _M.MAVLink_attitude_message.unpacker.format[1:]).pack
+_ATT_16 = struct.Struct("<BBBBBBBHBIfff").pack
+_GPI_X = bytes((_M.MAVLink_global_position_int_message.crc_extra,))
+_GPI_PACK = _M.MAVLink_global_position_int_message.unpacker.pack
+_ATT_X = bytes((_M.MAVLink_attitude_message.crc_extra,))
+_ATT_PACK = _M.MAVLink_attitude_message.unpacker.pack
+
+
+class HotEncoder:
+    """GLOBAL_POSITION_INT and ATTITUDE framed inline (same bytes as pymavlink): header and
+    payload in one struct call when the payload's last byte is non-zero (no MAVLink 2
+    truncation), else the payload is packed, stripped and framed. With a signing key the
+    incompat flag is 0x01 and the encoder's signer seals each frame. Shares `enc`'s
+    sequence number."""
+
+    def __init__(self, enc: FrameEncoder, heading_rad: float, home_amsl: float) -> None:
+        self.enc = enc
+        self.cos_h, self.sin_h, self.heading = (math.cos(heading_rad), math.sin(heading_rad),
+                                                heading_rad)
+        self.home_amsl = home_amsl
+
+    def frames(self, st: Any, g: bool, a: bool, lat: float, lon: float,
+               t: float) -> tuple[bytes, int]:
+        """(the frames, how many) for navigator state `st` at simulated time t."""
+        enc = self.enc
+        tb = int(t * 1000 + 0.5) & 0xFFFFFFFF
+        out = b""
+        seq = enc.seq
+        n = 0
+        sysid, comp = enc.sysid, enc.compid
+        signer = enc.signer
+        fl = 0 if signer is None else IFLAG_SIGNED
+        if g:
+            c, s = self.cos_h, self.sin_h
+            vx, vy = st.vx, st.vy
+            vn = int((vy * c - vx * s) * 100)
+            ve = int((vx * c + vy * s) * 100)
+            vd = int(-st.vz * 100)
+            if not (-32768 <= vn <= 32767 and -32768 <= ve <= 32767 and -32768 <= vd <= 32767):
+                vn, ve, vd = i16(vn), i16(ve), i16(vd)
+            hdg = int((st.yaw + self.heading) * 5729.5779513082325) % 36000
+            alt = st.alt if -1e6 < st.alt < 1e6 else max(-1e6, min(1e6, st.alt))
+            vals = (tb, round(lat * 1e7), round(lon * 1e7),
+                    int((self.home_amsl + alt) * 1000), int(alt * 1000), vn, ve, vd, hdg)
+            if hdg >= 256:
+                fr = _GPI_FULL(0xFD, 28, fl, 0, seq, sysid, comp, _GPI, 0, *vals)
+            else:
+                pl = _GPI_PACK(*vals).rstrip(b"\x00") or b"\x00"
+                fr = _HDR(0xFD, len(pl), fl, 0, seq, sysid, comp, _GPI, 0) + pl
+            if signer is None:
+                out = fr + _mcrf4xx(_GPI_X, _mcrf4xx(fr[1:], 0xFFFF)).to_bytes(2, "little")
+            else:
+                out = signer.seal(fr, _GPI_X)
+            seq = (seq + 1) & 0xFF
+            n = 1
+        if a:
+            yaw = (st.yaw + self.heading + math.pi) % (2 * math.pi) - math.pi
+            yr = st.yaw_rate
+            # a float32's top byte is zero only below ~1e-37: then MAVLink 2 truncates
+            if abs(yr) > 1e-30:
+                fr = _ATT_FULL(0xFD, 28, fl, 0, seq, sysid, comp, _ATT, 0, tb, st.roll, 0.0, yaw,
+                               0.0, 0.0, yr)
+            elif abs(yaw) > 1e-30:  # straight flight: payload ends with yaw (16 bytes)
+                fr = _ATT_16(0xFD, 16, fl, 0, seq, sysid, comp, _ATT, 0, tb, st.roll, 0.0, yaw)
+            else:
+                pl = _ATT_PACK(tb, st.roll, 0.0, yaw, 0.0, 0.0, 0.0).rstrip(b"\x00") or b"\x00"
+                fr = _HDR(0xFD, len(pl), fl, 0, seq, sysid, comp, _ATT, 0) + pl
+            if signer is None:
+                out += fr + _mcrf4xx(_ATT_X, _mcrf4xx(fr[1:], 0xFFFF)).to_bytes(2, "little")
+            else:
+                out += signer.seal(fr, _ATT_X)
+            seq = (seq + 1) & 0xFF
+            n += 1
+        enc.seq = seq
+        return out, n

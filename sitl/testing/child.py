@@ -147,7 +147,7 @@ def _hello(fleet: Fleet) -> None:
     """A HEARTBEAT from every vehicle that no client has spoken to yet."""
     for i, v in enumerate(fleet.vehicles):
         if not fleet._latched[i]:
-            v.heartbeat_now()
+            v.streams.heartbeat_now()
 
 
 def _control(fleet: Fleet, conn: Connection, killed: set[int]) -> None:

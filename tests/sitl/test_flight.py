@@ -174,9 +174,9 @@ def test_lethal_mode_shoots_down_deterministically_and_silences(small: Scenario)
     a, b = (r.vehicles[0] for r in runs)
     assert not a.alive and a.shot_at in PATH[1:]
     assert (a.shot_at, a.stats.sensed_cells) == (b.shot_at, b.stats.sensed_cells)
-    assert [o.cells for o in a.observations] == [o.cells for o in b.observations]
+    assert [o.cells for o in a.sensing.observations] == [o.cells for o in b.sensing.observations]
     assert a.stats.sensed_cells[-1] == a.shot_at  # its last report is the fatal cell
-    a.send_msg(a.mission_current())
+    a.send_msg(a.ap.mission_current())
     assert a.take_datagrams() == []  # a shot vehicle transmits nothing
     safe = _fly(sc, PATH, lethal=False, seed=4).vehicles[0]
     assert safe.alive and safe.nav.complete
@@ -186,15 +186,15 @@ def test_sensor_noise_is_seeded(small: Scenario) -> None:
     sc = dataclasses.replace(small, sensor=dataclasses.replace(small.sensor,
                                                                false_positive=1.0))
     v = _fly(sc, PATH[:3]).vehicles[0]
-    assert all(occ for o in v.observations for _, occ in o.cells)
+    assert all(occ for o in v.sensing.observations for _, occ in o.cells)
     sc = dataclasses.replace(small, sensor=dataclasses.replace(small.sensor,
                                                                false_positive=0.3,
                                                                false_negative=0.3))
     a = _fly(sc, PATH, seed=1).vehicles[0]
     b = _fly(sc, PATH, seed=1).vehicles[0]
     c = _fly(sc, PATH, seed=2).vehicles[0]
-    assert [o.cells for o in a.observations] == [o.cells for o in b.observations]
-    assert [o.cells for o in a.observations] != [o.cells for o in c.observations]
+    assert [o.cells for o in a.sensing.observations] == [o.cells for o in b.sensing.observations]
+    assert [o.cells for o in a.sensing.observations] != [o.cells for o in c.sensing.observations]
 
 
 def _cmd(v: Any, command: int, *params: float) -> int:

@@ -76,7 +76,7 @@ def test_lockstep_holds_time_and_reports_each_centre(small: Scenario, gcs: Gcs) 
             if st.state == ls.STATE_DONE:
                 break
         assert seen and seen[-1].state == ls.STATE_DONE
-        assert _poll(lambda: not f.ls_waiting)  # done and acknowledged: no longer waited for
+        assert _poll(lambda: not f.lockstep.waiting)  # done and acknowledged: no longer waited for
         t_done = f.t
         assert _poll(lambda: f.t > t_done + 1.0)  # time runs free again
     centres = [s for s in seen if s.state in (ls.STATE_AT_CENTRE, ls.STATE_DONE)]

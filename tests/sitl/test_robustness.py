@@ -11,6 +11,7 @@ import pytest
 from mavlink_bridge.dialect import mavlink as M
 from mavlink_bridge.observations import PAYLOAD_TYPE_OBSERVATION, Observation, encode_observation
 from mission_planner.scenario import Scenario
+from sitl.commands import COMMANDS
 from sitl.fleet import Fleet
 from sitl.vehicle import Vehicle
 from tests.sitl.helpers import Gcs
@@ -76,7 +77,7 @@ def test_commands_with_nan_inf_and_huge_params_never_raise(small: Scenario) -> N
     rng = random.Random(2)
     mav = M.MAVLink(None, 245, 190)
     values = [math.nan, math.inf, -math.inf, 1e30, -1e30, 0.0, -1.0, 3.0e9, 148.0, 33.0]
-    for cmd in list(Vehicle._COMMANDS) + [1, 65535]:
+    for cmd in list(COMMANDS) + [1, 65535]:
         for _ in range(20):
             p = [rng.choice(values) for _ in range(7)]
             v.receive(M.MAVLink_command_long_message(1, 1, cmd, 0, *p).pack(mav), 0.0)
@@ -121,5 +122,5 @@ def test_mission_messages_with_hostile_fields_never_raise(small: Scenario) -> No
     v.nav.set_mode(4, 4)
     for _ in range(200):
         v.step(v.t, 0.02, 2.0)
-        v.telemetry(*v.latlon_fast())
+        v.streams.emit_due(*v.latlon_fast())
     assert v.take_datagrams()

@@ -149,8 +149,8 @@ def test_no_key_leaves_frames_unsigned_and_accepts_unsigned(small: Scenario) -> 
     v = Vehicle(small, small.fleet.uavs[0], 1, VehicleOptions())
     v.receive(Signed(None).pack(_set_interval()), 0.0)
     assert v.stats.commands == 1 and v.stats.signing.rejected == 0
-    v.heartbeat_now()
-    v.telemetry(*v.latlon())
+    v.streams.heartbeat_now()
+    v.streams.emit_due(*v.latlon())
     frames = [f for d in v.take_datagrams() for f in _frames(d)]
     assert len(frames) >= 3 and all(f[2] == 0 for f in frames)
 

@@ -77,7 +77,9 @@ def test_hot_telemetry_frames_decode_and_match_pymavlink(small: Any, yaw: float,
     st.yaw, st.yaw_rate, st.vx, st.alt, st.roll = yaw, yaw_rate, vx, alt, 0.1
     v.t = 12.34
     v.enc.seq = 254
-    v._emit_hot(True, True, 47.3977, 8.5456, v.t)
+    frames, n = v.hot.frames(st, True, True, 47.3977, 8.5456, v.t)
+    assert n == 2 and v.enc.seq == 0
+    v.out.add(frames, n)
     data = v.take_datagrams()[0]
     msgs = parse(data)
     assert [m.get_type() for m in msgs] == ["GLOBAL_POSITION_INT", "ATTITUDE"]
