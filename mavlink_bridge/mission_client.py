@@ -55,7 +55,11 @@ from mission_planner.mission_items import (
     FRAME_GLOBAL_INT,
     FRAME_GLOBAL_RELATIVE_ALT,
     FRAME_GLOBAL_RELATIVE_ALT_INT,
+    FRAME_GLOBAL_TERRAIN_ALT,
+    FRAME_GLOBAL_TERRAIN_ALT_INT,
+    MISSION_TYPE_ALL,
     MISSION_TYPE_MISSION,
+    MISSION_TYPE_NAMES,
     MissionItem,
 )
 
@@ -63,13 +67,9 @@ log = logging.getLogger(__name__)
 
 Progress = Callable[[int, int], None]
 
-MAV_MISSION_ACCEPTED = 0
-MAV_MISSION_ERROR = 1
-MAV_MISSION_INVALID_SEQUENCE = 13
-MAV_MISSION_OPERATION_CANCELLED = 15
 # results after which the same plan sent again may well succeed (the vehicle lost track)
-_RESTARTABLE = frozenset({MAV_MISSION_ERROR, MAV_MISSION_INVALID_SEQUENCE,
-                          MAV_MISSION_OPERATION_CANCELLED})
+_RESTARTABLE = frozenset({mavlink.MAV_MISSION_ERROR, mavlink.MAV_MISSION_INVALID_SEQUENCE,
+                          mavlink.MAV_MISSION_OPERATION_CANCELLED})
 _CONFIRM_AFTER = 3
 """Unanswered re-sends of the last item before the upload is checked by a download."""
 _RESTART_AFTER = 4
@@ -81,13 +81,10 @@ transfer re-requests on its own every 250 ms (PX4) or 500 ms (MAVSDK),
 docs/protocol.md#timeouts-and-retries.
 A download (where the vehicle only answers) waits the spec's 1.5 s: starting a long
 download over costs far more than waiting."""
-MAV_CMD_DO_SET_MISSION_CURRENT = 224
-MAV_RESULT_ACCEPTED = 0
-MAV_RESULT_UNSUPPORTED = 3
-MAV_AUTOPILOT_ARDUPILOTMEGA = 3
-_MISSION_TYPE_NAMES = {0: "mission", 1: "fence", 2: "rally", 255: "all"}
+_MISSION_TYPE_NAMES = {**{v: k for k, v in MISSION_TYPE_NAMES.items()}, MISSION_TYPE_ALL: "all"}
 _GLOBAL_FRAMES = {FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_INT,
-                  FRAME_GLOBAL_RELATIVE_ALT_INT, 10, 11}
+                  FRAME_GLOBAL_RELATIVE_ALT_INT, FRAME_GLOBAL_TERRAIN_ALT,
+                  FRAME_GLOBAL_TERRAIN_ALT_INT}
 
 
 def _enum_name(enum: str, value: int) -> str:
@@ -258,7 +255,7 @@ class MissionClient:
 
     @property
     def is_ardupilot(self) -> bool:
-        return self.autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA
+        return self.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
 
     # ---------------------------------------------------------------- plumbing
 
@@ -405,7 +402,7 @@ class MissionClient:
                 self.stats.stale += 1
                 if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
                     # a phantom upload from one of our stale MISSION_COUNTs: cancel it
-                    self._ack(other, MAV_MISSION_OPERATION_CANCELLED)
+                    self._ack(other, mavlink.MAV_MISSION_OPERATION_CANCELLED)
                 continue
             if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
                 seq = int(msg.seq)
@@ -427,7 +424,7 @@ class MissionClient:
                     sent_last = True
             elif kind == "MISSION_ACK":
                 result = int(msg.type)
-                if result == MAV_MISSION_ACCEPTED:
+                if result == mavlink.MAV_MISSION_ACCEPTED:
                     if sent_last:
                         retry.heard(sample=True)
                         if progress:
@@ -443,7 +440,7 @@ class MissionClient:
                     # only takes an ACK of that download's plan type), then re-count
                     for t in dict.fromkeys((mtype, self._last_download_type)):
                         if t is not None:
-                            self._ack(t, MAV_MISSION_OPERATION_CANCELLED)
+                            self._ack(t, mavlink.MAV_MISSION_OPERATION_CANCELLED)
                     state["last"] = send_count
                 self.stats.error_acks_ignored += 1
             # a MISSION_COUNT from the vehicle during an upload is a stale duplicate
@@ -538,10 +535,10 @@ class MissionClient:
                 continue
             if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
                 # the vehicle thinks an upload is running (a stale MISSION_COUNT): cancel it
-                self._ack(mtype, MAV_MISSION_OPERATION_CANCELLED)
+                self._ack(mtype, mavlink.MAV_MISSION_OPERATION_CANCELLED)
                 continue
             if kind == "MISSION_ACK":
-                if int(msg.type) != MAV_MISSION_ACCEPTED and count is not None:
+                if int(msg.type) != mavlink.MAV_MISSION_ACCEPTED and count is not None:
                     raise _Restart(f"vehicle answered {mission_result_name(int(msg.type))}")
                 self.stats.stale += 1
                 continue
@@ -558,7 +555,7 @@ class MissionClient:
                 if progress:
                     progress(0, count)
                 if count == 0:
-                    self._ack(mtype, MAV_MISSION_ACCEPTED)
+                    self._ack(mtype, mavlink.MAV_MISSION_ACCEPTED)
                     self._last_download_type = mtype
                     return []
                 if hold > 0:
@@ -581,7 +578,7 @@ class MissionClient:
             if len(items) == count:
                 # if this ACK is lost the vehicle stays in its download until its own
                 # timeout; the next upload's error path releases it (see upload)
-                self._ack(mtype, MAV_MISSION_ACCEPTED)
+                self._ack(mtype, mavlink.MAV_MISSION_ACCEPTED)
                 self._last_download_type = mtype
                 return items
             wait = max(pace, hold)
@@ -620,7 +617,7 @@ class MissionClient:
                 continue
             retry.heard(sample=True)
             result = int(msg.type)
-            if result == MAV_MISSION_ACCEPTED:
+            if result == mavlink.MAV_MISSION_ACCEPTED:
                 return
             raise MissionTransferError(what, result, mission_result_name(result))
 
@@ -634,7 +631,7 @@ class MissionClient:
 
         def send_cmd() -> None:
             mav.command_long_send(self.target_system, self.target_component,
-                                  MAV_CMD_DO_SET_MISSION_CURRENT, confirmation["n"] % 256,
+                                  mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, confirmation["n"] % 256,
                                   float(seq), 0, 0, 0, 0, 0, 0)
             confirmation["n"] += 1
 
@@ -658,13 +655,13 @@ class MissionClient:
                     retry.heard()
                     return
                 continue
-            if int(msg.command) != MAV_CMD_DO_SET_MISSION_CURRENT:
+            if int(msg.command) != mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
                 continue
             retry.heard(sample=True)
             result = int(msg.result)
-            if result == MAV_RESULT_ACCEPTED:
+            if result == mavlink.MAV_RESULT_ACCEPTED:
                 return
-            if result == MAV_RESULT_UNSUPPORTED:
+            if result == mavlink.MAV_RESULT_UNSUPPORTED:
                 state["last"] = send_legacy
                 send_legacy()
                 retry.sent()

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from mavlink_bridge.connection import MavConnection
+from mavlink_bridge.dialect import mavlink
 from mavlink_bridge.link import SimEndpoint
 from mission_planner.mission_items import MissionItem
 
@@ -134,8 +135,11 @@ class FakeVehicle:
         now = self.conn.now()
         if self.heartbeat and now - self.last_heartbeat >= self.heartbeat_period:
             self.last_heartbeat = now
-            autopilot = 3 if self.flavour == "ardupilot" else 12
-            self.conn.mav.heartbeat_send(2, autopilot, 1, 0, 3)
+            autopilot = (mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA if self.flavour == "ardupilot"
+                         else mavlink.MAV_AUTOPILOT_PX4)
+            self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_QUADROTOR, autopilot,
+                                         mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 0,
+                                         mavlink.MAV_STATE_STANDBY)
         if self.state == IDLE:
             return
         if now - self.last_recv > self.abort_s:

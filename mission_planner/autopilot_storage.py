@@ -23,6 +23,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from mission_planner import mav_cmd as C
 from mission_planner.mission_items import (
     AUTOPILOTS,
     FRAME_GLOBAL,
@@ -110,40 +111,45 @@ def _sign(v: float) -> float:
 # command -> (stored in a location, params of the download from the item's params)
 _Params = Callable[[MissionItem], tuple[float, float, float, float]]
 _AP_COPTER: dict[int, tuple[bool, _Params]] = {
-    16: (True, lambda it: (_u16(it.param1), 0.0, 0.0, 0.0)),              # NAV_WAYPOINT
-    17: (True, lambda it: (0.0, 0.0, _u16(abs(it.param3)) * _sign(it.param3), 0.0)),
-    18: (True, lambda it: _loiter_turns(it)),                             # LOITER_TURNS
-    19: (True, lambda it: (_u16(it.param1), 0.0, _sign(it.param3),         # LOITER_TIME
-                           1.0 if it.param4 > 0 else 0.0)),
-    20: (False, lambda it: (0.0, 0.0, 0.0, 0.0)),                         # RETURN_TO_LAUNCH
-    21: (True, lambda it: (_u16(it.param1), 0.0, 0.0,                     # NAV_LAND
-                           -1.0 if (not math.isnan(it.param4) and it.param4 < 0) else 1.0)),
-    22: (True, lambda it: (_u16(it.param1), 0.0, 0.0, 0.0)),              # NAV_TAKEOFF
-    30: (True, lambda it: (_u16(it.param1), 0.0, 0.0, 0.0)),              # CONTINUE_AND_CHANGE_ALT
-    31: (True, lambda it: (0.0, _u16(abs(it.param2)) * _sign(it.param2), 0.0,
-                           1.0 if it.param4 > 0 else 0.0)),                # LOITER_TO_ALT
-    82: (True, lambda it: (_u16(it.param1), 0.0, 0.0, 0.0)),              # SPLINE_WAYPOINT
-    92: (True, lambda it: (_u16(it.param1), 0.0, 0.0, 0.0)),              # GUIDED_ENABLE
-    93: (False, lambda it: (_keep(it.param1), _i8(it.param2), _i8(it.param3),
-                            _i8(it.param4))),                              # NAV_DELAY
-    112: (False, lambda it: (_keep(it.param1), 0.0, 0.0, 0.0)),           # CONDITION_DELAY
-    114: (False, lambda it: (_keep(it.param1), 0.0, 0.0, 0.0)),           # CONDITION_DISTANCE
-    115: (False, lambda it: (_keep(it.param1), _keep(it.param2), _i8(it.param3),
-                             _u8(it.param4))),                             # CONDITION_YAW
-    176: (False, lambda it: (_u16(it.param1), 0.0, 0.0, 0.0)),            # DO_SET_MODE
-    177: (False, lambda it: (_u16(it.param1), _i16(it.param2), 0.0, 0.0)),  # DO_JUMP
-    178: (False, lambda it: (_u8(it.param1), _keep(it.param2), _keep(it.param3), 0.0)),
-    179: (True, lambda it: (_u16(it.param1), 0.0, 0.0, 0.0)),             # DO_SET_HOME
-    181: (False, lambda it: (_u8(it.param1), _u8(it.param2), 0.0, 0.0)),  # DO_SET_RELAY
-    183: (False, lambda it: (_u8(it.param1), _u16(it.param2), 0.0, 0.0)),  # DO_SET_SERVO
-    189: (True, lambda it: (0.0, 0.0, 0.0, 0.0)),                         # DO_LAND_START
-    201: (True, lambda it: (_u16(it.param1), 0.0, 0.0, 0.0)),             # DO_SET_ROI
-    206: (False, lambda it: (_keep(it.param1), 0.0, 0.0, 0.0)),           # SET_CAM_TRIGG_DIST
-    207: (False, lambda it: (_u16(it.param1), 0.0, 0.0, 0.0)),            # DO_FENCE_ENABLE
-    211: (False, lambda it: (_u8(it.param1), _u8(it.param2), 0.0, 0.0)),  # DO_GRIPPER
+    C.MAV_CMD_NAV_WAYPOINT: (True, lambda it: (_u16(it.param1), 0.0, 0.0, 0.0)),
+    C.MAV_CMD_NAV_LOITER_UNLIM: (True, lambda it: (0.0, 0.0,
+                                                   _u16(abs(it.param3)) * _sign(it.param3),
+                                                   0.0)),
+    C.MAV_CMD_NAV_LOITER_TURNS: (True, lambda it: _loiter_turns(it)),
+    C.MAV_CMD_NAV_LOITER_TIME: (True, lambda it: (_u16(it.param1), 0.0, _sign(it.param3),
+                                                  1.0 if it.param4 > 0 else 0.0)),
+    C.MAV_CMD_NAV_RETURN_TO_LAUNCH: (False, lambda it: (0.0, 0.0, 0.0, 0.0)),
+    C.MAV_CMD_NAV_LAND: (True, lambda it: (
+        _u16(it.param1), 0.0, 0.0, -1.0 if (not math.isnan(it.param4) and it.param4 < 0) else 1.0)),
+    C.MAV_CMD_NAV_TAKEOFF: (True, lambda it: (_u16(it.param1), 0.0, 0.0, 0.0)),
+    C.MAV_CMD_NAV_CONTINUE_AND_CHANGE_ALT: (True, lambda it: (_u16(it.param1), 0.0, 0.0, 0.0)),
+    C.MAV_CMD_NAV_LOITER_TO_ALT: (True, lambda it: (
+        0.0, _u16(abs(it.param2)) * _sign(it.param2), 0.0, 1.0 if it.param4 > 0 else 0.0)),
+    C.MAV_CMD_NAV_SPLINE_WAYPOINT: (True, lambda it: (_u16(it.param1), 0.0, 0.0, 0.0)),
+    C.MAV_CMD_NAV_GUIDED_ENABLE: (True, lambda it: (_u16(it.param1), 0.0, 0.0, 0.0)),
+    C.MAV_CMD_NAV_DELAY: (False, lambda it: (_keep(it.param1), _i8(it.param2), _i8(it.param3),
+                                             _i8(it.param4))),
+    C.MAV_CMD_CONDITION_DELAY: (False, lambda it: (_keep(it.param1), 0.0, 0.0, 0.0)),
+    C.MAV_CMD_CONDITION_DISTANCE: (False, lambda it: (_keep(it.param1), 0.0, 0.0, 0.0)),
+    C.MAV_CMD_CONDITION_YAW: (False, lambda it: (_keep(it.param1), _keep(it.param2),
+                                                 _i8(it.param3), _u8(it.param4))),
+    C.MAV_CMD_DO_SET_MODE: (False, lambda it: (_u16(it.param1), 0.0, 0.0, 0.0)),
+    C.MAV_CMD_DO_JUMP: (False, lambda it: (_u16(it.param1), _i16(it.param2), 0.0, 0.0)),
+    C.MAV_CMD_DO_CHANGE_SPEED: (False, lambda it: (_u8(it.param1), _keep(it.param2),
+                                                   _keep(it.param3), 0.0)),
+    C.MAV_CMD_DO_SET_HOME: (True, lambda it: (_u16(it.param1), 0.0, 0.0, 0.0)),
+    C.MAV_CMD_DO_SET_RELAY: (False, lambda it: (_u8(it.param1), _u8(it.param2), 0.0, 0.0)),
+    C.MAV_CMD_DO_SET_SERVO: (False, lambda it: (_u8(it.param1), _u16(it.param2), 0.0, 0.0)),
+    C.MAV_CMD_DO_LAND_START: (True, lambda it: (0.0, 0.0, 0.0, 0.0)),
+    C.MAV_CMD_DO_SET_ROI: (True, lambda it: (_u16(it.param1), 0.0, 0.0, 0.0)),
+    C.MAV_CMD_DO_SET_CAM_TRIGG_DIST: (False, lambda it: (_keep(it.param1), 0.0, 0.0, 0.0)),
+    C.MAV_CMD_DO_FENCE_ENABLE: (False, lambda it: (_u16(it.param1), 0.0, 0.0, 0.0)),
+    C.MAV_CMD_DO_GRIPPER: (False, lambda it: (_u8(it.param1), _u8(it.param2), 0.0, 0.0)),
 }
 # ArduPilot accepts NaN only in param4 of these (AP_Mission::sanity_check_params)
-_NAN_PARAM4 = frozenset({16, 21, 22, 84})
+_NAN_PARAM4 = frozenset({
+    C.MAV_CMD_NAV_WAYPOINT, C.MAV_CMD_NAV_LAND, C.MAV_CMD_NAV_TAKEOFF, C.MAV_CMD_NAV_VTOL_TAKEOFF,
+})
 
 
 def _loiter_turns(it: MissionItem) -> tuple[float, float, float, float]:

@@ -52,12 +52,10 @@ _COMMAND_NAMES: dict[int, str] = {
     value: "MAV_CMD_" + name[len("CMD_"):]
     for name, value in vars(mi).items() if name.startswith("CMD_") and isinstance(value, int)
 }
-# MAV_FRAME values mission_items does not name (altitude above terrain)
-_FRAME_GLOBAL_TERRAIN_ALT = 10
-_FRAME_GLOBAL_TERRAIN_ALT_INT = 11
 _FRAME_ALT_REF = {mi.FRAME_GLOBAL: "amsl", mi.FRAME_GLOBAL_INT: "amsl",
                   mi.FRAME_GLOBAL_RELATIVE_ALT: "home", mi.FRAME_GLOBAL_RELATIVE_ALT_INT: "home",
-                  _FRAME_GLOBAL_TERRAIN_ALT: "terrain", _FRAME_GLOBAL_TERRAIN_ALT_INT: "terrain"}
+                  mi.FRAME_GLOBAL_TERRAIN_ALT: "terrain",
+                  mi.FRAME_GLOBAL_TERRAIN_ALT_INT: "terrain"}
 
 
 @dataclass(frozen=True)

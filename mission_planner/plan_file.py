@@ -39,6 +39,9 @@ from mission_planner.mission_items import (
     CMD_NAV_RALLY_POINT,
     FRAME_GLOBAL,
     FRAME_GLOBAL_RELATIVE_ALT,
+    FRAME_GLOBAL_TERRAIN_ALT,
+    FRAME_GLOBAL_TERRAIN_ALT_INT,
+    GLOBAL_FRAMES,
     MAV_AUTOPILOT_ARDUPILOTMEGA,
     MAV_AUTOPILOT_PX4,
     MAV_TYPE_QUADROTOR,
@@ -95,7 +98,8 @@ def _deg(e7: int) -> float | int:
     return int(v) if v == int(v) else v
 
 
-GLOBAL_FRAMES_ALL = (0, 3, 5, 6, 10, 11)  # x/y are degE7 (params 5/6 are degrees in a .plan)
+# x/y are degE7 (params 5/6 are degrees in a .plan)
+GLOBAL_FRAMES_ALL = GLOBAL_FRAMES | {FRAME_GLOBAL_TERRAIN_ALT, FRAME_GLOBAL_TERRAIN_ALT_INT}
 
 
 def _is_positional(it: MissionItem) -> bool:

@@ -24,6 +24,7 @@ from mavlink_bridge.connection import (
     MavConnection,
     open_connection,
 )
+from mavlink_bridge.dialect import mavlink
 from mavlink_bridge.mission_client import (
     MissionClient,
     MissionError,
@@ -36,6 +37,7 @@ from mavplan.commands.missions import file_kind, load_mission_file
 from mission_planner.autopilot_storage import autopilot_name
 from mission_planner.errors import InputError
 from mission_planner.mission_items import (
+    GLOBAL_FRAMES,
     MISSION_TYPE_FENCE,
     MISSION_TYPE_MISSION,
     MISSION_TYPE_NAMES,
@@ -47,9 +49,6 @@ from mission_planner.wpl_file import write_wpl
 
 log = logging.getLogger(__name__)
 
-MAV_AUTOPILOT_ARDUPILOTMEGA = 3
-MAV_TYPE_GCS = 6
-MAV_AUTOPILOT_INVALID = 8
 TYPE_LABEL = {v: k for k, v in MISSION_TYPE_NAMES.items()}
 
 
@@ -130,11 +129,12 @@ def _find_vehicle(conn: MavConnection, url: str, sysid: int | None,
     next_beat = conn.now()
     while conn.now() < deadline:
         if conn.now() >= next_beat:
-            conn.mav.heartbeat_send(MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0, 0, 4)
+            conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                                    mavlink.MAV_STATE_ACTIVE)
             next_beat = conn.now() + 1.0
         msg = conn.recv(min(0.2, max(0.0, deadline - conn.now())))
         if (msg is not None and msg.get_type() == "HEARTBEAT"
-                and msg.autopilot != MAV_AUTOPILOT_INVALID
+                and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID
                 and (sysid is None or msg.get_srcSystem() == sysid)):
             return int(msg.get_srcSystem()), int(msg.autopilot)
     who = f"no heartbeat from system {sysid}" if sysid is not None else "no vehicle heard"
@@ -269,13 +269,14 @@ def _home(client: MissionClient, mission: list[MissionItem]) -> tuple[float, flo
         h = mission[0]
         return h.x / 1e7, h.y / 1e7, h.z
     conn = client.conn
-    conn.mav.command_long_send(client.target_system, client.target_component, 512, 0, 242,
-                               0, 0, 0, 0, 0, 0)
+    conn.mav.command_long_send(client.target_system, client.target_component,
+                               mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
+                               mavlink.MAVLINK_MSG_ID_HOME_POSITION, 0, 0, 0, 0, 0, 0)
     msg = conn.recv_match(lambda m: m.get_type() == "HOME_POSITION"
                           and m.get_srcSystem() == client.target_system, 1.0)
     if msg is not None:
         return msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0
     for it in mission:
-        if it.frame in (0, 3, 5, 6) and (it.x or it.y):
+        if it.frame in GLOBAL_FRAMES and (it.x or it.y):
             return it.x / 1e7, it.y / 1e7, 0.0
     return 0.0, 0.0, 0.0

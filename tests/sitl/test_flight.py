@@ -9,6 +9,7 @@ from typing import Any
 
 import pytest
 
+from mavlink_bridge.dialect import mavlink as M
 from mavlink_bridge.observations import ObservationReceiver
 from mission_planner.geofence import build_fence
 from mission_planner.habitat import sense_block, truth_occupancy
@@ -54,8 +55,8 @@ def test_ideal_flight_over_udp_senses_each_cell_with_model_timing(small: Scenari
     items = build_mission(small, 1, PATH).items
     with f:
         assert gcs.upload(1, items).type == 0
-        assert gcs.command(1, 400, 1.0).result == 0
-        assert gcs.command(1, 176, 1, 4, 4).result == 0
+        assert gcs.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0).result == 0
+        assert gcs.command(1, M.MAV_CMD_DO_SET_MODE, 1, 4, 4).result == 0
         assert gcs.wait("MISSION_CURRENT", timeout=30,
                         pred=lambda m: m.mission_state == 5) is not None
     rx = ObservationReceiver(grid_size=(small.grid.nx, small.grid.ny))
@@ -218,26 +219,26 @@ def test_commanded_takeoff_hold_reposition_rtl_and_land(small: Scenario) -> None
     from sitl.vehicle import Vehicle
 
     v = Vehicle(small, small.fleet.uavs[0], 1, None)
-    assert _cmd(v, 400, 1.0) == 0
-    assert _cmd(v, 22, *([math.nan] * 6), 15.0) == 0  # take off to 15 m
+    assert _cmd(v, M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) == 0
+    assert _cmd(v, M.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 6), 15.0) == 0  # take off to 15 m
     _run(v, 1.0)
     assert v.nav.st.alt == pytest.approx(15.0) and v.nav.sub == SUB_LOITER
     lat, lon = v.georef.cell_center((3, 2))
-    assert _cmd(v, 192, -1.0, 0.0, 0.0, math.nan, lat, lon, 20.0) == 0  # DO_REPOSITION
+    assert _cmd(v, M.MAV_CMD_DO_REPOSITION, -1.0, 0.0, 0.0, math.nan, lat, lon, 20.0) == 0
     _run(v, 20.0)
     s = small.grid.cell_size_m
     # COMMAND_LONG carries lat/lon as float32 (~0.5 m here); COMMAND_INT would be exact
     assert math.hypot(v.nav.st.x - 3.5 * s, v.nav.st.y - 2.5 * s) < 1.0
     assert v.nav.st.alt == pytest.approx(20.0)
-    assert _cmd(v, 20) == 0  # RTL: home and land
+    assert _cmd(v, M.MAV_CMD_NAV_RETURN_TO_LAUNCH) == 0  # RTL: home and land
     _run(v, 20.0)
     assert v.nav.st.on_ground and math.hypot(v.nav.st.x - v.home_xy[0],
                                              v.nav.st.y - v.home_xy[1]) < 1e-6
     _run(v, 3.0)
     assert not v.nav.armed  # auto-disarm after landing
-    assert _cmd(v, 400, 1.0) == 0 and _cmd(v, 22) == 0
+    assert _cmd(v, M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) == 0 and _cmd(v, M.MAV_CMD_NAV_TAKEOFF) == 0
     _run(v, 1.0)
-    assert _cmd(v, 21) == 0  # LAND where it is
+    assert _cmd(v, M.MAV_CMD_NAV_LAND) == 0  # LAND where it is
     _run(v, 1.0)
     assert v.nav.st.on_ground
 
@@ -249,10 +250,10 @@ def test_pause_and_continue_a_mission(small: Scenario) -> None:
     v.load_plan(build_mission(small, 1, PATH).items)
     assert v.arm_and_start()
     _run(v, 5.0)
-    assert _cmd(v, 193, 0.0) == 0  # pause: hold where it is
+    assert _cmd(v, M.MAV_CMD_DO_PAUSE_CONTINUE, 0.0) == 0  # pause: hold where it is
     x, y = v.nav.st.x, v.nav.st.y
     _run(v, 5.0)
     assert (v.nav.st.x, v.nav.st.y) == (x, y) and v.nav.mission_state() == 4  # PAUSED
-    assert _cmd(v, 193, 1.0) == 0
+    assert _cmd(v, M.MAV_CMD_DO_PAUSE_CONTINUE, 1.0) == 0
     _run(v, 60.0)
     assert v.nav.complete

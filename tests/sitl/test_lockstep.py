@@ -51,8 +51,8 @@ def test_lockstep_holds_time_and_reports_each_centre(small: Scenario, gcs: Gcs) 
         s0 = _steps(gcs)
         assert isinstance(s0, ls.Step) and s0.step == 0 and s0.state == ls.STATE_GROUND
         assert gcs.upload(1, build_mission(sc, 1, PATH).items).type == 0
-        assert gcs.command(1, 400, 1.0).result == 0
-        assert gcs.command(1, 176, 1, 4, 4).result == 0
+        assert gcs.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0).result == 0
+        assert gcs.command(1, M.MAV_CMD_DO_SET_MODE, 1, 4, 4).result == 0
         again = _steps(gcs)
         assert again == s0  # re-sent while unacknowledged
         assert f.t == 0.0  # nothing moved before step 0 is acknowledged

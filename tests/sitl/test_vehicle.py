@@ -33,22 +33,22 @@ def test_every_command_is_acked_unknown_ones_unsupported(fleet: SitlFleet, gcs: 
     ack = gcs.command(1, 31999)
     assert ack is not None and ack.result == 3  # MAV_RESULT_UNSUPPORTED
     assert (ack.target_system, ack.target_component) == (245, 190)
-    ack = gcs.command(1, 512, 148)  # REQUEST_MESSAGE AUTOPILOT_VERSION
+    ack = gcs.command(1, M.MAV_CMD_REQUEST_MESSAGE, 148)  # REQUEST_MESSAGE AUTOPILOT_VERSION
     assert ack.result == 0
     av = gcs.wait("AUTOPILOT_VERSION")
     for bit in (4, 8, 8192, 16384, 32768):
         assert av.capabilities & bit
-    assert gcs.command(1, 512, 242).result == 0  # HOME_POSITION
+    assert gcs.command(1, M.MAV_CMD_REQUEST_MESSAGE, 242).result == 0  # HOME_POSITION
     home = gcs.wait("HOME_POSITION")
     lat, lon = georef_for(fleet.scenario.grid).cell_center(fleet.scenario.fleet.uavs[0].start)
     assert (home.latitude, home.longitude) == (round(lat * 1e7), round(lon * 1e7))
-    assert gcs.command(1, 511, 245, 1e6).result == 0  # SET_MESSAGE_INTERVAL
-    assert gcs.command(1, 512, 300).result == 0
+    assert gcs.command(1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 245, 1e6).result == 0
+    assert gcs.command(1, M.MAV_CMD_REQUEST_MESSAGE, 300).result == 0
     assert gcs.wait("PROTOCOL_VERSION").max_version == 200
 
 
 def test_command_for_another_system_is_ignored(inproc_fleet: Fleet, gcs: Gcs) -> None:
-    assert gcs.command(7, 400, 1.0, timeout=0.5) is None
+    assert gcs.command(7, M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, timeout=0.5) is None
     assert inproc_fleet.vehicles[0].stats.rx_not_for_us == 1
 
 
@@ -64,19 +64,20 @@ def test_upload_download_roundtrip_and_mission_current(fleet: SitlFleet, gcs: Gc
     assert fleet.mission(1) == items  # and the simulator holds just that
     mc = gcs.wait("MISSION_CURRENT", pred=lambda m: m.total == len(items))
     assert mc.mission_id == ack.opaque_id and mc.mission_state == 2  # NOT_STARTED
-    assert gcs.command(1, 224, 2).result == 0  # DO_SET_MISSION_CURRENT
+    assert gcs.command(1, M.MAV_CMD_DO_SET_MISSION_CURRENT, 2).result == 0  # DO_SET_MISSION_CURRENT
     assert gcs.wait("MISSION_CURRENT", pred=lambda m: m.seq == 2) is not None
     ack2 = gcs.upload(1, items)  # identical: the current item is kept
     assert ack2.opaque_id == ack.opaque_id
     assert gcs.wait("MISSION_CURRENT", timeout=3).seq == 2
-    assert gcs.command(1, 224, 99).result == 2  # DENIED: not in the mission
+    # not in the mission
+    assert gcs.command(1, M.MAV_CMD_DO_SET_MISSION_CURRENT, 99).result == M.MAV_RESULT_DENIED
 
 
 def test_arm_start_fly_to_completion(fleet: SitlFleet, gcs: Gcs, small: Scenario) -> None:
     items = build_mission(small, 1, [(0, 2), (1, 2), (2, 2)]).items
     assert gcs.upload(1, items).type == 0
-    assert gcs.command(1, 400, 1.0).result == 0
-    assert gcs.command(1, 176, 1, 4, 4).result == 0  # DO_SET_MODE AUTO.MISSION
+    assert gcs.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0).result == 0
+    assert gcs.command(1, M.MAV_CMD_DO_SET_MODE, 1, 4, 4).result == 0  # DO_SET_MODE AUTO.MISSION
     done = gcs.wait("MISSION_CURRENT", timeout=30, pred=lambda m: m.mission_state == 5)
     assert done is not None
     reached = sorted({m.seq for m in gcs.log if m.get_type() == "MISSION_ITEM_REACHED"})
@@ -90,13 +91,14 @@ def test_arm_start_fly_to_completion(fleet: SitlFleet, gcs: Gcs, small: Scenario
 
 
 def test_disarm_in_air_is_denied_and_takeoff_needs_arming(fleet: SitlFleet, gcs: Gcs) -> None:
-    assert gcs.command(1, 22, *([math.nan] * 7)).result == 1  # TEMPORARILY_REJECTED
-    assert gcs.command(1, 400, 1.0).result == 0
-    assert gcs.command(1, 22, *([math.nan] * 7)).result == 0
+    assert (gcs.command(1, M.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 7)).result
+            == M.MAV_RESULT_TEMPORARILY_REJECTED)
+    assert gcs.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0).result == 0
+    assert gcs.command(1, M.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 7)).result == 0
     assert gcs.wait("EXTENDED_SYS_STATE", timeout=10,
                     pred=lambda m: m.landed_state == 2) is not None
-    assert gcs.command(1, 400, 0.0).result == 2  # DENIED in the air
-    assert gcs.command(1, 400, 0.0, 21196.0).result == 0  # forced
+    assert gcs.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0.0).result == 2  # DENIED in the air
+    assert gcs.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, 21196.0).result == 0  # forced
 
 
 def test_telemetry_streams_arrive(fleet: SitlFleet, gcs: Gcs) -> None:
