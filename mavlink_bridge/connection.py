@@ -198,10 +198,6 @@ class MavConnection:
     def add_listener(self, fn: Callable[[Any], None]) -> None:
         self._listeners.append(fn)
 
-    def remove_listener(self, fn: Callable[[Any], None]) -> None:
-        if fn in self._listeners:
-            self._listeners.remove(fn)
-
     def recv(self, timeout: float = 0.0) -> Any | None:
         """Next good message, waiting at most `timeout` seconds (transport clock)."""
         if self._queue:

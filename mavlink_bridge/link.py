@@ -192,9 +192,6 @@ class SimScheduler:
             fn()
         return True
 
-    def run_for(self, seconds: float) -> None:
-        self.run_until(lambda: False, self._now + seconds)
-
 
 class SimEndpoint:
     """One end of an in-process link; a datagram transport for MavConnection.
@@ -323,10 +320,6 @@ class UdpLinkProxy:
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
-
-    def serve_forever(self) -> None:
-        """Run in the calling thread until stop() (from another thread) or Ctrl-C."""
-        self._run()
 
     def _schedule(self, model: LinkModel, sock: socket.socket, data: bytes,
                   addr: tuple[str, int]) -> None:

@@ -115,15 +115,6 @@ class MissionTimeout(MissionError):
     """The vehicle stopped answering."""
 
 
-class MissionVerifyError(MissionError):
-    """The plan on the vehicle differs from the one sent."""
-
-    def __init__(self, differences: list[str]) -> None:
-        super().__init__("plan on the vehicle differs: " + "; ".join(differences[:3])
-                         + (f" (+{len(differences) - 3} more)" if len(differences) > 3 else ""))
-        self.differences = differences
-
-
 @dataclass(frozen=True)
 class MissionTiming:
     """Timer bounds; the spec recommends 250 ms per item, 1.5 s, 5 retries

@@ -81,14 +81,6 @@ class MissionItem:
     def __hash__(self) -> int:
         return hash((self.seq, self.command, self.x, self.y, self.mission_type))
 
-    @property
-    def lat_deg(self) -> float:
-        return self.x / 1e7
-
-    @property
-    def lon_deg(self) -> float:
-        return self.y / 1e7
-
     def with_seq(self, seq: int, current: int | None = None) -> MissionItem:
         return replace(self, seq=seq, current=self.current if current is None else current)
 

@@ -8,6 +8,7 @@ which turns that skip into a failure: a missing file or a moved folder cannot pa
 from __future__ import annotations
 
 import os
+import socket
 from collections.abc import Callable
 from pathlib import Path
 
@@ -39,3 +40,38 @@ def shared_dir() -> Path:
 def shared_file() -> Callable[[str], Path]:
     """shared_file("data/qgc/x.plan"): that file of ../shared/, or skip / fail naming it."""
     return lambda rel: need_shared(SHARED / rel)
+
+
+def free_udp_port() -> int:
+    """A UDP port of 127.0.0.1 that was free a moment ago (bound and released)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def free_tcp_port() -> int:
+    """A TCP port of 127.0.0.1 that was free a moment ago (bound and released)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def free_udp_block(n: int, tries: int = 50) -> int:
+    """A base port P with P..P+n-1 free (bound and released at once)."""
+    for _ in range(tries):
+        base = free_udp_port()
+        if base + n > 65535:
+            continue
+        socks = []
+        try:
+            for p in range(base, base + n):
+                t = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(t)
+                t.bind(("127.0.0.1", p))
+            return base
+        except OSError:
+            continue
+        finally:
+            for t in socks:
+                t.close()
+    raise RuntimeError("no free block of UDP ports")

@@ -13,8 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import REPO
-from tests.sitl.helpers import free_udp_block
+from tests.conftest import REPO, free_udp_block
 
 
 def python_blocks(text: str) -> list[str]:

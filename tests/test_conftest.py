@@ -59,3 +59,18 @@ def test_reference_data_is_there_when_required() -> None:
         pytest.skip(f"{REQUIRE_SHARED} not set (only CI insists on ../shared/)")
     assert (SHARED / "data" / "qgc" / "qgroundcontrol_sample.plan").is_file()
     assert (SHARED / "data" / "qgc" / "qgroundcontrol_sample_with_survey.plan").is_file()
+
+
+def test_free_udp_block_gives_consecutive_bindable_ports() -> None:
+    import socket
+
+    from tests.conftest import free_udp_block
+
+    base = free_udp_block(4)
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(4)]
+    try:
+        for k, s in enumerate(socks):
+            s.bind(("127.0.0.1", base + k))
+    finally:
+        for s in socks:
+            s.close()

@@ -17,6 +17,7 @@ from mavlink_bridge.observations import (
     tunnel_payload,
 )
 from mission_planner.errors import InputError
+from tests.conftest import free_udp_port
 
 
 class Buf:
@@ -135,16 +136,8 @@ def test_parse_url_accepts_usual_forms() -> None:
     assert parse_url("tcp:localhost:5760") == ("tcp", "localhost", 5760)
 
 
-def _free_udp_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return int(port)
-
-
 def test_udp_loopback_round_trip_with_extension_fields() -> None:
-    port = _free_udp_port()
+    port = free_udp_port()
     server = open_connection(f"udpin:127.0.0.1:{port}", 1, 1)
     client = open_connection(f"udpout:127.0.0.1:{port}", 245, 190)
     try:
@@ -160,7 +153,7 @@ def test_udp_loopback_round_trip_with_extension_fields() -> None:
 
 
 def test_udpin_can_be_preseeded_with_a_peer() -> None:
-    port, peer_port = _free_udp_port(), _free_udp_port()
+    port, peer_port = free_udp_port(), free_udp_port()
     peer = open_connection(f"udpin:127.0.0.1:{peer_port}", 245, 190)
     vehicle = open_connection(f"udpin:127.0.0.1:{port}", 1, 1,
                               clients=[("127.0.0.1", peer_port)])

@@ -5,7 +5,6 @@ and mavplan's SITL (a separate process)."""
 from __future__ import annotations
 
 import asyncio
-import socket
 import subprocess
 import sys
 
@@ -15,19 +14,12 @@ from mavlink_bridge.connection import open_connection
 from mavlink_bridge.link import LinkConfig, LinkModel, UdpLinkProxy
 from mavlink_bridge.mission_client import MissionClient, compare_plans
 from mission_planner.mission_items import MissionItem
+from tests.conftest import free_udp_port
 from tests.mavlink_bridge.helpers import make_mission
 
 pytestmark = pytest.mark.slow
 
 BAD = {"loss": 0.2, "dup": 0.1, "reorder": 0.1, "latency_ms": 2.0}
-
-
-def _free_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = int(s.getsockname()[1])
-    s.close()
-    return port
 
 
 def _reseed(proxy: UdpLinkProxy, seed: int) -> None:
@@ -50,7 +42,7 @@ def test_uploads_to_mavsdk_mission_server_through_a_bad_link() -> None:
     seeds = range(8)
 
     async def scenario() -> list[tuple[int, list[str], int]]:
-        listen, gport = _free_port(), _free_port()
+        listen, gport = free_udp_port(), free_udp_port()
         proxy = UdpLinkProxy(("127.0.0.1", listen), ("127.0.0.1", gport),
                              LinkConfig(seed=99)).start()
         cfg = Configuration.create_with_component_type(ComponentType.AUTOPILOT)
@@ -82,7 +74,7 @@ def test_uploads_to_mavsdk_mission_server_through_a_bad_link() -> None:
 
 
 def test_upload_and_verify_against_the_sitl_through_a_bad_link() -> None:
-    remote, base, gport = _free_port(), _free_port(), _free_port()
+    remote, base, gport = free_udp_port(), free_udp_port(), free_udp_port()
     proc = subprocess.Popen(
         [sys.executable, "-m", "mavplan", "sitl", "small", "--base-port", str(base),
          "--remote-base-port", str(remote), "--duration", "120"],

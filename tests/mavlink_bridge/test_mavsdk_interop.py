@@ -3,23 +3,15 @@
 from __future__ import annotations
 
 import asyncio
-import socket
 
 import pytest
 
 from mavlink_bridge.connection import open_connection
 from mavlink_bridge.mission_client import MissionClient, compare_plans
+from tests.conftest import free_udp_port
 from tests.mavlink_bridge.helpers import make_mission
 
 pytestmark = pytest.mark.slow
-
-
-def _free_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = int(s.getsockname()[1])
-    s.close()
-    return port
 
 
 def test_upload_download_set_current_with_mavsdk_server() -> None:
@@ -31,7 +23,7 @@ def test_upload_download_set_current_with_mavsdk_server() -> None:
     items = make_mission(30)
 
     async def scenario() -> tuple[list, int]:
-        port = _free_port()
+        port = free_udp_port()
         cfg = Configuration.create_with_component_type(ComponentType.AUTOPILOT)
         async with Mavsdk(cfg) as veh:
             await veh.add_any_connection(f"udpout://127.0.0.1:{port}")

@@ -17,6 +17,7 @@ from mavplan.cli import main
 from mission_planner.mission_items import MissionItem
 from mission_planner.plan_file import make_plan, read_plan, write_plan
 from mission_planner.wpl_file import read_wpl
+from tests.conftest import free_udp_port
 from tests.mavlink_bridge.helpers import make_mission
 
 pytestmark = pytest.mark.slow
@@ -24,20 +25,12 @@ pytestmark = pytest.mark.slow
 HOME = (47.397742, 8.545594, 488.0)
 
 
-def free_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = int(s.getsockname()[1])
-    s.close()
-    return port
-
-
 class Vehicle:
     """A FakeVehicle bound to its own port, sending to the GCS port (PX4 style)."""
 
     def __init__(self, key: bytes | None = None, cls: type[FakeVehicle] = FakeVehicle,
                  **kw) -> None:
-        self.gcs_port, self.port = free_port(), free_port()
+        self.gcs_port, self.port = free_udp_port(), free_udp_port()
         signing = SigningConfig(key) if key else None
         self.conn = open_connection(f"udpin:127.0.0.1:{self.port}", 1, 1, signing,
                                     clients=[("127.0.0.1", self.gcs_port)])
@@ -106,7 +99,7 @@ def test_vehicle_refusal_is_one_line_exit_2(plan_file: Path, capsys) -> None:
 
 
 def test_no_vehicle_is_one_line_exit_2(plan_file: Path, capsys) -> None:
-    url = f"udpin:127.0.0.1:{free_port()}"
+    url = f"udpin:127.0.0.1:{free_udp_port()}"
     rc = main(["upload", str(plan_file), "--connect", url, "--timeout", "0.5"])
     err = capsys.readouterr().err
     assert rc == 2 and err == f"mavplan: error: --connect {url}: no vehicle heard within 0.5 s\n"
@@ -140,7 +133,7 @@ def test_signed_upload(plan_file: Path, tmp_path: Path, capsys) -> None:
 def test_link_command_proxies_an_upload(plan_file: Path, capsys) -> None:
     with Vehicle() as v:
         # vehicle -> proxy(listen = GCS port) -> our GCS on another port
-        gcs_port = free_port()
+        gcs_port = free_udp_port()
         proc = subprocess.Popen(
             [sys.executable, "-m", "mavplan", "link", "--listen", f"127.0.0.1:{v.gcs_port}",
              "--to", f"127.0.0.1:{gcs_port}", "--link-loss", "0.2", "--link-dup", "0.1",

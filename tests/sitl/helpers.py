@@ -149,26 +149,3 @@ class Gcs:
 def _seq_is(seq: int) -> Callable[[Any], bool]:
     return lambda m: bool(m.seq == seq)
 
-
-def free_udp_block(n: int, tries: int = 50) -> int:
-    """A base port P with P..P+n-1 free (bound and released at once)."""
-    for _ in range(tries):
-        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        s.bind(("127.0.0.1", 0))
-        base = s.getsockname()[1]
-        s.close()
-        if base + n > 65535:
-            continue
-        socks = []
-        try:
-            for p in range(base, base + n):
-                t = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(t)
-                t.bind(("127.0.0.1", p))
-            return base
-        except OSError:
-            continue
-        finally:
-            for t in socks:
-                t.close()
-    raise RuntimeError("no free block of UDP ports")

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.sitl.helpers import free_udp_block
+from tests.conftest import free_udp_block
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(60)]
 

@@ -97,7 +97,7 @@ def test_lockstep_cli_flag_prints_lockstep(tmp_path: Any) -> None:
     import sys
     from pathlib import Path
 
-    from tests.sitl.helpers import free_udp_block
+    from tests.conftest import free_udp_block
 
     root = Path(__file__).resolve().parents[2]
     base = free_udp_block(3)

@@ -11,7 +11,6 @@ to bind loopback).
 from __future__ import annotations
 
 import os
-import socket
 import subprocess
 import time
 from pathlib import Path
@@ -22,6 +21,7 @@ from mavplan.cli import main
 from mission_planner.mission_builder import build_mission
 from mission_planner.scenario import load_scenario
 from mission_planner.wpl_file import write_wpl
+from tests.conftest import free_udp_port
 
 BINARY = os.environ.get("ARDUPILOT_SITL", "")
 pytestmark = [
@@ -32,20 +32,12 @@ pytestmark = [
 ]
 
 
-def _free_udp_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = int(s.getsockname()[1])
-    s.close()
-    return port
-
-
 def test_upload_verify_passes_against_real_arducopter(tmp_path: Path, capsys) -> None:
     sc = load_scenario("small")
     build = build_mission(sc, 1, [(0, 2), (1, 3), (2, 3), (3, 4), (4, 4)], "ardupilot")
     wpl = tmp_path / "uav1.waypoints"
     write_wpl(wpl, build.items, build.home, "ardupilot")
-    port = _free_udp_port()
+    port = free_udp_port()
     lat, lon, _ = build.home
     proc = subprocess.Popen(
         [BINARY, "--model", "quad", "--speedup", "5", "-I", "7", "--wipe",

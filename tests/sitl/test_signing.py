@@ -28,18 +28,11 @@ from sitl.cli import build_parser, options_from_args
 from sitl.fleet import Fleet, FleetOptions
 from sitl.vehicle import Vehicle, VehicleOptions
 from sitl.wire import FrameEncoder, FrameSigner, SignatureChecker, SigningParser
+from tests.conftest import free_udp_port
 from tests.sitl.helpers import Gcs
 
 KEY = hashlib.sha256(b"mavplan sitl signing test").digest()
 OTHER = hashlib.sha256(b"not the key").digest()
-
-
-def _free_udp_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = int(s.getsockname()[1])
-    s.close()
-    return port
 
 
 def _until(cond: Callable[[], bool], timeout: float = 5.0) -> bool:
@@ -170,7 +163,7 @@ def test_bad_key_length_rejected() -> None:
 @pytest.fixture
 def signed_fleet(small: Scenario) -> Iterator[tuple[Fleet, int]]:
     """One signed vehicle sending to a free port (the client's), flying nothing yet."""
-    client_port = _free_udp_port()
+    client_port = free_udp_port()
     one = dataclasses.replace(small, fleet=dataclasses.replace(small.fleet,
                                                                uavs=small.fleet.uavs[:1]))
     f = Fleet(one, FleetOptions(speedup=5.0, local_ports=(0,), remote_ports=(client_port,),
@@ -291,7 +284,7 @@ def test_everything_the_vehicle_sends_is_signed_with_increasing_timestamps(
 
 
 def test_unsigned_fleet_unchanged(small: Scenario) -> None:
-    client_port = _free_udp_port()
+    client_port = free_udp_port()
     f = Fleet(small, FleetOptions(speedup=5.0, local_ports=(0,) * 3,
                                   remote_ports=(client_port, 1, 1)))
     conn = open_connection(f"udpin:127.0.0.1:{client_port}", 245, 190)

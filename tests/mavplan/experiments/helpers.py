@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -50,8 +49,3 @@ def mavplan(*args: str, timeout: float = 240.0) -> subprocess.CompletedProcess[s
     return subprocess.run([sys.executable, "-m", "mavplan", *args], capture_output=True,
                           text=True, timeout=timeout)
 
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])

@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 
 from mavplan.cli import main
+from tests.conftest import free_tcp_port
 from tests.mavplan.experiments.helpers import (
-    free_port,
     serial_rows,
     stored_rows,
     write_spec,
@@ -49,7 +49,7 @@ def test_dask_cluster_gives_the_local_rows(tmp_path: Path) -> None:
     from distributed import Client
 
     spec = write_spec(tmp_path, seeds=2)
-    port = free_port()
+    port = free_tcp_port()
     address = f"tcp://127.0.0.1:{port}"
     procs = []
     try:

@@ -59,11 +59,11 @@ def test_bad_flag_is_named(tmp_path: Path, capsys: pytest.CaptureFixture[str],
 
 def test_unreachable_scheduler_writes_nothing(tmp_path: Path,
                                               capsys: pytest.CaptureFixture[str]) -> None:
-    from tests.mavplan.experiments.helpers import free_port
+    from tests.conftest import free_tcp_port
 
     spec = write_spec(tmp_path)
     out = tmp_path / "out"
-    address = f"tcp://127.0.0.1:{free_port()}"
+    address = f"tcp://127.0.0.1:{free_tcp_port()}"
     _fails(capsys, ["experiment", str(spec), "--out", str(out), "--scheduler", address],
            f"--scheduler: cannot reach {address}", out)
 
