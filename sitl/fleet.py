@@ -123,6 +123,13 @@ class FleetOptions:
             return r[0] if len(r) == 1 else r[i]
         return r
 
+    def boot_s(self, n: int) -> float:
+        """Simulated seconds until every vehicle of n that boots (ArduPilot: GPS, EKF) is
+        ready to arm; lockstep's step 0 holds time only after that. A vehicle that never
+        gets ready is not waited for."""
+        return max((r for i in range(n) if self.autopilot_of(i, n) == "ardupilot"
+                    and math.isfinite(r := self.ready_after_of(i, n))), default=0.0)
+
     def autopilot_of(self, i: int, n: int) -> str:
         """The autopilot of vehicle i (0-based) of n: one entry for all, or one each."""
         if len(self.autopilot) == 1:
@@ -297,7 +304,10 @@ class Fleet:
                     next_sample = now + 0.5
                 if opts.lockstep:
                     target = math.inf if not lockstep.waiting else self.t
-                    if lockstep.step < 0:
+                    boot = opts.boot_s(len(self.vehicles)) if lockstep.step < 0 else 0.0
+                    if boot > 0.0 and self.t <= boot:
+                        target = boot + dt  # boot first: no agent can start before
+                    elif lockstep.step < 0:
                         lockstep.issue(now, self.t)  # step 0: everyone on the ground
                         target = self.t
                 else:

@@ -153,7 +153,7 @@ class Vehicle:
         self.ap.attach(self)
         self.server = self.ap.make_server(self)
         self.params = ParamServer(sysid, self.compid, self.ap.params(), self.send_msg,
-                                  self.ap.param_changed)
+                                  self.ap.param_changed, c_cast=self.ap.param_c_cast)
         self._commands: dict[int, Handler] = {**COMMANDS, **self.ap.commands()}
         self.sensing = Sensing(self)
         self.obs_rx = ObservationReceiver(grid_size=(scenario.grid.nx, scenario.grid.ny))
