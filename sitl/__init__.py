@@ -6,9 +6,8 @@ docs/api.md. Names are imported on first use.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
-from mission_planner.lazy_exports import install
+import importlib
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from sitl.fleet import Fleet, FleetOptions
@@ -19,4 +18,16 @@ _WHERE = {"Fleet": "fleet", "FleetOptions": "fleet", "Vehicle": "vehicle",
 
 __all__ = ["Fleet", "FleetOptions", "Vehicle", "VehicleOptions"]
 
-__getattr__, __dir__ = install(__name__, _WHERE)
+
+
+def __getattr__(name: str) -> Any:  # PEP 562: import on first use (the plugin stays light)
+    sub = _WHERE.get(name)
+    if sub is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{sub}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_WHERE))
