@@ -11,3 +11,42 @@ from __future__ import annotations
 import os
 
 os.environ["MAVLINK20"] = "1"
+
+import importlib  # noqa: E402  (after MAVLINK20)
+from typing import TYPE_CHECKING, Any  # noqa: E402
+
+if TYPE_CHECKING:
+    from mavlink_bridge.connection import MavConnection, open_connection
+    from mavlink_bridge.mission_client import (
+        MissionClient,
+        MissionError,
+        MissionTimeout,
+        MissionTransferError,
+        UploadResult,
+    )
+    from mavlink_bridge.signing import SigningConfig
+
+_WHERE = {
+    "MissionClient": "mission_client", "MissionError": "mission_client",
+    "MissionTimeout": "mission_client", "MissionTransferError": "mission_client",
+    "UploadResult": "mission_client",
+    "MavConnection": "connection", "open_connection": "connection",
+    "SigningConfig": "signing",
+}
+
+__all__ = ["MavConnection", "MissionClient", "MissionError", "MissionTimeout",
+           "MissionTransferError", "SigningConfig", "UploadResult", "open_connection"]
+
+
+
+def __getattr__(name: str) -> Any:  # PEP 562: import on first use (no dialect until then)
+    sub = _WHERE.get(name)
+    if sub is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{sub}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_WHERE))

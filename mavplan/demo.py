@@ -26,10 +26,11 @@ from mavplan.daemon.comms_link import CLOCK_TOLERANCE_S
 from mavplan.procs import free_port_blocks, stop_process
 from mavplan.report import table2
 from mission_planner.errors import InputError
+from mission_planner.fleet_plan import plan_fleet
 from mission_planner.habitat import Belief
 from mission_planner.metrics import Flight, Heard, Visit, evaluate
 from mission_planner.scenario import Scenario
-from mission_planner.simulate import MissionPlanner, RunConfig, fleet_mean, hindsight_paths
+from mission_planner.simulate import MissionPlanner, RunConfig, fleet_mean
 
 MAX_PARALLEL_FLEET = 40  # a free port block (mavplan.procs) holds 40 vehicles
 
@@ -185,7 +186,8 @@ def fly_once(opts: DemoOptions, cfg: RunConfig, work: Path, stream: IO[str],
                        "--exit-when-done", "--report", str(report_path), "--status-every",
                        "0.5", "--missions-dir", str(opts.out / "missions" / tag),
                        "--tlog-dir", str(opts.out / "tlogs" / tag)]
-    daemon_cmd += ["--w", str(cfg.w)] if cfg.w is not None else ["--bound", str(cfg.bound)]
+    p = cfg.planner
+    daemon_cmd += ["--w", str(p.w)] if p.w is not None else ["--bound", str(p.bound)]
     daemon_cmd += opts.planner_flags
     daemon_cmd += ["--autopilot", opts.autopilot if "," not in opts.autopilot else "auto",
                    "--sensor", opts.sensor, "--seed", str(opts.seed)]
@@ -240,9 +242,10 @@ def run_doc(opts: DemoOptions, cfg: RunConfig, report: dict[str, Any]) -> dict[s
                        use_model_times=opts.lockstep and opts.model == "ideal",
                        heard=heard_from_report(report), heard_tolerance_s=CLOCK_TOLERANCE_S)
     mp = MissionPlanner(sc, cfg)
+    p = cfg.planner
     doc: dict[str, Any] = {
-        "w": cfg.w, "bound": cfg.bound, "psi": mp.psi, "criterion": cfg.criterion,
-        "cost": cfg.cost, "lethal": opts.lethal, "seed": opts.seed,
+        "w": p.w, "bound": p.bound, "psi": mp.psi, "criterion": p.criterion,
+        "cost": p.cost, "lethal": opts.lethal, "seed": opts.seed,
         "uavs": [u.to_json() for u in results]}
     doc["changes"] = sorted((c for u in report["uavs"] for c in u.get("schedule", [])),
                             key=lambda c: (c["applied_s"], c["uav"]))
@@ -276,7 +279,7 @@ def _figures(opts: DemoOptions, cfg: RunConfig, doc: dict[str, Any],
                       for c in doc.get("changes", [])])
     final = Belief.from_scenario(sc)
     final.observe([((c[0], c[1]), bool(c[2])) for u in report["uavs"] for c in u["belief"]])
-    hind = hindsight_paths(sc, cfg, final)
+    hind = plan_fleet(sc, cfg, final).paths
     draw_paths(sc, hind, f"{sc.name}: paths with final knowledge at take-off, {cfg.label}",
                opts.out / f"{sc.name}_{tag}_hindsight.png")
 

@@ -16,6 +16,8 @@ FRAME_MISSION = 2
 FRAME_GLOBAL_RELATIVE_ALT = 3
 FRAME_GLOBAL_INT = 5
 FRAME_GLOBAL_RELATIVE_ALT_INT = 6
+FRAME_GLOBAL_TERRAIN_ALT = 10
+FRAME_GLOBAL_TERRAIN_ALT_INT = 11
 
 # MAV_CMD
 CMD_NAV_WAYPOINT = 16
@@ -78,14 +80,6 @@ class MissionItem:
 
     def __hash__(self) -> int:
         return hash((self.seq, self.command, self.x, self.y, self.mission_type))
-
-    @property
-    def lat_deg(self) -> float:
-        return self.x / 1e7
-
-    @property
-    def lon_deg(self) -> float:
-        return self.y / 1e7
 
     def with_seq(self, seq: int, current: int | None = None) -> MissionItem:
         return replace(self, seq=seq, current=self.current if current is None else current)

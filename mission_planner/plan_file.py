@@ -39,6 +39,9 @@ from mission_planner.mission_items import (
     CMD_NAV_RALLY_POINT,
     FRAME_GLOBAL,
     FRAME_GLOBAL_RELATIVE_ALT,
+    FRAME_GLOBAL_TERRAIN_ALT,
+    FRAME_GLOBAL_TERRAIN_ALT_INT,
+    GLOBAL_FRAMES,
     MAV_AUTOPILOT_ARDUPILOTMEGA,
     MAV_AUTOPILOT_PX4,
     MAV_TYPE_QUADROTOR,
@@ -95,7 +98,8 @@ def _deg(e7: int) -> float | int:
     return int(v) if v == int(v) else v
 
 
-GLOBAL_FRAMES_ALL = (0, 3, 5, 6, 10, 11)  # x/y are degE7 (params 5/6 are degrees in a .plan)
+# x/y are degE7 (params 5/6 are degrees in a .plan)
+GLOBAL_FRAMES_ALL = GLOBAL_FRAMES | {FRAME_GLOBAL_TERRAIN_ALT, FRAME_GLOBAL_TERRAIN_ALT_INT}
 
 
 def _is_positional(it: MissionItem) -> bool:
@@ -205,8 +209,21 @@ def atomic_write_text(path: Path, text: str) -> None:
         raise
 
 
-def write_plan(path: Path, data: PlanData) -> None:
-    """Write `data` atomically; MissionFileError if it cannot be represented."""
+def write_plan(path: Path | str, data: PlanData) -> None:
+    """Write `data` as a QGroundControl `.plan`, atomically (docs/missions.md).
+
+    Parameters
+    ----------
+    path : Path or str
+        Where; replaced whole or not at all.
+    data : PlanData
+        From `make_plan` or `read_plan`.
+
+    Raises
+    ------
+    MissionFileError
+        An item cannot be represented in the format.
+    """
     atomic_write_text(Path(path), plan_to_json(data, str(path)))
 
 
@@ -600,5 +617,23 @@ def read_text(path: Path | str) -> str:
 
 
 def read_plan(path: Path | str, autopilot: str | None = None) -> PlanData:
-    """Read a .plan file (ours or QGroundControl's); MissionFileError names what is wrong."""
+    """Read a .plan file (ours or QGroundControl's).
+
+    Parameters
+    ----------
+    path : Path or str
+        The `.plan` (JSON) file.
+    autopilot : {"px4", "ardupilot"}, optional
+        The flavour to read it as; default: the file's firmwareType.
+
+    Returns
+    -------
+    PlanData
+        The mission, fence and rally items, the home position and the plan metadata.
+
+    Raises
+    ------
+    MissionFileError
+        The file cannot be read, or a field is wrong (the message names it).
+    """
     return parse_plan(read_text(path), str(path), autopilot)

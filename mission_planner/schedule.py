@@ -51,15 +51,14 @@ class ChangeRecord:
 
 def planner_of(run: RunConfig) -> PlannerConfig:
     """The planner settings of a run."""
-    return PlannerConfig(w=run.w, bound=run.bound, w_step=run.w_step, criterion=run.criterion,
-                         psi=run.psi, cost=run.cost, search=run.search)
+    return run.planner
 
 
 def run_with(run: RunConfig, planner: PlannerConfig) -> RunConfig:
-    """`run` flying `planner`'s settings (RunConfig holds w = None in bound mode)."""
-    return replace(run, w=None if planner.bound is not None else planner.fixed_w,
-                   bound=planner.bound, w_step=planner.w_step, criterion=planner.criterion,
-                   psi=planner.psi, cost=planner.cost, search=planner.search)
+    """`run` flying `planner`'s settings, w written as `RunConfig.from_scenario` writes it
+    (None in bound mode, the number in fixed mode), so that equal settings compare equal."""
+    w = None if planner.bound is not None else planner.fixed_w
+    return replace(run, planner=replace(planner, w=w))
 
 
 def check_schedule(changes: Sequence[PlannerChange], uav_ids: Iterable[int],

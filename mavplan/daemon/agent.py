@@ -34,7 +34,6 @@ from mavplan.daemon.control import ChangeEffect, PlannerControl, SettingsChange,
 from mavplan.daemon.ground import GroundLink
 from mavplan.daemon.knowledge import Knowledge
 from mavplan.daemon.lifecycle import FlightLifecycle
-from mavplan.daemon.planner_params import planner_config, with_planner
 from mavplan.daemon.replanner import Replanner
 from mavplan.daemon.report import AgentReport, ChangeRecord, ReplanRecord
 from mavplan.daemon.scheduled import ScheduleFollower
@@ -47,6 +46,7 @@ from mavplan.daemon.tracker import PlanTracker
 from mavplan.daemon.vehicle import VehicleLink
 from mission_planner.metrics import Flight
 from mission_planner.scenario import Scenario, UavSpec
+from mission_planner.schedule import planner_of, run_with
 from mission_planner.simulate import RunConfig
 
 log = logging.getLogger(__name__)
@@ -118,12 +118,12 @@ class Agent:
             pump=self._pump_for, stopped=self.stop_event.is_set, missions_dir=opts.missions_dir)
         self.started_at = time.monotonic()
         self.control = PlannerControl(
-            self.agent_id, self.uav_id, planner_config(opts.run),
+            self.agent_id, self.uav_id, planner_of(opts.run),
             None if opts.ground is None else opts.ground.component(self.agent_id))
         self._settings: deque[SettingsChange] = deque()
         if self.knowledge.planner_record is not None:   # settings in force before a restart
             self.control.restore(self.knowledge.planner_record)
-            self.replanner.reconfigure(with_planner(opts.run, self.control.config))
+            self.replanner.reconfigure(run_with(opts.run, self.control.config))
             self.log.info("resumed planner settings: %s", self.control.config)
         self.schedule = ScheduleFollower(sc, self.spec)   # the scenario's [[planner.change]]
 
@@ -211,7 +211,7 @@ class Agent:
                                           [v.cell for v in self.report.flight.visits])
         if trigger is None:
             return
-        self.control.follow(planner_config(self.replanner.config))
+        self.control.follow(planner_of(self.replanner.config))
         kn = self.knowledge
         if kn.dirty:
             kn.dirty_trigger = f"{kn.dirty_trigger}, {trigger}"
@@ -244,10 +244,10 @@ class Agent:
             self.flight.started = True
             self.schedule.at_take_off(self.replanner)   # and the changes flown through
             self.schedule.at_centre(self.replanner, [v.cell for v in self.report.flight.visits])
-            self.control.follow(planner_config(self.replanner.config))
+            self.control.follow(planner_of(self.replanner.config))
         else:
             self.schedule.at_take_off(self.replanner)   # changes at t_s = 0
-            self.control.follow(planner_config(self.replanner.config))
+            self.control.follow(planner_of(self.replanner.config))
             if not self.flight.take_off(self.replanner.first_mission):
                 self._stay_in_swarm()
                 return
@@ -300,13 +300,13 @@ class Agent:
         step), tell the ground station what changed and what it did, record it."""
         latest = self._settings[-1]
         self._settings.clear()
-        before = planner_config(self.replanner.config)
+        before = planner_of(self.replanner.config)
         if latest.after == before:
             return
         change = SettingsChange(before, latest.after, latest.source, latest.fleet,
                                 latest.t_wall)
         old = self.replanner.config
-        self.replanner.reconfigure(with_planner(self.opts.run, change.after))
+        self.replanner.reconfigure(run_with(self.opts.run, change.after))
         rec = ChangeRecord(change.t_wall, time.monotonic() - self.started_at, change.source,
                            change.fleet, change.description)
         self.report.changes.append(rec)

@@ -12,7 +12,7 @@ No sockets; the agent sends what `handle` returns.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 from mavlink_bridge.params import INT32, REAL32, ParamChange, ParamServer, ParamSpec, ParamValue
@@ -23,7 +23,6 @@ from mission_planner.planner_change import (
     knob_values,
 )
 from mission_planner.scenario import COST_MODES, CRITERIA, PlannerConfig
-from mission_planner.simulate import RunConfig
 
 SCOPE_VEHICLE = 0
 SCOPE_FLEET = 1
@@ -78,17 +77,6 @@ def change_for(name: str, value: float, uav: int | None = None) -> PlannerChange
     key = PLANNER_PARAMS[name]
     arg: Any = _ENUMS[name][int(value)] if name in _ENUMS else float(value)
     return PlannerChange(uav=uav, **{key: arg})
-
-
-def planner_config(run: RunConfig) -> PlannerConfig:
-    """The planner settings of a daemon run."""
-    names = {f.name for f in fields(PlannerConfig)}
-    return PlannerConfig(**{k: v for k, v in run.__dict__.items() if k in names})
-
-
-def with_planner(run: RunConfig, config: PlannerConfig) -> RunConfig:
-    """`run` flying the planner settings `config` (lethal, seed unchanged)."""
-    return replace(run, **{f.name: getattr(config, f.name) for f in fields(PlannerConfig)})
 
 
 @dataclass
@@ -167,5 +155,4 @@ class PlannerParams:
 
 
 __all__ = ["PARAM_SCOPE", "PLANNER_PARAMS", "SCOPE_FLEET", "SCOPE_VEHICLE", "ParamOutcome",
-           "PlannerParams", "change_for", "param_specs", "planner_config", "values_of",
-           "with_planner"]
+           "PlannerParams", "change_for", "param_specs", "values_of"]

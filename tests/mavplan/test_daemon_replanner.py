@@ -19,7 +19,7 @@ from mavplan.daemon.tracker import PlanTracker, TimeRate
 from mavplan.daemon.vehicle import VehicleState
 from mission_planner.metrics import Flight
 from mission_planner.mission_items import MissionItem
-from mission_planner.scenario import load_scenario
+from mission_planner.scenario import PlannerConfig, load_scenario
 from mission_planner.simulate import RunConfig
 
 SC = load_scenario("small")
@@ -78,7 +78,7 @@ class Parts:
         self.pumped += 1
 
 
-FIXED = RunConfig(w=0.0)    # shortest path, danger ignored
+FIXED = RunConfig(PlannerConfig(w=0.0))    # shortest path, danger ignored
 
 
 def test_first_mission_takes_off_and_is_verified_on_ardupilot(tmp_path: Path) -> None:
@@ -102,8 +102,9 @@ def test_reconfigure_then_replan_applies_the_new_config() -> None:
     p.knowledge.learn(Observation(1, 0, 0, (((8, 6), True),)), "shared")
     assert p.replanner.replan("obs")                 # w = 0: danger still ignored
     assert p.report.uploads == 1 and not p.report.replans[-1].uploaded
-    p.replanner.reconfigure(replace(p.replanner.config, w=1.0))
-    assert p.replanner.config.w == 1.0
+    cfg = p.replanner.config
+    p.replanner.reconfigure(replace(cfg, planner=replace(cfg.planner, w=1.0)))
+    assert p.replanner.config.planner.w == 1.0
     assert p.replanner.replan("param")
     rec = p.report.replans[-1]
     assert rec.trigger == "param" and rec.uploaded and rec.w == 1.0

@@ -6,7 +6,7 @@ from dataclasses import replace
 
 from mavplan.daemon.scheduled import ScheduleFollower
 from mission_planner.planner_change import PlannerChange
-from mission_planner.scenario import load_scenario
+from mission_planner.scenario import PlannerConfig, load_scenario
 from mission_planner.simulate import RunConfig, simulate
 
 
@@ -25,16 +25,16 @@ SCHEDULE = (PlannerChange(t_s=0.0, criterion="distance"), PlannerChange(t_s=6.0,
 
 def test_take_off_applies_changes_at_zero_only() -> None:
     sc = replace(load_scenario("small"), schedule=SCHEDULE)
-    rp = FakeReplanner(RunConfig(w=1.0))
+    rp = FakeReplanner(RunConfig(PlannerConfig(w=1.0)))
     assert ScheduleFollower(sc, sc.fleet.uavs[0]).at_take_off(rp)
     assert (rp.config.criterion, rp.config.w) == ("distance", 1.0)
 
 
 def test_adopts_at_the_same_cell_as_simulate() -> None:
     sc = replace(load_scenario("small"), schedule=SCHEDULE)
-    sim = simulate(sc, RunConfig(w=1.0))
+    sim = simulate(sc, RunConfig(PlannerConfig(w=1.0)))
     for u in sim.uavs:
-        rp = FakeReplanner(RunConfig(w=1.0))
+        rp = FakeReplanner(RunConfig(PlannerConfig(w=1.0)))
         f = ScheduleFollower(sc, sc.uav(u.id))
         f.at_take_off(rp)
         hits = [(k, t) for k in range(1, len(u.path) + 1)
@@ -46,9 +46,9 @@ def test_adopts_at_the_same_cell_as_simulate() -> None:
 
 def test_keeps_a_change_made_meanwhile() -> None:
     sc = replace(load_scenario("small"), schedule=(PlannerChange(t_s=1.0, w_step=0.05),))
-    rp = FakeReplanner(RunConfig(w=1.0))
+    rp = FakeReplanner(RunConfig(PlannerConfig(w=1.0)))
     f = ScheduleFollower(sc, sc.fleet.uavs[0])
-    rp.config = RunConfig(bound=1.4)                 # e.g. from a ground station
+    rp.config = RunConfig(PlannerConfig(bound=1.4))                 # e.g. from a ground station
     u = sc.fleet.uavs[0]
     assert f.at_centre(rp, [u.start, (u.start[0] + 1, u.start[1])]) is not None
     assert (rp.config.bound, rp.config.w_step) == (1.4, 0.05)
@@ -57,7 +57,7 @@ def test_keeps_a_change_made_meanwhile() -> None:
 def test_nothing_at_the_goal() -> None:
     sc = replace(load_scenario("small"), schedule=(PlannerChange(t_s=0.5, w=0.0),))
     u = sc.fleet.uavs[0]
-    rp = FakeReplanner(RunConfig(w=1.0))
+    rp = FakeReplanner(RunConfig(PlannerConfig(w=1.0)))
     assert ScheduleFollower(sc, u).at_centre(rp, [u.start, u.goal]) is None
     assert rp.history == []
 
@@ -65,7 +65,7 @@ def test_nothing_at_the_goal() -> None:
 def test_change_that_cannot_apply_is_logged_and_skipped() -> None:
     sc = replace(load_scenario("small"), schedule=(PlannerChange(t_s=1.0, w=-1),))
     u = sc.fleet.uavs[0]
-    rp = FakeReplanner(RunConfig(w=0.5))            # no bound to use (a GCS dropped it)
+    rp = FakeReplanner(RunConfig(PlannerConfig(w=0.5)))   # no bound to use (a GCS dropped it)
     f = ScheduleFollower(sc, u)
     assert f.at_centre(rp, [u.start, (u.start[0] + 1, u.start[1])]) is None
-    assert rp.config == RunConfig(w=0.5) and rp.history == []
+    assert rp.config == RunConfig(PlannerConfig(w=0.5)) and rp.history == []

@@ -58,6 +58,7 @@ def test_mixed_px4_and_ardupilot_fleet_in_one_swarm(loop: Loop) -> None:
 def test_ardupilot_lockstep_with_emulated_sensing_equals_simulate(loop: Loop) -> None:
     """ArduPilot-mode vehicles that send no sensor reports, the agents sensing from
     GLOBAL_POSITION_INT: in lockstep the flights and the beliefs are `mavplan simulate`'s."""
+    from mission_planner.scenario import PlannerConfig
     from mission_planner.simulate import RunConfig, simulate
 
     loop.start_sitl("--lockstep", "--autopilot", "ardupilot", "--no-sensor")
@@ -70,7 +71,7 @@ def test_ardupilot_lockstep_with_emulated_sensing_equals_simulate(loop: Loop) ->
     assert [u["sensor"] for u in rep["uavs"]] == ["emulated"] * 3
     assert sum(u["uploads"] for u in rep["uavs"]) > len(rep["uavs"])   # replaced in flight
     sc = load_scenario("small")
-    sim = simulate(sc, RunConfig(w=0.5))
+    sim = simulate(sc, RunConfig(PlannerConfig(w=0.5)))
     flown = evaluate(sc, flights_from_report(rep), use_model_times=True)
     assert [u.to_json() for u in flown] == [u.to_json() for u in sim.uavs]
     truth = sorted([int(x), int(y), int(o)] for (x, y), o in sim.final_belief.observed_cells())

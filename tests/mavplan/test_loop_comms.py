@@ -12,7 +12,7 @@ import pytest
 from mavplan.daemon.comms_link import CLOCK_TOLERANCE_S
 from mavplan.demo import flights_from_report, heard_from_report
 from mission_planner.metrics import evaluate
-from mission_planner.scenario import CommsConfig, load_scenario
+from mission_planner.scenario import CommsConfig, PlannerConfig, load_scenario
 from mission_planner.simulate import RunConfig, simulate
 from tests.mavplan.loop_helpers import Loop, wait_daemon
 
@@ -35,15 +35,15 @@ def _lockstep_with_comms(tmp_path: Path, comms: str) -> tuple[list[Any], list[An
     sc = load_scenario(str(scenario))
     flown = evaluate(sc, flights_from_report(rep), use_model_times=True,
                      heard=heard_from_report(rep), heard_tolerance_s=CLOCK_TOLERANCE_S)
-    sim = simulate(sc, RunConfig(w=0.5))
-    assert [u.path for u in sim.uavs] != [u.path for u in
-                                          simulate(load_scenario("small"), RunConfig(w=0.5)).uavs]
+    sim = simulate(sc, RunConfig(PlannerConfig(w=0.5)))
+    plain = simulate(load_scenario("small"), RunConfig(PlannerConfig(w=0.5)))
+    assert [u.path for u in sim.uavs] != [u.path for u in plain.uavs]
     return [u.to_json() for u in flown], [u.to_json() for u in sim.uavs]
 
 
 def _simulated(comms: dict[str, Any]) -> list[Any]:
     sc = dataclasses.replace(load_scenario("small"), comms=CommsConfig(**comms))
-    return [u.to_json() for u in simulate(sc, RunConfig(w=0.5)).uavs]
+    return [u.to_json() for u in simulate(sc, RunConfig(PlannerConfig(w=0.5))).uavs]
 
 
 def test_lockstep_with_latency_equals_simulate(tmp_path: Path) -> None:

@@ -60,11 +60,11 @@ def test_model_time_sums_edges_at_speed() -> None:
 
 
 def test_run_config_round_trips_through_planner_settings() -> None:
-    run = RunConfig(bound=1.3, w_step=0.05, criterion="distance", psi=2.0, cost="survival",
-                    search="sweep", lethal=True, seed=4)
+    run = RunConfig(PlannerConfig(bound=1.3, w_step=0.05, criterion="distance", psi=2.0,
+                                  cost="survival", search="sweep"), lethal=True, seed=4)
     assert run_with(run, planner_of(run)) == run
 
 
 def test_run_with_fixed_w_clears_the_bound() -> None:
-    run = run_with(RunConfig(bound=1.3), PlannerConfig(w=0.3))
-    assert (run.w, run.bound, run.label) == (0.3, None, "w=0.3")
+    run = run_with(RunConfig(PlannerConfig(bound=1.3)), PlannerConfig(w=0.3))
+    assert (run.planner.w, run.planner.bound, run.label) == (0.3, None, "w=0.3")

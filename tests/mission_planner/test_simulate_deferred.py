@@ -17,7 +17,7 @@ import pytest
 
 from mission_planner.generator import GeneratorSpec, generate
 from mission_planner.habitat import Belief, sense_block, truth_danger, truth_occupancy
-from mission_planner.scenario import Cell, Scenario, UavSpec, load_scenario
+from mission_planner.scenario import Cell, PlannerConfig, Scenario, UavSpec, load_scenario
 from mission_planner.simulate import (
     SAME_INSTANT_S,
     MissionPlanner,
@@ -108,9 +108,10 @@ def _flights(scenario: Scenario, config: RunConfig) -> dict[int, tuple[object, .
                    u.arrived, u.lost) for u in r.uavs}
 
 
-CONFIGS = [RunConfig(w=1.0), RunConfig(w=0.5), RunConfig(w=0.0),
-           RunConfig(bound=1.3, search="sweep"), RunConfig(bound=1.2, search="larac"),
-           RunConfig(w=0.5, lethal=True, seed=4)]
+CONFIGS = [RunConfig(PlannerConfig(w=1.0)), RunConfig(PlannerConfig(w=0.5)),
+           RunConfig(PlannerConfig(w=0.0)), RunConfig(PlannerConfig(bound=1.3, search="sweep")),
+           RunConfig(PlannerConfig(bound=1.2, search="larac")),
+           RunConfig(PlannerConfig(w=0.5), lethal=True, seed=4)]
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])

@@ -51,8 +51,8 @@ def test_lockstep_holds_time_and_reports_each_centre(small: Scenario, gcs: Gcs) 
         s0 = _steps(gcs)
         assert isinstance(s0, ls.Step) and s0.step == 0 and s0.state == ls.STATE_GROUND
         assert gcs.upload(1, build_mission(sc, 1, PATH).items).type == 0
-        assert gcs.command(1, 400, 1.0).result == 0
-        assert gcs.command(1, 176, 1, 4, 4).result == 0
+        assert gcs.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0).result == 0
+        assert gcs.command(1, M.MAV_CMD_DO_SET_MODE, 1, 4, 4).result == 0
         again = _steps(gcs)
         assert again == s0  # re-sent while unacknowledged
         assert f.t == 0.0  # nothing moved before step 0 is acknowledged
@@ -76,7 +76,7 @@ def test_lockstep_holds_time_and_reports_each_centre(small: Scenario, gcs: Gcs) 
             if st.state == ls.STATE_DONE:
                 break
         assert seen and seen[-1].state == ls.STATE_DONE
-        assert _poll(lambda: not f.ls_waiting)  # done and acknowledged: no longer waited for
+        assert _poll(lambda: not f.lockstep.waiting)  # done and acknowledged: no longer waited for
         t_done = f.t
         assert _poll(lambda: f.t > t_done + 1.0)  # time runs free again
     centres = [s for s in seen if s.state in (ls.STATE_AT_CENTRE, ls.STATE_DONE)]
@@ -134,7 +134,7 @@ def test_lockstep_cli_flag_prints_lockstep(tmp_path: Any) -> None:
     import sys
     from pathlib import Path
 
-    from tests.sitl.helpers import free_udp_block
+    from tests.conftest import free_udp_block
 
     root = Path(__file__).resolve().parents[2]
     base = free_udp_block(3)
