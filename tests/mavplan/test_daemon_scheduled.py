@@ -27,7 +27,7 @@ def test_take_off_applies_changes_at_zero_only() -> None:
     sc = replace(load_scenario("small"), schedule=SCHEDULE)
     rp = FakeReplanner(RunConfig(PlannerConfig(w=1.0)))
     assert ScheduleFollower(sc, sc.fleet.uavs[0]).at_take_off(rp)
-    assert (rp.config.criterion, rp.config.w) == ("distance", 1.0)
+    assert (rp.config.planner.criterion, rp.config.planner.w) == ("distance", 1.0)
 
 
 def test_adopts_at_the_same_cell_as_simulate() -> None:
@@ -41,7 +41,7 @@ def test_adopts_at_the_same_cell_as_simulate() -> None:
                 if (t := f.at_centre(rp, u.path[:k])) is not None]
         want = next(c for c in sim.changes if c.uav == u.id and c.t_s == 6.0)
         assert hits == [(u.path.index(want.cell) + 1, "change: w 1 -> 0")]
-        assert f.records[-1] == want and rp.config.w == 0.0
+        assert f.records[-1] == want and rp.config.planner.w == 0.0
 
 
 def test_keeps_a_change_made_meanwhile() -> None:
@@ -51,7 +51,7 @@ def test_keeps_a_change_made_meanwhile() -> None:
     rp.config = RunConfig(PlannerConfig(bound=1.4))                 # e.g. from a ground station
     u = sc.fleet.uavs[0]
     assert f.at_centre(rp, [u.start, (u.start[0] + 1, u.start[1])]) is not None
-    assert (rp.config.bound, rp.config.w_step) == (1.4, 0.05)
+    assert (rp.config.planner.bound, rp.config.planner.w_step) == (1.4, 0.05)
 
 
 def test_nothing_at_the_goal() -> None:

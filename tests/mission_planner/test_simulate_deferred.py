@@ -115,7 +115,8 @@ CONFIGS = [RunConfig(PlannerConfig(w=1.0)), RunConfig(PlannerConfig(w=0.5)),
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-@pytest.mark.parametrize("config", CONFIGS, ids=lambda c: f"{c.label}-{c.search}-{c.lethal}")
+@pytest.mark.parametrize("config", CONFIGS,
+                         ids=lambda c: f"{c.label}-{c.planner.search}-{c.lethal}")
 def test_random_habitats_same_flights_as_eager(seed: int, config: RunConfig) -> None:
     spec = GeneratorSpec(nx=22, ny=16, n_hostile=14, n_uavs=5,
                          layout=("rows", "clustered", "uniform")[seed],
@@ -126,6 +127,7 @@ def test_random_habitats_same_flights_as_eager(seed: int, config: RunConfig) -> 
 
 def test_paper_same_flights_as_eager() -> None:
     sc = load_scenario("paper")
-    cfg = dataclasses.replace(RunConfig.from_scenario(sc), w=0.5, bound=None)
+    base = RunConfig.from_scenario(sc)
+    cfg = dataclasses.replace(base, planner=dataclasses.replace(base.planner, w=0.5, bound=None))
     assert _flights(sc, cfg) == eager(sc, cfg)
 
