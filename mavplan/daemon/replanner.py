@@ -99,7 +99,8 @@ class Replanner:
         Parameters
         ----------
         config : RunConfig
-            The new run configuration, e.g. ``replace(r.config, planner=replace(r.config.planner, w=0.5))``.
+            The new run configuration, e.g.
+            ``replace(r.config, planner=replace(r.config.planner, w=0.5))``.
         """
         self.planner = MissionPlanner(self.scenario, config)
 
