@@ -199,6 +199,6 @@ def test_recv_reads_past_a_run_of_bad_datagrams_to_a_good_one() -> None:
         b.write(fout.take())
     genuine.heartbeat_send(2, 12, 0, 0, 3)
     b.write(gout.take())
-    sched.run_for(0.1)
+    sched.run_until(lambda: False, sched.now() + 0.1)   # deliver everything in flight
     msg = rx.recv(0.0)
     assert msg is not None and msg.get_type() == "HEARTBEAT" and rx.stats.bad_signature == 50

@@ -21,6 +21,9 @@ class NotReady(StartError):
     """The vehicle did not become ready to arm in time."""
 
 
+MODE_TIMEOUT_S = 15.0
+
+
 class AutopilotAdapter(ABC):
     """What the agent needs from one autopilot family."""
 
@@ -112,7 +115,10 @@ class AutopilotAdapter(ABC):
 
     @staticmethod
     def _set_mode(link: VehicleLink, base_mode: int, custom: float, sub: float = 0.0) -> None:
-        result = link.command(mavlink.MAV_CMD_DO_SET_MODE, float(base_mode), custom, sub)
+        # a lossy link may eat many tries (at 50% loss each way one in four gets through):
+        # keep retrying for longer than one command's usual 5 s before calling it refused
+        result = link.command(mavlink.MAV_CMD_DO_SET_MODE, float(base_mode), custom, sub,
+                              timeout=MODE_TIMEOUT_S)
         if result != mavlink.MAV_RESULT_ACCEPTED:
             raise StartError(f"mode change to {custom:g}/{sub:g} refused"
                              + (f" ({_result_name(result)})" if result is not None
