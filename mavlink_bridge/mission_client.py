@@ -670,7 +670,8 @@ class MissionClient:
                 send_legacy()
                 retry.sent()
                 continue
-            if result in (1, 5):  # TEMPORARILY_REJECTED / IN_PROGRESS: try again later
+            if result in (mavlink.MAV_RESULT_TEMPORARILY_REJECTED,
+                          mavlink.MAV_RESULT_IN_PROGRESS):  # try again later
                 continue
             raise MissionTransferError(what, result, _enum_name("MAV_RESULT", result))
 

@@ -60,6 +60,8 @@ from sitl.navigator import (
 )
 from sitl.params import INT8, INT16, INT32, REAL32, Param
 from sitl.personality import (
+    FORCE_MAGIC,
+    HEARTBEAT_MAVLINK_VERSION,
     R_ACCEPTED,
     R_DENIED,
     R_FAILED,
@@ -88,8 +90,8 @@ ARMABLE_MODES = frozenset({STABILIZE, ALT_HOLD, GUIDED, LOITER, POSHOLD})
 NEEDS_POSITION = frozenset({AUTO, GUIDED, LOITER, RTL, POSHOLD, BRAKE, SMART_RTL})
 GUIDED_FLAG_MODES = frozenset({AUTO, GUIDED, LOITER, RTL, POSHOLD, BRAKE, SMART_RTL})
 
-ARM_MAGIC = 2989      # COMPONENT_ARM_DISARM param2: arm without the pre-arm checks ...
-FORCE_MAGIC = 21196   # ... (also accepted for arming) and disarm even in flight
+ARM_MAGIC = 2989      # COMPONENT_ARM_DISARM param2: arm without the pre-arm checks;
+                      # FORCE_MAGIC too, and it disarms even in flight
 PREARM_REPEAT_S = 30.0
 DISARM_DELAY_S = 10.0
 MAV_CMD_NAV_LAST = 95  # commands above are DO_ / CONDITION_ items
@@ -268,7 +270,8 @@ class ArduCopter(Personality):
         if nav.armed:
             base |= M.MAV_MODE_FLAG_SAFETY_ARMED
         status = M.MAV_STATE_STANDBY if nav.st.on_ground else M.MAV_STATE_ACTIVE
-        return (mode, M.MAV_TYPE_QUADROTOR, self.mav_autopilot, base, status, 3)
+        return (mode, M.MAV_TYPE_QUADROTOR, self.mav_autopilot, base, status,
+                HEARTBEAT_MAVLINK_VERSION)
 
     def sys_status(self) -> Any:
         health = SENSORS_BITS if self.ready() else SENSORS_BITS & ~POSITION_BITS

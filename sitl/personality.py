@@ -40,6 +40,9 @@ R_TEMP_REJECTED = M.MAV_RESULT_TEMPORARILY_REJECTED
 R_DENIED = M.MAV_RESULT_DENIED
 R_UNSUPPORTED = M.MAV_RESULT_UNSUPPORTED
 R_FAILED = M.MAV_RESULT_FAILED
+# MAV_CMD_COMPONENT_ARM_DISARM param2: arm or disarm even when the checks refuse (mavlink.io)
+FORCE_MAGIC = 21196
+HEARTBEAT_MAVLINK_VERSION = 3  # HEARTBEAT.mavlink_version, fixed by the protocol
 
 # MISSION_FLOAT | PARAM_FLOAT | MISSION_INT | COMMAND_INT | PARAM_ENCODE_BYTEWISE | MAVLINK2 |
 # MISSION_FENCE | MISSION_RALLY (docs/protocol.md)
@@ -143,7 +146,6 @@ class Px4(Personality):
     name = "px4"
     mav_autopilot = M.MAV_AUTOPILOT_PX4
     flight_sw_version = (1 << 24) | (15 << 16) | (0 << 8) | 255  # 1.15.0 official
-    FORCE_MAGIC = 21196
 
     def make_server(self, v: Vehicle) -> MissionServer:
         return MissionServer(v.sysid, v.compid, v.send_msg, retry_s=v.opts.retry_s,
@@ -154,9 +156,12 @@ class Px4(Personality):
     def heartbeat_values(self) -> tuple[int, ...]:
         v = self.vehicle
         nav = v.nav
-        base = 1 | 4 | 8 | 16 | (128 if nav.armed else 0)
-        status = 4 if nav.armed else 3
-        return (nav.custom_mode(), v.mav_type, self.mav_autopilot, base, status, 3)
+        base = (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_AUTO_ENABLED
+                | M.MAV_MODE_FLAG_GUIDED_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
+                | (M.MAV_MODE_FLAG_SAFETY_ARMED if nav.armed else 0))
+        status = M.MAV_STATE_ACTIVE if nav.armed else M.MAV_STATE_STANDBY
+        return (nav.custom_mode(), v.mav_type, self.mav_autopilot, base, status,
+                HEARTBEAT_MAVLINK_VERSION)
 
     def set_mode_message(self, msg: Any) -> None:
         main, sub = (msg.custom_mode >> 16) & 0xFF, (msg.custom_mode >> 24) & 0xFF
@@ -220,7 +225,7 @@ class Px4(Personality):
 
 
 def _px4_arm(v: Vehicle, p: list[float], out: list[Any]) -> int:
-    force = p[1] == Px4.FORCE_MAGIC
+    force = p[1] == FORCE_MAGIC
     if p[0] not in (0.0, 1.0):
         return R_DENIED
     return R_ACCEPTED if v.nav.arm(p[0] == 1.0, force) else R_DENIED
