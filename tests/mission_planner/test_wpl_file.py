@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import pytest
 from hypothesis import given, settings
@@ -151,7 +152,8 @@ def test_ardupilot_writes_a_home_row_for_an_empty_list_or_a_fence() -> None:
 
 @pytest.mark.parametrize("field", ["param1", "param2", "param3", "param4", "z"])
 def test_an_infinite_value_is_refused_naming_file_and_row(field: str) -> None:
-    items = [item(0, current=1), replace(item(1), **{field: float("-inf")})]
+    change: dict[str, Any] = {field: float("-inf")}
+    items = [item(0, current=1), replace(item(1), **change)]
     with pytest.raises(MissionFileError) as exc:
         format_wpl(items, (47.0, 8.0, 0.0), "px4", "out.waypoints")
     assert str(exc.value) == ("out.waypoints: row 2: cannot write an infinite value (-inf) "
