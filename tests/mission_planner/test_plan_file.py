@@ -17,7 +17,14 @@ from mission_planner.errors import MissionFileError
 from mission_planner.geofence import build_fence
 from mission_planner.mission_builder import build_mission
 from mission_planner.mission_items import MissionItem
-from mission_planner.plan_file import make_plan, parse_plan, plan_to_json, read_plan, write_plan
+from mission_planner.plan_file import (
+    make_plan,
+    parse_plan,
+    plan_to_json,
+    read_plan,
+    scan_plan,
+    write_plan,
+)
 from tests.mission_planner.test_mission_builder import PATH, make_scenario
 
 OCCUPIED = [(3, 4), (4, 4), (4, 5), (7, 1)]
@@ -254,3 +261,297 @@ def test_any_px4_mission_round_trips_bit_exact(items: list[MissionItem],
     back = parse_plan(text, "p.plan")
     assert back.mission == items and back.home == home
     assert plan_to_json(back) == text
+
+
+# --------------------------------------------------------------------------- exact content
+
+
+def item(seq: int, command: int = 16, frame: int = 3, mission_type: int = 0,
+         **kw: Any) -> MissionItem:
+    values: dict[str, Any] = dict(current=int(seq == 0), autocontinue=1, param1=0.0,
+                                  param2=0.0, param3=0.0, param4=0.0, x=471000000,
+                                  y=81000000, z=20.0)
+    values.update(kw)
+    return MissionItem(seq=seq, frame=frame, command=command, mission_type=mission_type,
+                       **values)
+
+
+def test_document_written_field_by_field() -> None:
+    nan = float("nan")
+    mission = [item(0, 22, param4=nan, x=473985642, y=-85461928, z=60.5),
+               item(1, 178, frame=2, param1=1.0, param2=12.25, param3=-1.0, x=7, y=-3, z=0.0),
+               item(2, 16, frame=6, autocontinue=0, param2=1e20, x=470000000, y=80000000),
+               item(3, 16, frame=10, z=5.0), item(4, 16, frame=0, z=400.0),
+               item(5, 177, frame=2, param1=2.0, param2=3.0, x=0, y=0, z=0.0)]
+    fence = [item(i, 5002, frame=0, mission_type=1, param1=3.0, x=470000000 + i, y=80000000)
+             for i in range(3)]
+    fence += [item(3, 5003, frame=0, mission_type=1, param1=25.5, x=471000000, y=81000000),
+              item(4, 5004, frame=0, mission_type=1, param1=10.0, x=472000000, y=82000000),
+              item(5, 5000, frame=3, mission_type=1, x=473000000, y=83000000, z=35.0)]
+    rally = [item(0, 5100, mission_type=2, x=474000000, y=84000000, z=30.0)]
+    data = make_plan(mission, (47.25, -8.5, 412.5), "px4", fence, rally, 12.5, 4)
+    doc = json.loads(plan_to_json(data))
+
+    def simple(cmd: int, frame: int, jid: int, params: list[Any], ac: bool = True,
+               mode: int | None = None) -> dict[str, Any]:
+        d = {"type": "SimpleItem", "command": cmd, "frame": frame, "autoContinue": ac,
+             "doJumpId": jid, "params": params}
+        if mode is not None:
+            d.update({"AMSLAltAboveTerrain": None, "Altitude": params[6], "AltitudeMode": mode})
+        return d
+
+    assert doc == {
+        "fileType": "Plan", "version": 1, "groundStation": "QGroundControl",
+        "mission": {
+            "version": 2, "firmwareType": 12, "vehicleType": 2, "cruiseSpeed": 12.5,
+            "hoverSpeed": 4, "globalPlanAltitudeMode": 1,
+            "plannedHomePosition": [47.25, -8.5, 412.5],
+            "items": [
+                simple(22, 3, 1, [0, 0, 0, None, 47.3985642, -8.5461928, 60.5], mode=1),
+                simple(178, 2, 2, [1, 12.25, -1, 0, 7, -3, 0]),
+                simple(16, 6, 3, [0, 1e20, 0, 0, 47, 8, 20], ac=False, mode=1),
+                simple(16, 10, 4, [0, 0, 0, 0, 47.1, 8.1, 5], mode=4),
+                simple(16, 0, 5, [0, 0, 0, 0, 47.1, 8.1, 400], mode=2),
+                simple(177, 2, 6, [3, 3, 0, 0, 0, 0, 0]),   # seq 2 is doJumpId 3
+            ]},
+        "geoFence": {
+            "version": 2,
+            "polygons": [{"inclusion": False, "version": 1,
+                          "polygon": [[47, 8], [47.0000001, 8], [47.0000002, 8]]}],
+            "circles": [
+                {"inclusion": True, "version": 1,
+                 "circle": {"center": [47.1, 8.1], "radius": 25.5}},
+                {"inclusion": False, "version": 1,
+                 "circle": {"center": [47.2, 8.2], "radius": 10}}],
+            "breachReturn": [47.3, 8.3, 35]},
+        "rallyPoints": {"version": 2, "points": [[47.4, 8.4, 30]]},
+    }
+    text = plan_to_json(data)
+    assert text.startswith('{\n    "fileType": "Plan",\n') and text.endswith("}\n")
+
+
+def test_ardupilot_jump_targets_skip_the_home_item() -> None:
+    mission = [item(0, frame=0), item(1, 22, current=0), item(2),
+               item(3, 177, frame=2, current=0, param1=2.0, x=0, y=0, z=0.0)]
+    doc = json.loads(plan_to_json(make_plan(mission, (47.0, 8.0, 0.0), "ardupilot")))
+    items = doc["mission"]["items"]
+    assert doc["mission"]["firmwareType"] == 3
+    assert [d["doJumpId"] for d in items] == [1, 2, 3]
+    assert items[2]["params"][0] == 2          # seq 2 is the second written item
+    empty = json.loads(plan_to_json(make_plan([], (47.0, 8.0, 0.0), "ardupilot")))
+    assert empty["mission"]["items"] == []
+
+
+@pytest.mark.parametrize("data,message", [
+    (make_plan([item(0), item(1, z=float("inf"))], (47.0, 8.0, 0.0)),
+     "o.plan: item 1: cannot write an infinite value (inf) into a .plan"),
+    (make_plan([item(0, frame=0), item(1, 22, param2=float("-inf"))], (47.0, 8.0, 0.0),
+               "ardupilot"),
+     "o.plan: item 1: cannot write an infinite value (-inf) into a .plan"),
+    (make_plan([item(0)], (47.0, 8.0, float("inf"))),
+     "o.plan: cannot write an infinite value (inf) into a .plan"),
+    (make_plan([item(0)], (47.0, 8.0, 0.0),
+               fence=[item(i, 5001, frame=0, mission_type=1, param1=4.0) for i in range(3)]),
+     "o.plan: fence item 0: polygon of 4 vertices is inconsistent (run mavplan check)"),
+    (make_plan([item(0)], (47.0, 8.0, 0.0),
+               fence=[item(i, 5001, frame=0, mission_type=1, param1=2.0) for i in range(2)]),
+     "o.plan: fence item 0: polygon of 2 vertices is inconsistent (run mavplan check)"),
+    (make_plan([item(0)], (47.0, 8.0, 0.0),
+               fence=[item(0, 5001, frame=0, mission_type=1, param1=3.0),
+                      item(1, 5001, frame=0, mission_type=1, param1=3.0),
+                      item(2, 5002, frame=0, mission_type=1, param1=3.0)]),
+     "o.plan: fence item 0: polygon of 3 vertices is inconsistent (run mavplan check)"),
+    (make_plan([item(0)], (47.0, 8.0, 0.0), fence=[item(0, 16, frame=0, mission_type=1)]),
+     "o.plan: fence item 0: command 16 is not a fence item"),
+])
+def test_unwritable_plans_name_file_and_item(data: Any, message: str) -> None:
+    with pytest.raises(MissionFileError) as exc:
+        plan_to_json(data, "o.plan")
+    assert str(exc.value) == message
+
+
+def test_polygon_count_is_rounded_when_written() -> None:
+    fence = [item(i, 5001, frame=0, mission_type=1, param1=2.6) for i in range(3)]
+    doc = json.loads(plan_to_json(make_plan([item(0)], (47.0, 8.0, 0.0), fence=fence)))
+    assert len(doc["geoFence"]["polygons"][0]["polygon"]) == 3
+
+
+def test_write_plan_is_atomic_and_names_the_file(tmp_path: Path) -> None:
+    path = tmp_path / "m.plan"
+    path.write_text("old\n")
+    bad = make_plan([item(0, z=float("nan")), item(1, param1=float("inf"))], (47.0, 8.0, 0.0))
+    with pytest.raises(MissionFileError, match=rf"^{path}: item 1: cannot write"):
+        write_plan(path, bad)
+    assert path.read_text() == "old\n" and [p.name for p in tmp_path.iterdir()] == ["m.plan"]
+    good = make_plan([item(0)], (47.0, 8.0, 0.0))
+    write_plan(path, good)
+    assert path.read_text() == plan_to_json(good)
+    assert read_plan(path) == good
+
+
+def test_read_plan_names_a_missing_file_and_overrides_the_autopilot(tmp_path: Path) -> None:
+    with pytest.raises(MissionFileError, match=rf"^{tmp_path}/no.plan: cannot read: "):
+        read_plan(tmp_path / "no.plan")
+    path = tmp_path / "p.plan"
+    path.write_text(json.dumps(minimal_plan([wp(1)])))
+    ardu = read_plan(path, "ardupilot")
+    assert ardu.autopilot == "ardupilot" and len(ardu.mission) == 2
+    assert ardu.mission[0] == replace(item(0, frame=0, x=470000000, y=80000000, z=400.0))
+    assert read_plan(path).autopilot == "px4" and len(read_plan(path).mission) == 1
+
+
+def test_read_values_and_defaults() -> None:
+    d = {"type": "SimpleItem", "command": 16, "frame": 2,
+         "params": [1.5, None, 0, 0, 12.6, -3.4, 7]}
+    doc = minimal_plan([d])
+    del doc["mission"]["cruiseSpeed"], doc["mission"]["hoverSpeed"]
+    del doc["mission"]["vehicleType"], doc["mission"]["firmwareType"]
+    data = parse_plan(json.dumps(doc))
+    (m,) = data.mission
+    assert m == item(0, 16, frame=2, param1=1.5, param2=float("nan"), x=13, y=-3, z=7.0)
+    assert (data.firmware_type, data.vehicle_type, data.cruise_speed, data.hover_speed) == (
+        12, 2, 15.0, 5.0)
+    assert data.home == (47.0, 8.0, 400.0)
+    (r,) = data.rally
+    assert r == item(0, 5100, mission_type=2, current=1, autocontinue=0, x=471000000,
+                     y=81000000, z=30.0)
+
+
+def test_fence_read_item_by_item() -> None:
+    doc = minimal_plan([wp(1)])
+    doc["geoFence"] = {"version": 2,
+                       "polygons": [{"inclusion": False, "version": 1,
+                                     "polygon": [[47, 8], [47.1, 8], [47.1, 8.1]]}],
+                       "circles": [{"version": 1, "circle": {"center": [47.2, 8.2],
+                                                             "radius": 5}}],
+                       "breachReturn": [47.3, 8.3, 40]}
+    scan = scan_plan(json.dumps(doc), "f.plan")
+    assert scan.defects == []
+    assert scan.fence_where == ["geoFence.polygons[0].polygon[0]",
+                                "geoFence.polygons[0].polygon[1]",
+                                "geoFence.polygons[0].polygon[2]", "geoFence.circles[0]",
+                                "geoFence.breachReturn"]
+    assert scan.rally_where == ["rallyPoints.points[0]"]
+
+    def f(seq: int, cmd: int, x: int, y: int, p1: float, z: float = 0.0,
+          frame: int = 0) -> MissionItem:
+        return item(seq, cmd, frame=frame, mission_type=1, autocontinue=0, param1=p1, x=x,
+                    y=y, z=z)
+
+    assert scan.data.fence == [f(0, 5002, 470000000, 80000000, 3.0),
+                               f(1, 5002, 471000000, 80000000, 3.0),
+                               f(2, 5002, 471000000, 81000000, 3.0),
+                               f(3, 5003, 472000000, 82000000, 5.0),
+                               f(4, 5000, 473000000, 83000000, 0.0, 40.0, 3)]
+
+
+def test_scan_records_every_bad_value_with_its_place() -> None:
+    bad_item = {"type": "SimpleItem", "command": 1.5, "frame": "x", "autoContinue": 1,
+                "doJumpId": "j", "params": [0, "p", 0, 0, 1e30, 8.0, 50]}
+    doc = minimal_plan([wp(1), bad_item, {"type": "ComplexItem", "complexItemType": "survey"},
+                        {}, {"type": "Other"}, {"type": "SimpleItem", "command": 16,
+                                                "params": [0] * 6}])
+    doc["mission"]["items"][3] = 7  # not an object
+    doc["mission"]["firmwareType"] = "px"
+    doc["mission"]["plannedHomePosition"] = [95.0, 8.0, 1.0]
+    doc["mission"]["cruiseSpeed"] = True
+    doc["geoFence"] = {"version": 2, "polygons": [{"polygon": [[1, 2]]}, {"polygon": [
+        [47, 8], [47, 200], [47.1, 8.1]]}], "circles": [{"circle": 3}, {"circle": {
+            "center": [47, 8], "radius": "r"}}], "breachReturn": [47, 8]}
+    doc["rallyPoints"]["points"] = [[47, 8], [47.1, 8.1, 30]]
+    scan = scan_plan(json.dumps(doc), "s.plan")
+    got = [(d.lst, d.index, d.field, str(d)) for d in scan.defects]
+    assert got == [
+        ("plan", 0, "*", "mission.firmwareType: must be an integer, got 'px'"),
+        ("home", 0, "position",
+         "mission.plannedHomePosition: latitude/longitude out of range: [95.0, 8.0, 1.0]"),
+        ("mission", 1, "command", "mission.items[1].command: must be an integer, got 1.5"),
+        ("mission", 1, "frame", "mission.items[1].frame: must be an integer, got 'x'"),
+        ("mission", 1, "param2", "mission.items[1].params[1]: must be a number, got 'p'"),
+        ("mission", 1, "autocontinue",
+         "mission.items[1].autoContinue: must be true or false, got 1"),
+        ("mission", 1, "*", "mission.items[1].doJumpId: must be an integer, got 'j'"),
+        ("mission", 1, "x",
+         "mission.items[1].params[4]: latitude out of range: 1e+30"),
+        ("mission", 2, "*", "mission.items[2]: ComplexItem 'survey' is not supported; only "
+                            "SimpleItems can be read (convert it to waypoints in "
+                            "QGroundControl first)"),
+        ("mission", 3, "*", "mission.items[3]: must be an object"),
+        ("mission", 4, "*", "mission.items[4].type: must be \"SimpleItem\", got 'Other'"),
+        ("mission", 5, "frame", "mission.items[5].frame: must be an integer, got None"),
+        ("mission", 5, "*", "mission.items[5].params: must be a list of 7 numbers, got "
+                            "[0, 0, 0, 0, 0, 0]"),
+        ("fence", 0, "*", "geoFence.polygons[0].polygon: must list at least 3 [lat, lon] "
+                          "vertices"),
+        ("fence", 1, "position",
+         "geoFence.polygons[1].polygon[1]: latitude/longitude out of range: [47, 200]"),
+        ("fence", 3, "*", "geoFence.circles[0].circle: missing or not an object"),
+        ("fence", 3, "param1", "geoFence.circles[1].circle.radius: must be a number, got 'r'"),
+        ("fence", 4, "position",
+         "geoFence.breachReturn: must be a list of 3 numbers, got [47, 8]"),
+        ("rally", 0, "position", "rallyPoints.points[0]: must be a list of 3 numbers, got "
+                                 "[47, 8]"),
+        ("plan", 0, "*", "mission.cruiseSpeed: must be a number, got True"),
+    ]
+    data = scan.data
+    assert data.home == (0.0, 0.0, 0.0) and data.firmware_type == 12
+    assert data.cruise_speed == 15.0 and data.hover_speed == 5.0
+    neutral = item(0, 0, current=0, x=0, y=0, z=0.0)
+    assert data.mission[1] == replace(neutral, seq=1, frame=3, x=0, y=80000000, z=50.0)
+    assert data.mission[2:5] == [replace(neutral, seq=i) for i in range(2, 5)]
+    assert data.mission[5] == replace(neutral, seq=5, command=16)
+    assert [(m.x, m.y, m.param1) for m in data.fence] == [
+        (470000000, 80000000, 3.0), (0, 0, 3.0), (471000000, 81000000, 3.0),
+        (470000000, 80000000, 1.0), (0, 0, 0.0)]
+    assert [(r.x, r.y, r.z) for r in data.rally] == [(0, 0, 0.0), (471000000, 81000000, 30.0)]
+
+
+@pytest.mark.parametrize("change,message", [
+    (lambda d: d.update(version=2), "p.plan: version: must be 1, got 2"),
+    (lambda d: d.pop("mission"), "p.plan: mission: missing or not an object"),
+    (lambda d: d["mission"].pop("items"), "p.plan: mission.items: missing or not a list"),
+    (lambda d: d["mission"].update(plannedHomePosition=[47, 8]),
+     "p.plan: mission.plannedHomePosition: must be [lat, lon, alt]"),
+    (lambda d: d["mission"].update(plannedHomePosition=[47, -181, 0]),
+     "p.plan: mission.plannedHomePosition: latitude/longitude out of range: [47, -181, 0]"),
+    (lambda d: d["mission"].update(plannedHomePosition=[47, 8, None]),
+     "p.plan: mission.plannedHomePosition[2]: must be a number, got None"),
+    (lambda d: d["mission"].update(vehicleType=2**31),
+     "p.plan: mission.vehicleType: out of range: 2147483648"),
+    (lambda d: d["mission"].update(vehicleType=-2**31 - 1),
+     "p.plan: mission.vehicleType: out of range: -2147483649"),
+    (lambda d: d["mission"].update(hoverSpeed="s" * 70),
+     "p.plan: mission.hoverSpeed: must be a number, got '" + "s" * 56 + "..."),
+    (lambda d: d["geoFence"].update(version=1), "p.plan: geoFence.version: must be 2, got 1"),
+    (lambda d: d["geoFence"].update(polygons={}), "p.plan: geoFence.polygons: must be a list"),
+    (lambda d: d["geoFence"].update(circles=3), "p.plan: geoFence.circles: must be a list"),
+    (lambda d: d["rallyPoints"].update(version=None),
+     "p.plan: rallyPoints.version: must be 2, got None"),
+    (lambda d: d.pop("rallyPoints"), "p.plan: rallyPoints: missing or not an object"),
+    (lambda d: d["rallyPoints"].update(points={}), "p.plan: rallyPoints.points: must be a list"),
+    (lambda d: d["mission"]["items"].append(
+        {"type": "ComplexItem", "complexItemType": "CorridorScan"}),
+     "p.plan: mission.items[1] (item 1): ComplexItem 'CorridorScan' is not supported"),
+    (lambda d: d["mission"]["items"].append({"type": "ComplexItem"}),
+     "p.plan: mission.items[1] (item 1): ComplexItem 'unknown' is not supported"),
+    (lambda d: d["mission"]["items"].append(
+        {"type": "SimpleItem", "command": 177, "frame": 2, "params": [9, 0, 0, 0, 0, 0, 0]}),
+     "p.plan: mission.items[1].params[0]: DO_JUMP target doJumpId 9 does not exist"),
+    (lambda d: d["mission"]["items"][0]["params"].__setitem__(5, 2e30),
+     "p.plan: mission.items[0].params[5]: longitude out of range: 2e+30"),
+])
+def test_strict_messages_in_full(change: Any, message: str) -> None:
+    doc = minimal_plan([wp(1)])
+    change(doc)
+    with pytest.raises(MissionFileError) as exc:
+        parse_plan(json.dumps(doc), "p.plan")
+    assert str(exc.value).startswith(message)
+
+
+def test_not_a_plan() -> None:
+    for text, message in [("[]", "p.plan: top level: must be a JSON object"),
+                          ("[" * 100000, "p.plan: not a .plan: JSON nested too deeply"),
+                          ('{"fileType": "Plan"}', "p.plan: version: must be 1, got None")]:
+        with pytest.raises(MissionFileError) as exc:
+            parse_plan(text, "p.plan")
+        assert str(exc.value) == message
