@@ -314,3 +314,17 @@ def test_read_wpl_passes_file_name_and_autopilot(tmp_path: Path) -> None:
     path.write_text("QGC WPL 110\n")
     with pytest.raises(MissionFileError, match=rf"^{path}: line 2: no home row"):
         read_wpl(path)
+
+
+def test_an_indented_comment_is_skipped() -> None:
+    scan = scan_wpl(f"QGC WPL 110\n{HOME_ROW}\n   # not a row\n")
+    assert [r.line for r in scan.rows] == [2]
+
+
+def test_messages_without_a_file_name_say_wpl() -> None:
+    with pytest.raises(MissionFileError, match=r"^<wpl>: line 1: expected header"):
+        scan_wpl("")
+    with pytest.raises(MissionFileError, match=r"^<wpl>: line 2: no home row"):
+        parse_wpl("QGC WPL 110\n")
+    with pytest.raises(MissionFileError, match=r"^<wpl>: row 0: cannot write"):
+        format_wpl([], (47.0, 8.0, float("inf")))
