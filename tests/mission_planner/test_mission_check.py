@@ -455,3 +455,63 @@ def test_polygon_after_a_home_row() -> None:
     fine = [it(0, frame=0, param1=2.0, command=5001)] + polygon(3.0, 3.0, 3.0, start=1)
     fine[1] = replace(fine[1], current=1)
     assert check(fine, "px4", home_row=True) == []
+
+
+def test_positional_commands_are_the_autopilots_own() -> None:
+    # DO_SET_ROI_LOCATION (195) has a position for PX4; ArduPilot stores it without one
+    zero = "latitude = longitude = 0 (ArduPilot reads it as 'current position'; never intended)"
+    assert found(check(px4(it(1, 195, x=0, y=0)), "px4")) == [(1, "position", zero)]
+    assert check(ardu(it(2, 195, x=0, y=0)), "ardupilot") == []
+    # NAV_LOITER_TURNS (18) has one for ArduPilot; PX4 does not support it
+    assert found(check(ardu(it(2, 18, x=0, y=0)), "ardupilot")) == [(2, "position", zero)]
+
+
+def test_home_row_position_is_checked_for_its_px4_positional_command() -> None:
+    fence = [it(1, 5003, frame=0, mission_type=1, param1=5.0, current=1)]
+    far = dict(x=910_000_000, y=0)
+    roi = [it(0, 195, frame=0, current=0, **far), *fence]
+    assert found(check(roi, "ardupilot", home_row=True)) == [
+        (0, "x", "latitude 91.0000000 outside [-90, 90]")]
+    speed = [it(0, 178, frame=0, current=0, **far), *fence]
+    assert check(speed, "ardupilot", home_row=True) == []
+
+
+def test_default_autopilot_is_px4() -> None:
+    items = px4(it(1, 195, x=0, y=0))
+    assert check(items) == check(items, "px4") != []
+
+
+def test_two_row_wpl_takes_its_type_from_the_second_row() -> None:
+    rows = [it(0, frame=0, current=0, mission_type=1), it(1, 22, current=1)]
+    assert check(rows, "px4", home_row=True) == []
+
+
+def test_ardupilot_home_row_is_an_item_and_counts() -> None:
+    def rows(n: int) -> list[MissionItem]:
+        return renumber([it(0, frame=0), it(1, 22, current=0)] + [it(2)] * (n - 2))
+
+    assert check(rows(650), "ardupilot", home_row=True) == []
+    assert found(check(rows(651), "ardupilot", home_row=True)) == [
+        (650, "count", "651 mission items exceed the ardupilot capacity of 650 "
+                       "(items 650..650 do not fit)")]
+
+
+def test_polygon_after_another_fence_item_is_checked() -> None:
+    items = renumber([it(0, 5003, frame=0, mission_type=1, param1=5.0)]
+                     + polygon(3.0, 3.0))
+    assert [(p.seq, p.message) for p in check(items, "px4")] == [
+        (1, "polygon declares 3 vertices but only 2 follow")]
+
+
+def test_nan_vertex_ends_a_polygon_that_is_too_small() -> None:
+    nan_msg = "param1 is NaN (only param4 may be NaN)"
+    assert found(check(polygon(2.0, NAN, 3.0, 3.0, 3.0), "px4")) == [
+        (0, "param1", "polygon vertex count (param1) is 2; must be >= 3"),
+        (1, "param1", nan_msg),
+        (4, "param1", "polygon declares 3 vertices but only 1 follow")]
+
+
+def test_count_of_a_nan_vertex_is_the_first_finite_one() -> None:
+    nan_msg = "param1 is NaN (only param4 may be NaN)"
+    items = polygon(NAN, NAN, 3.0, 5.0, 5.0, 5.0, 5.0, 5.0)
+    assert found(check(items, "px4")) == [(0, "param1", nan_msg), (1, "param1", nan_msg)]
