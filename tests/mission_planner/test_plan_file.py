@@ -555,3 +555,64 @@ def test_not_a_plan() -> None:
         with pytest.raises(MissionFileError) as exc:
             parse_plan(text, "p.plan")
         assert str(exc.value) == message
+
+
+def test_atomic_write_goes_through_a_hidden_temp_file_beside_the_target(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import os
+
+    from mission_planner import plan_file
+
+    moves: list[tuple[Path, Path]] = []
+    real = os.replace
+
+    def replace_(src: str, dst: Path) -> None:
+        moves.append((Path(src), Path(dst)))
+        real(src, dst)
+
+    monkeypatch.setattr(plan_file.os, "replace", replace_)
+    target = tmp_path / "m.plan"
+    plan_file.atomic_write_text(target, "a\nb\n")
+    ((src, dst),) = moves
+    assert dst == target and src.parent == tmp_path
+    assert src.name.startswith(".m.plan.") and src.name.endswith(".tmp")
+    assert target.read_bytes() == b"a\nb\n"
+
+
+def test_atomic_write_failure_removes_the_temp_file(tmp_path: Path) -> None:
+    from mission_planner.plan_file import atomic_write_text
+
+    with pytest.raises(UnicodeEncodeError):
+        atomic_write_text(tmp_path / "m.plan", "bad \ud800")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_lists_may_be_left_out() -> None:
+    doc = minimal_plan([wp(1)])
+    doc["geoFence"] = {"version": 2}
+    doc["rallyPoints"] = {"version": 2}
+    scan = scan_plan(json.dumps(doc), "p.plan")
+    assert scan.defects == [] and scan.data.fence == [] and scan.data.rally == []
+
+
+def test_scan_places_list_level_defects() -> None:
+    doc = minimal_plan([wp(1)])
+    doc["geoFence"]["polygons"] = {}
+    doc["geoFence"]["circles"] = [5]
+    doc["rallyPoints"] = {"version": 3, "points": []}
+    scan = scan_plan(json.dumps(doc), "p.plan")
+    assert [(d.lst, d.index, d.field, str(d)) for d in scan.defects] == [
+        ("fence", 0, "*", "geoFence.polygons: must be a list"),
+        ("fence", 0, "*", "geoFence.circles[0].circle: missing or not an object"),
+        ("plan", 0, "*", "rallyPoints.version: must be 2, got 3"),
+    ]
+    doc["geoFence"]["polygons"] = [5]
+    doc["geoFence"]["circles"] = {}
+    doc["rallyPoints"] = {"version": 2, "points": 5}
+    scan = scan_plan(json.dumps(doc), "p.plan")
+    assert [(d.lst, d.index, d.field, str(d)) for d in scan.defects] == [
+        ("fence", 0, "*", "geoFence.polygons[0].polygon: must list at least 3 [lat, lon] "
+                          "vertices"),
+        ("fence", 0, "*", "geoFence.circles: must be a list"),
+        ("plan", 0, "*", "rallyPoints.points: must be a list"),
+    ]
