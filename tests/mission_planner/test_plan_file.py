@@ -616,3 +616,15 @@ def test_scan_places_list_level_defects() -> None:
         ("fence", 0, "*", "geoFence.circles: must be a list"),
         ("plan", 0, "*", "rallyPoints.points: must be a list"),
     ]
+
+
+def test_inclusion_is_the_default_and_a_bad_center_is_named() -> None:
+    doc = minimal_plan([wp(1)])
+    doc["geoFence"]["polygons"] = [{"version": 1, "polygon": [[47, 8], [47.1, 8], [47, 8.1]]}]
+    doc["geoFence"]["circles"] = [{"version": 1, "circle": {"center": [47, 8], "radius": 3}},
+                                  {"version": 1, "circle": {"center": [47], "radius": 3}}]
+    scan = scan_plan(json.dumps(doc), "p.plan")
+    assert [f.command for f in scan.data.fence] == [5001, 5001, 5001, 5003, 5003]
+    assert [(d.lst, d.index, d.field, str(d)) for d in scan.defects] == [
+        ("fence", 4, "position",
+         "geoFence.circles[1].circle.center: must be a list of 2 numbers, got [47]")]
