@@ -628,3 +628,41 @@ def test_inclusion_is_the_default_and_a_bad_center_is_named() -> None:
     assert [(d.lst, d.index, d.field, str(d)) for d in scan.defects] == [
         ("fence", 4, "position",
          "geoFence.circles[1].circle.center: must be a list of 2 numbers, got [47]")]
+
+
+def test_limits_are_inclusive() -> None:
+    doc = minimal_plan([{"type": "SimpleItem", "command": 178, "frame": 2, "doJumpId": 1,
+                         "params": [0, 0, 0, 0, 2**31 - 1, -2**31, 0]}])
+    doc["mission"]["plannedHomePosition"] = [90, -180, 0]
+    doc["mission"]["vehicleType"] = -2**31
+    doc["rallyPoints"]["points"] = [[-90, 180, 5]]
+    data = parse_plan(json.dumps(doc), "p.plan")
+    assert data.home == (90.0, -180.0, 0.0) and data.vehicle_type == -2**31
+    assert (data.mission[0].x, data.mission[0].y) == (2**31 - 1, -2**31)
+    assert (data.rally[0].x, data.rally[0].y) == (-900000000, 1800000000)
+    for value, name in [(2**31, "latitude"), (-2**31 - 1, "latitude")]:
+        doc["mission"]["items"][0]["params"][4] = value
+        with pytest.raises(MissionFileError,
+                           match=rf"params\[4\]: {name} out of range: {float(value)!r}"):
+            parse_plan(json.dumps(doc), "p.plan")
+
+
+def test_null_latitude_is_zero_and_longitude_still_read() -> None:
+    d = {"type": "SimpleItem", "command": 16, "frame": 3, "doJumpId": 1,
+         "params": [0, 0, 0, 0, None, 8.5, 10]}
+    (m,) = parse_plan(json.dumps(minimal_plan([d]))).mission
+    assert (m.x, m.y) == (0, 85000000)
+
+
+def test_an_item_without_a_jump_id_is_no_jump_target() -> None:
+    jump = {"type": "SimpleItem", "command": 177, "frame": 2, "doJumpId": 2,
+            "params": [1, 1, 0, 0, 0, 0, 0]}
+    for first in ({**wp(1), "doJumpId": None}, {**wp(1), "doJumpId": "j"}):
+        scan = scan_plan(json.dumps(minimal_plan([first, jump])), "p.plan")
+        assert [str(d) for d in scan.defects][-1] == (
+            "mission.items[1].params[0]: DO_JUMP target doJumpId 1 does not exist")
+
+
+def test_parse_messages_without_a_file_name_say_plan() -> None:
+    with pytest.raises(MissionFileError, match=r"^<plan>: top level: must be a JSON object$"):
+        parse_plan("[]")
