@@ -39,9 +39,10 @@ def test_swarm_partitioned_then_healed_beliefs_converge(loop: Loop) -> None:
     assert r.acknowledged and not r.lost, r.summary()
 
 
-def test_half_the_packets_lost_and_200ms_latency_on_every_link_fleet_completes(
+def test_a_third_of_the_packets_lost_and_100ms_latency_on_every_link_fleet_completes(
         loop: Loop) -> None:
-    r = chaos.bad_links(loop, speedup=10, loss=0.5, latency_ms=200, seed=7, timeout=400,
+    # the suite's short pass; benchmarks/bench_chaos.py flies 50% loss and 200 ms
+    r = chaos.bad_links(loop, speedup=10, loss=0.33, latency_ms=100, seed=7, timeout=400,
                         fail=pytest.fail)
     assert r.returncodes == [0], loop.logs()
     assert r.all_done, loop.logs()
