@@ -53,7 +53,7 @@ log = logging.getLogger(__name__)
 
 PUMP_BATCH = 200            # messages handled per link per pass of the main loop
 LOCKSTEP_DIGEST_S = 0.1    # reports of a step seem lost: digests this often until recovered
-FINAL_SYNC_S = 5.0         # at the end, how long to wait for the peers' digests to match
+FINAL_SYNC_S = 10.0        # at the end, how long to wait for the peers' digests to match
 
 
 @dataclass
@@ -381,7 +381,11 @@ class Agent:
             if self.sync.digest_due(now, LOCKSTEP_DIGEST_S):
                 self._send_digest()
             if self.sync.converged(since=start, now=now):
-                break
+                return
+        if not self.stop_event.is_set():
+            self.log.warning("leaving the swarm after %g s without matching digests from "
+                             "every peer: their beliefs may differ from this one",
+                             FINAL_SYNC_S)
 
     def peers_finished(self) -> bool:
         """Every peer heard from lately says its vehicle is done (peers in other
