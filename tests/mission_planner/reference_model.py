@@ -180,3 +180,28 @@ def table2(w: World, paths: dict[int, list[Cell]]) -> dict[int, Row]:
                         safety_final=math.prod(1.0 - p for p in final),
                         safety_truth=math.prod(1.0 - p for p in truth))
     return rows
+
+
+def simple_paths(a: Cell, b: Cell, nx: int, ny: int) -> list[list[Cell]]:
+    """Every simple 8-connected path from a to b on an nx x ny grid (brute force, for the
+    search tests on tiny grids)."""
+    out: list[list[Cell]] = []
+    path = [a]
+    seen = {a}
+
+    def walk(c: Cell) -> None:
+        if c == b:
+            out.append(list(path))
+            return
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                n = (c[0] + dx, c[1] + dy)
+                if (dx or dy) and 0 <= n[0] < nx and 0 <= n[1] < ny and n not in seen:
+                    seen.add(n)
+                    path.append(n)
+                    walk(n)
+                    path.pop()
+                    seen.remove(n)
+
+    walk(a)
+    return out

@@ -11,31 +11,9 @@ from mission_planner.exact import ExactSearchTooLarge, exact_path
 from mission_planner.plans import PlanRequest
 from mission_planner.scenario import Cell
 from mission_planner.search import octile
+from tests.mission_planner.reference_model import simple_paths
 
 SQ2 = math.sqrt(2.0)
-
-
-def simple_paths(a: Cell, b: Cell, nx: int, ny: int) -> list[list[Cell]]:
-    out: list[list[Cell]] = []
-    path = [a]
-    seen = {a}
-
-    def walk(c: Cell) -> None:
-        if c == b:
-            out.append(list(path))
-            return
-        for dx in (-1, 0, 1):
-            for dy in (-1, 0, 1):
-                n = (c[0] + dx, c[1] + dy)
-                if (dx or dy) and 0 <= n[0] < nx and 0 <= n[1] < ny and n not in seen:
-                    seen.add(n)
-                    path.append(n)
-                    walk(n)
-                    path.pop()
-                    seen.remove(n)
-
-    walk(a)
-    return out
 
 
 def measure(danger: np.ndarray, path: list[Cell]) -> tuple[float, float]:

@@ -23,6 +23,7 @@ from mission_planner.search import (
     octile,
     warm_up,
 )
+from tests.mission_planner.reference_model import simple_paths
 
 Cell = tuple[int, int]
 MOVES = [(dx, dy) for dx in (-1, 0, 1) for dy in (-1, 0, 1) if (dx, dy) != (0, 0)]
@@ -353,27 +354,6 @@ def test_kernel_reports_overflow_and_the_tree_retries() -> None:
 
 
 # ----------------------------------------------------------------------------- survival
-
-
-def simple_paths(a: Cell, b: Cell, nx: int, ny: int) -> list[list[Cell]]:
-    out: list[list[Cell]] = []
-    path = [a]
-    seen = {a}
-
-    def walk(c: Cell) -> None:
-        if c == b:
-            out.append(list(path))
-            return
-        for n, _ in neighbours(c, nx, ny):
-            if n not in seen:
-                seen.add(n)
-                path.append(n)
-                walk(n)
-                path.pop()
-                seen.remove(n)
-
-    walk(a)
-    return out
 
 
 @pytest.mark.parametrize("seed", range(4))
