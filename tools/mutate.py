@@ -3,7 +3,8 @@
 Each module is mutated with mutmut in its own scratch copy of the repository (so the work
 tree is never touched), and each mutant is run against that module's own test files only,
 which keeps a run feasible on a small machine. Prints the score per module and writes the
-surviving mutants' diffs beside the copies. docs/testing.md records the results.
+surviving mutants' diffs and names beside the copies (the names can be tried again alone,
+`--only-from`, after new tests are written). docs/testing.md records the results.
 """
 
 from __future__ import annotations
@@ -48,6 +49,11 @@ def module_path(name: str) -> str:
     if name == "mission_client":
         return "mavlink_bridge/mission_client.py"
     return f"mission_planner/{name}.py"
+
+
+def module_name(module: str) -> str:
+    """The dotted name mutmut gives a module's mutants (`mission_planner.sweep.x_f__mutmut_1`)."""
+    return module.removesuffix(".py").replace("/", ".")
 
 
 def all_modules() -> list[str]:
@@ -125,7 +131,8 @@ def score(root: Path, module: str) -> dict[str, object]:
             "score": round(100.0 * killed / total, 1) if total else 100.0}
 
 
-def run_module(module: str, work: Path, rev: str | None, mutmut: str) -> dict[str, object]:
+def run_module(module: str, work: Path, rev: str | None, mutmut: str,
+               only: list[str] | None = None) -> dict[str, object]:
     root = work / Path(module).stem
     make_copy(root, rev)
     reuse_numba_cache(root)
@@ -135,13 +142,19 @@ def run_module(module: str, work: Path, rev: str | None, mutmut: str) -> dict[st
     configure(root, module, tests)
     print(f"mutate: {module} against {' '.join(tests)}", file=sys.stderr, flush=True)
     log = (root / "mutmut.log").open("w", encoding="utf-8")
-    rc = subprocess.run([mutmut, "run", "--max-children", "1"], cwd=root, stdout=log,
+    names = [n for n in only or [] if n.startswith(module_name(module) + ".")]
+    if only is not None and not names:
+        raise SystemExit(f"mutate: --only-from names no mutant of {module}")
+    rc = subprocess.run([mutmut, "run", "--max-children", "1", *names], cwd=root, stdout=log,
                         stderr=subprocess.STDOUT, env={**os.environ, "PYTHONHASHSEED": "0"})
     log.close()
     if rc.returncode != 0:
         tail = (root / "mutmut.log").read_text("utf-8", "replace")[-2000:]
         raise SystemExit(f"mutate: mutmut failed on {module} (exit {rc.returncode}):\n{tail}")
     result = score(root, module)
+    (root / "survivors.txt").write_text(
+        "".join(f"{n}\n" for n in [*result["survived"], *result["no_tests"]]),  # type: ignore[misc]
+        "utf-8")
     with (root / "survivors.diff").open("w", encoding="utf-8") as fh:
         for name in [*result["survived"], *result["no_tests"]]:  # type: ignore[misc]
             shown = subprocess.run([mutmut, "show", name], cwd=root, capture_output=True,
@@ -161,14 +174,24 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rev", default=None,
                    help="mutate the files of this git revision instead of the work tree")
     p.add_argument("--json", type=Path, default=None, help="also write the scores here")
+    p.add_argument("--only-from", type=Path, default=None, metavar="FILE",
+                   help="try only the mutants named in FILE, one a line (e.g. an earlier "
+                        "run's survivors.txt, copied out of --work first); the score is "
+                        "then over those")
     args = p.parse_args(argv)
+    only = None
+    if args.only_from is not None:
+        try:
+            only = args.only_from.read_text("utf-8").split()
+        except OSError as e:
+            p.error(f"--only-from: {args.only_from}: {e.strerror}")
     names: list[str] = []
     for n in args.modules or all_modules():
         names += list(LISTED) if n == "listed" else [n]
     mutmut = shutil.which("mutmut", path=str(Path(sys.executable).parent)) or "mutmut"
     results = []
     for name in names:
-        r = run_module(module_path(name), args.work, args.rev, mutmut)
+        r = run_module(module_path(name), args.work, args.rev, mutmut, only)
         results.append(r)
         print(f"{r['module']}: {r['killed']}/{r['total']} killed ({r['score']}%), "
               f"{len(r['survived'])} survived, {len(r['no_tests'])} not covered",  # type: ignore[arg-type]

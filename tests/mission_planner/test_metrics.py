@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from mission_planner.metrics import Flight, Visit, block_centre, evaluate, model_times
+from mission_planner.metrics import Flight, Heard, Visit, block_centre, evaluate, model_times
 from mission_planner.scenario import Grid, load_scenario
 from tests.mission_planner import reference_model as ref
 
@@ -93,6 +93,82 @@ def test_model_times_recover_the_event_order_from_jittered_clocks() -> None:
     assert [u.to_json() for u in evaluate(sc, skewed)] != exact
     # ... and the model's own times put them back in order
     assert [u.to_json() for u in evaluate(sc, skewed, use_model_times=True)] == exact
+
+
+def _own_prior(w: ref.World, uid: int, path: list[tuple[int, int]], times: list[float],
+               reports: list[tuple[float, float, int, tuple[int, int]]]) -> float:
+    """The prior sum of a UAV that knows only its own sensing and the reports it heard.
+
+    reports: (arrival, sent, sender, block centre). Before entering the cell of a visit
+    the UAV has learnt every report that arrived earlier, and those arriving at that very
+    instant sent then, without delay, by a UAV of lower id."""
+    k = ref.Knowledge(w)
+    pending = list(reports)
+    total = 0.0
+    for i, (cell, t) in enumerate(zip(path, times, strict=True)):
+        for r in list(pending):
+            arrival, sent, sender, centre = r
+            if arrival < t or (arrival == t and sent == arrival and sender < uid):
+                ref.sense(w, k, centre)
+                pending.remove(r)
+        if i > 0:
+            total += k.danger(cell)
+        ref.sense(w, k, cell)
+    return total
+
+
+def test_heard_reports_give_each_uav_its_own_prior() -> None:
+    sc = load_scenario("small")
+    w = ref.world_from_toml(SMALL_TOML)
+    dt = w.cell_size_m / w.uavs[1][2]
+    times = [i * dt for i in range(16)]
+    flights = [Flight(uid, [Visit(times[i], c, _block(w, c)) for i, c in enumerate(path)])
+               for uid, path in ROWS.items()]
+    p1, p2 = ROWS[1], ROWS[2]
+    reports = {
+        # to UAV 2: UAV 1's take-off block, arriving (late) just as UAV 2 reaches its
+        # second cell; UAV 1's block at visit 2 at once (lower id: before UAV 2 enters);
+        # its block at visit 4 half a step late; its block at visit 9 with the same
+        # delay as the first, arriving after UAV 2 landed (never used)
+        2: [(times[1], 0.0, 1, p1[0]), (times[2], times[2], 1, p1[2]),
+            (times[4] + dt / 2, times[4], 1, p1[4]), (times[15] + dt, times[14], 1, p1[9])],
+        # to UAV 1: UAV 2's block at visit 3 at once (higher id: after UAV 1 enters),
+        # and its block at visit 6 a whole step late
+        1: [(times[3], times[3], 2, p2[3]), (times[7], times[6], 2, p2[6])],
+    }
+    heard = {uid: [Heard(a, s, snd, _block(w, c)) for a, s, snd, c in rs]
+             for uid, rs in reports.items()}
+    got = {u.id: u for u in evaluate(sc, flights, heard=heard)}
+    shared = {u.id: u for u in evaluate(sc, flights)}
+    for uid, path in ROWS.items():
+        expected = _own_prior(w, uid, path, times, reports[uid])
+        assert got[uid].prior_danger_sum == pytest.approx(expected, abs=1e-9)
+        assert got[uid].prior_danger_sum != pytest.approx(shared[uid].prior_danger_sum)
+        # the rest of the row does not depend on what was heard
+        assert got[uid].posterior_danger_sum == shared[uid].posterior_danger_sum
+    # a UAV that heard nothing knows only its own sensing
+    alone = {u.id: u for u in evaluate(sc, flights, heard={2: heard[2]})}
+    assert alone[1].prior_danger_sum == pytest.approx(
+        _own_prior(w, 1, p1, times, []), abs=1e-9)
+    assert alone[2].prior_danger_sum == got[2].prior_danger_sum
+
+
+def test_heard_reports_within_the_tolerance_are_that_instant() -> None:
+    sc = load_scenario("small")
+    w = ref.world_from_toml(SMALL_TOML)
+    dt = w.cell_size_m / w.uavs[1][2]
+    times = [i * dt for i in range(16)]
+    flights = [Flight(uid, [Visit(times[i], c, _block(w, c)) for i, c in enumerate(path)])
+               for uid, path in ROWS.items()]
+    # UAV 1's block at visit 2, heard by UAV 2 at once but stamped 1 ms late
+    late = {2: [Heard(times[2] + 1e-3, times[2], 1, _block(w, ROWS[1][2]))]}
+    exact = _own_prior(w, 2, ROWS[2], times, [(times[2], times[2], 1, ROWS[1][2])])
+    after = _own_prior(w, 2, ROWS[2], times, [(times[2] + 1e-3, times[2], 1, ROWS[1][2])])
+    assert exact != pytest.approx(after)
+    by_default = {u.id: u for u in evaluate(sc, flights, heard=late)}
+    assert by_default[2].prior_danger_sum == pytest.approx(after, abs=1e-9)
+    tolerant = {u.id: u for u in evaluate(sc, flights, heard=late, heard_tolerance_s=2e-3)}
+    assert tolerant[2].prior_danger_sum == pytest.approx(exact, abs=1e-9)
 
 
 def test_model_times_are_step_length_over_speed() -> None:

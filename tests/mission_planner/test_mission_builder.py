@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -170,3 +171,28 @@ def test_every_item_field(autopilot: str) -> None:
     assert fields(land) == (0.0, 0.0, 0.0, nan, 1, 0) and land.z == 0.0
     assert [it.current for it in b.items] == [1] + [0] * (len(b.items) - 1)
     assert [it.seq for it in b.items] == list(range(len(b.items)))
+
+
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_rtl_ending_item_has_no_params_and_no_position(autopilot: str) -> None:
+    """NAV_RETURN_TO_LAUNCH takes no parameters (mavlink.io): all zero, frame MISSION."""
+    rtl = build_mission(make_scenario(ending="rtl"), 1, PATH, autopilot).items[-1]
+    assert (rtl.command, rtl.frame, rtl.autocontinue) == (20, 2, 1)
+    assert (rtl.param1, rtl.param2, rtl.param3, rtl.param4) == (0.0, 0.0, 0.0, 0.0)
+    assert (rtl.x, rtl.y, rtl.z) == (0, 0, 0.0)
+
+
+def test_refusals_name_what_is_wrong() -> None:
+    s = make_scenario()
+    with pytest.raises(ValueError, match=r"^autopilot must be one of px4, ardupilot, "
+                                         r"got 'inav'$"):
+        build_mission(s, 1, PATH, "inav")
+    with pytest.raises(ValueError, match=r"^UAV 2: empty path$"):
+        build_mission(s, 2, [], "px4")
+
+
+def test_unknown_ending_is_refused_by_the_builder_too() -> None:
+    s = make_scenario()
+    odd = dataclasses.replace(s, fleet=dataclasses.replace(s.fleet, ending="hover"))
+    with pytest.raises(ValueError, match=r"^unknown ending 'hover'$"):
+        build_mission(odd, 1, PATH)
