@@ -27,10 +27,19 @@ TESTS: dict[str, list[str]] = {
     # without running a search (no numba compilation in the scratch copy)
     "mission_planner/habitat.py": ["tests/mission_planner/test_habitat.py",
                                    "tests/mission_planner/test_metrics.py"],
-    "mission_planner/metrics.py": ["tests/mission_planner/test_metrics.py",
-                                   "tests/mission_planner/test_simulate.py"],
-    "mission_planner/simulate.py": ["tests/mission_planner/test_simulate.py",
-                                    "tests/mission_planner/test_model_reference.py"],
+    # metrics.py: its own tests only (test_simulate.py flies the paper scenario at several
+    # w, minutes per mutant on a loaded machine); they check it against the reference model
+    "mission_planner/metrics.py": ["tests/mission_planner/test_metrics.py"],
+    # simulate.py: the hand-computed and reference-model checks, and test_simulate.py's
+    # tests on the small scenario; its paper-scenario fixture (three paper runs, minutes on
+    # a loaded machine) would be paid again by every surviving mutant
+    "mission_planner/simulate.py": ["tests/mission_planner/test_model_reference.py",
+                                    *(f"tests/mission_planner/test_simulate.py::test_{t}" for t in (
+                                        "bound_mode_whole_trip_fits",
+                                        "same_seed_same_output_lethal",
+                                        "small_scenario_deterministic",
+                                        "block_centre_at_borders",
+                                        "sensor_noise_reads_as_the_sitl_sensor"))],
     "mission_planner/sweep.py": ["tests/mission_planner/test_sweep.py"],
     "mavlink_bridge/mission_client.py": ["tests/mavlink_bridge/test_mission_client.py"],
 }
@@ -66,8 +75,10 @@ def tests_for(module: str, root: Path) -> list[str]:
     stem = Path(module).stem
     pkg = Path(module).parts[0]
     default = [f"tests/{pkg}/test_{stem}.py"]
-    return [t for t in dict.fromkeys(TESTS.get(module, default) + default)
-            if (root / t).exists()]
+    chosen = TESTS.get(module, default)
+    if module not in TESTS or not any(t.startswith(default[0] + "::") for t in chosen):
+        chosen = chosen + default
+    return [t for t in dict.fromkeys(chosen) if (root / t.split("::")[0]).exists()]
 
 
 def make_copy(dest: Path, rev: str | None) -> None:
