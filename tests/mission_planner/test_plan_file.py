@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
@@ -666,3 +667,15 @@ def test_an_item_without_a_jump_id_is_no_jump_target() -> None:
 def test_parse_messages_without_a_file_name_say_plan() -> None:
     with pytest.raises(MissionFileError, match=r"^<plan>: top level: must be a JSON object$"):
         parse_plan("[]")
+
+
+@pytest.mark.parametrize("home", [[90.000001, 0, 0], [-90.000001, 0, 0], [91, 0, 0],
+                                  [-91, 0, 0], [0, 180.000001, 0], [0, -180.000001, 0],
+                                  [0, 181, 0], [0, -181, 0]])
+def test_home_one_past_each_limit_is_refused(home: list[float]) -> None:
+    doc = minimal_plan([wp(1)])
+    doc["mission"]["plannedHomePosition"] = home
+    with pytest.raises(MissionFileError,
+                       match=r"mission\.plannedHomePosition: latitude/longitude out of "
+                             r"range: \[" + re.escape(", ".join(map(repr, home))) + r"\]$"):
+        parse_plan(json.dumps(doc), "p.plan")
