@@ -40,7 +40,10 @@ TESTS: dict[str, list[str]] = {
                                         "small_scenario_deterministic",
                                         "block_centre_at_borders",
                                         "sensor_noise_reads_as_the_sitl_sensor"))],
-    "mission_planner/sweep.py": ["tests/mission_planner/test_sweep.py"],
+    # the budget ellipse's pruning and the threads are sweep.py's; test_ellipse.py checks
+    # that neither changes a result
+    "mission_planner/sweep.py": ["tests/mission_planner/test_sweep.py",
+                                 "tests/mission_planner/test_ellipse.py"],
     "mavlink_bridge/mission_client.py": ["tests/mavlink_bridge/test_mission_client.py"],
 }
 LISTED = ("habitat", "sweep", "simulate", "metrics", "mission_builder", "wpl_file",

@@ -154,3 +154,25 @@ def test_select_criteria_and_fallback() -> None:
 def test_planner_rejects_bad_psi() -> None:
     with pytest.raises(ValueError):
         Planner(0.0)
+
+
+# a 10 x 10 map on which the budget ellipse alone does not prove most swept paths
+# optimal: the pruned sweep searches the whole grid again at several w
+ODD_DANGER = np.random.default_rng(21).random((10, 10)) ** 2
+ODD_REQUEST = PlanRequest((0, 4), (9, 5), 1.1 * l_min((0, 4), (9, 5)))
+
+
+@pytest.mark.parametrize(("w_step", "n_w"), [(0.1, 11), (0.25, 5)])
+def test_unpruned_sweep_makes_one_search_per_weight(w_step: float, n_w: int) -> None:
+    (ch,) = Planner(0.05, prune=False, workers=1).choose(ODD_DANGER, [ODD_REQUEST],
+                                                         w_step=w_step)
+    assert (ch.search, ch.searches) == ("sweep", n_w)
+
+
+def test_pruned_sweep_counts_its_searches_of_the_whole_grid() -> None:
+    """Each w is searched once in the ellipse, and at most once more over the whole grid
+    (never w = 1, which is searched whole): between n_w and 2 n_w - 1 searches."""
+    (pruned,) = Planner(0.05, prune=True, workers=1).choose(ODD_DANGER, [ODD_REQUEST])
+    (whole,) = Planner(0.05, prune=False, workers=1).choose(ODD_DANGER, [ODD_REQUEST])
+    assert pruned.chosen == whole.chosen
+    assert 11 <= pruned.searches <= 21
