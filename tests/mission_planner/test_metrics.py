@@ -183,6 +183,10 @@ def test_model_times_are_step_length_over_speed() -> None:
     ([(0, 0), (1, 0), (0, 1), (1, 1)], (0, 0)),            # south-west corner
     ([(4, 5), (5, 5), (4, 6), (5, 6)], (5, 6)),            # north-east corner of 6 x 7
     ([(2, 3), (3, 3), (4, 3)], None),                      # one row only: not a block
+    ([(x, y) for x in (1, 2, 3) for y in (4, 5, 6)], (2, 5)),  # a whole block inside
+    ([(x, y) for x in (0, 1) for y in (2, 3, 4)], (0, 3)),  # on the west border
+    ([(x, y) for x in (2, 3) for y in (2, 3, 4)], None),  # two columns inside: no centre
+    ([(x, y) for x in (1, 2, 3) for y in (0, 1)], (2, 0)),  # on the south border
     ([], None),
 ])
 def test_block_centre(cells, centre) -> None:
