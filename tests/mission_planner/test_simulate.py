@@ -119,3 +119,58 @@ def test_sensor_noise_reads_as_the_sitl_sensor() -> None:
             assert list(sensed) == sitl_like.read(cell)
             differs |= list(sensed) != clean.read(cell)
     assert differs
+
+
+def _line(tmp_path):
+    from tests.mission_planner.test_model_reference import LINE, _load
+
+    return _load(tmp_path, LINE, "line")
+
+
+ROW = [(0, 1), (1, 1), (2, 1), (3, 1), (4, 1)]
+
+
+def test_a_run_reports_its_events_visits_and_progress(tmp_path) -> None:
+    """The line scenario (tests/mission_planner/test_model_reference.py): one UAV flies
+    the middle row, 50 m cells at 10 m/s, so it reaches a centre every 5 s."""
+    sc = _line(tmp_path)
+    seen: list[tuple[float, int, int]] = []
+    r = simulate(sc, RunConfig(PlannerConfig(w=0.0, psi=0.3), seed=3),
+                 progress=lambda t, done, n: seen.append((t, done, n)))
+    assert r.initial_paths == {1: ROW}
+    assert r.events == 4
+    assert r.psi == 0.3
+    assert seen == [(5.0, 0, 1), (10.0, 0, 1), (15.0, 0, 1), (20.0, 1, 1)]
+    assert [(t, c) for t, c, _ in r.visits[1]] == [(5.0 * k, c) for k, c in enumerate(ROW)]
+    # each visit senses the 3 x 3 block under it (clipped at the border); the agent is at (2, 0)
+    assert [len(s) for _, _, s in r.visits[1]] == [6, 9, 9, 9, 6]
+    assert [sorted(c for c, occ in s if occ) for _, _, s in r.visits[1]] == [
+        [], [(2, 0)], [(2, 0)], [(2, 0)], []]
+    doc = r.to_json()
+    assert {k: doc[k] for k in ("w", "bound", "psi", "criterion", "cost", "search",
+                                "searches", "lethal", "seed", "changes")} == {
+        "w": 0.0, "bound": None, "psi": 0.3, "criterion": "risk", "cost": "linear",
+        "search": "larac", "searches": r.searches, "lethal": False, "seed": 3, "changes": []}
+    assert doc["uavs"] == [u.to_json() for u in r.uavs] and doc["mean"] == r.mean()
+    assert doc["uavs"][0]["path"] == [list(c) for c in ROW]
+
+
+def test_a_run_that_does_not_end_is_stopped(tmp_path) -> None:
+    with pytest.raises(RuntimeError, match=r"^simulation did not finish within 2 cell steps$"):
+        simulate(_line(tmp_path), RunConfig(PlannerConfig(w=0.0)), max_events=2)
+
+
+def test_run_labels() -> None:
+    assert RunConfig(PlannerConfig(w=0.5)).label == "w=0.5"
+    assert RunConfig(PlannerConfig()).label == "w=1"
+    assert RunConfig(PlannerConfig(bound=1.25)).label == "bound 1.25"
+
+
+def test_run_config_from_scenario_keeps_what_is_not_overridden(tmp_path) -> None:
+    small = load_scenario("small")  # [planner] bound = 1.3, w_step = 0.1, criterion = "risk"
+    c = RunConfig.from_scenario(small, lethal=1, seed=5, criterion="distance", w_step=None)
+    assert (c.lethal, c.seed) == (True, 5)
+    assert (c.planner.bound, c.planner.w, c.planner.w_step, c.planner.criterion) == (
+        1.3, None, 0.1, "distance")
+    line = RunConfig.from_scenario(_line(tmp_path))  # [planner] w = 0.0
+    assert (line.planner.w, line.planner.bound, line.lethal, line.seed) == (0.0, None, False, 0)
