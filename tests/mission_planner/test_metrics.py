@@ -83,6 +83,15 @@ def test_arrival_and_loss_come_from_the_flight() -> None:
     assert got[3].lost and not got[3].arrived
 
 
+def test_a_flight_that_ends_short_of_its_goal_has_not_arrived() -> None:
+    sc = load_scenario("small")
+    w = ref.world_from_toml(SMALL_TOML)
+    short = {1: PATHS[1][:-1], 2: PATHS[2]}
+    got = {u.id: u for u in evaluate(sc, [f for f in _flights(w, short) if f.uav_id != 3])}
+    assert not got[1].arrived and not got[1].lost
+    assert got[2].arrived
+
+
 def test_model_times_recover_the_event_order_from_jittered_clocks() -> None:
     sc = load_scenario("small")
     w = ref.world_from_toml(SMALL_TOML)
@@ -146,6 +155,15 @@ def test_heard_reports_give_each_uav_its_own_prior() -> None:
         assert got[uid].prior_danger_sum != pytest.approx(shared[uid].prior_danger_sum)
         # the rest of the row does not depend on what was heard
         assert got[uid].posterior_danger_sum == shared[uid].posterior_danger_sum
+    # clocks a millisecond late put UAV 2's visits after the reports due at them; the
+    # model's times put them back
+    late = [Flight(f.uav_id, [Visit(v.time_s + 1e-3 * (f.uav_id == 2), v.cell, v.sensed)
+                              for v in f.visits]) for f in flights]
+    skewed = {u.id: u for u in evaluate(sc, late, heard=heard)}
+    assert skewed[2].prior_danger_sum != pytest.approx(got[2].prior_danger_sum)
+    modelled = {u.id: u for u in evaluate(sc, late, use_model_times=True, heard=heard)}
+    assert [modelled[i].prior_danger_sum for i in (1, 2)] == [
+        got[i].prior_danger_sum for i in (1, 2)]
     # a UAV that heard nothing knows only its own sensing
     alone = {u.id: u for u in evaluate(sc, flights, heard={2: heard[2]})}
     assert alone[1].prior_danger_sum == pytest.approx(
