@@ -10,6 +10,8 @@ surviving mutants' diffs and names beside the copies (the names can be tried aga
 from __future__ import annotations
 
 import argparse
+import ast
+import difflib
 import json
 import os
 import shutil
@@ -169,12 +171,34 @@ def run_module(module: str, work: Path, rev: str | None, mutmut: str,
     (root / "survivors.txt").write_text(
         "".join(f"{n}\n" for n in [*result["survived"], *result["no_tests"]]),  # type: ignore[misc]
         "utf-8")
-    with (root / "survivors.diff").open("w", encoding="utf-8") as fh:
-        for name in [*result["survived"], *result["no_tests"]]:  # type: ignore[misc]
-            shown = subprocess.run([mutmut, "show", name], cwd=root, capture_output=True,
-                                   text=True)
-            fh.write(f"# {name}\n{shown.stdout}\n")
+    (root / "survivors.diff").write_text(
+        mutant_diffs(root / "mutants" / module, [*result["survived"],  # type: ignore[misc]
+                                                 *result["no_tests"]]), "utf-8")
     return result
+
+
+def mutant_diffs(mutated: Path, names: list[str]) -> str:
+    """Each mutant's changed lines against the original function, read from mutmut's
+    mutated copy of the module (`mutmut show` takes seconds per mutant)."""
+    src = mutated.read_text("utf-8")
+    lines = src.splitlines()
+    funcs = {node.name: lines[node.lineno - 1:node.end_lineno or node.lineno]
+             for node in ast.walk(ast.parse(src))
+             if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef)
+             and "__mutmut_" in node.name}
+    out = []
+    for name in names:
+        fn = name.rsplit(".", 1)[-1]
+        orig = fn.rsplit("__mutmut_", 1)[0] + "__mutmut_orig"
+        if fn not in funcs or orig not in funcs:
+            out.append(f"# {name}: not found in {mutated.name}\n")
+            continue
+        a = [line.replace(orig, "f") for line in funcs[orig]]
+        b = [line.replace(fn, "f") for line in funcs[fn]]
+        changed = [d for d in difflib.unified_diff(a, b, lineterm="", n=0)
+                   if d[:1] in "+-" and d[:3] not in ("+++", "---")]
+        out.append(f"# {name}\n" + "\n".join(changed) + "\n")
+    return "".join(out)
 
 
 def main(argv: list[str] | None = None) -> int:
