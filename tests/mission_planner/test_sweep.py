@@ -176,3 +176,31 @@ def test_pruned_sweep_counts_its_searches_of_the_whole_grid() -> None:
     (whole,) = Planner(0.05, prune=False, workers=1).choose(ODD_DANGER, [ODD_REQUEST])
     assert pruned.chosen == whole.chosen
     assert 11 <= pruned.searches <= 21
+
+
+def test_select_takes_a_path_at_the_budget_plus_tolerance() -> None:
+    at = _plan(0.5, 8.0 + BUDGET_EPS, 0.2)
+    over = _plan(0.4, 8.0 + 2.5 * BUDGET_EPS, 0.1)
+    ch = select([_plan(1.0, 9.0, 0.05), over, at, _plan(0.0, 6.0, 0.9)], 8.0, "risk")
+    assert ch.chosen is at and [p.w for p in ch.candidates] == [0.5, 0.0]
+
+
+def test_select_fallback_tie_keeps_the_larger_w() -> None:
+    a, b = _plan(0.2, 5.0, 0.4), _plan(0.1, 5.0, 0.3)
+    assert select([_plan(1.0, 7.0, 0.1), b, a], 1.0, "risk").chosen is a
+    assert select([a, b], 1.0, "distance").chosen is a
+
+
+def test_requests_to_several_goals_get_the_paths_they_get_alone() -> None:
+    """One sweep over requests heading to three goals: each gets its own goal's paths."""
+    rng = np.random.default_rng(3)
+    danger = rng.random((12, 12)) ** 2
+    trips = [((0, 1), (11, 10)), ((0, 9), (11, 2)), ((2, 0), (11, 10)), ((1, 11), (10, 0))]
+    reqs = [PlanRequest(s, g, 1.25 * l_min(s, g)) for s, g in trips]
+    planner = Planner(0.05, workers=1)
+    together = planner.choose(danger, reqs, search="sweep")
+    for req, ch in zip(reqs, together, strict=True):
+        (alone,) = planner.choose(danger, [req], search="sweep")
+        assert ch.chosen == alone.chosen
+        assert [p.path for p in ch.candidates] == [p.path for p in alone.candidates]
+        assert ch.chosen.path[0] == req.start and ch.chosen.path[-1] == req.goal
