@@ -679,3 +679,46 @@ def test_home_one_past_each_limit_is_refused(home: list[float]) -> None:
                        match=r"mission\.plannedHomePosition: latitude/longitude out of "
                              r"range: \[" + re.escape(", ".join(map(repr, home))) + r"\]$"):
         parse_plan(json.dumps(doc), "p.plan")
+
+
+@pytest.mark.parametrize(("file_type", "shown"), [
+    ("Mission", "'Mission'"),
+    ("x" * 58, "'" + "x" * 58 + "'"),                 # a repr of 60 characters: whole
+    ("x" * 59, "'" + "x" * 56 + "..."),               # 61: cut to 57 and "..."
+])
+def test_file_type_message_quotes_the_value_cut_to_one_line(file_type: str,
+                                                             shown: str) -> None:
+    doc = minimal_plan([wp(1)])
+    doc["fileType"] = file_type
+    with pytest.raises(MissionFileError) as exc:
+        parse_plan(json.dumps(doc), "bad.plan")
+    assert str(exc.value) == f'bad.plan: fileType: must be "Plan", got {shown}'
+
+
+def test_the_autopilot_asked_for_overrides_the_files_firmware_type() -> None:
+    text = json.dumps(minimal_plan([wp(1)], fw=3))
+    assert parse_plan(text, "p.plan").firmware_type == 3
+    assert parse_plan(text, "p.plan", "px4").firmware_type == 12
+    assert scan_plan(text, "p.plan", "px4").data.firmware_type == 12
+    assert parse_plan(json.dumps(minimal_plan([wp(1)])), "p.plan", "ardupilot").firmware_type == 3
+    assert make_plan([], (47.0, 8.0, 0.0), "px4").firmware_type == 12
+    assert make_plan([], (47.0, 8.0, 0.0), "ardupilot").firmware_type == 3
+
+
+def test_a_jump_to_a_missing_id_is_a_defect_of_its_item_in_both_flavours() -> None:
+    jump = {"type": "SimpleItem", "command": 177, "frame": 2, "doJumpId": 3,
+            "params": [9, 1, 0, 0, 0, 0, 0]}
+    for fw in (12, 3):  # ArduPilot's home row is no item of the file
+        scan = scan_plan(json.dumps(minimal_plan([wp(1), wp(2), jump], fw=fw)), "p.plan")
+        assert [(d.lst, d.index, d.field, str(d)) for d in scan.defects] == [
+            ("mission", 2, "param1",
+             "mission.items[2].params[0]: DO_JUMP target doJumpId 9 does not exist")]
+
+
+def test_a_geofence_that_is_no_object_is_a_plan_defect() -> None:
+    doc = minimal_plan([wp(1)])
+    doc["geoFence"] = 5
+    scan = scan_plan(json.dumps(doc), "p.plan")
+    assert [(d.lst, d.index, d.field, str(d)) for d in scan.defects] == [
+        ("plan", 0, "*", "geoFence: missing or not an object")]
+    assert scan.data.fence == [] and len(scan.data.mission) == 1
