@@ -7,6 +7,7 @@ import math
 import pytest
 
 from mavlink_bridge.connection import MavConnection
+from mavlink_bridge.dialect import mavlink
 from mavlink_bridge.link import LinkConfig, sim_pair
 from mavlink_bridge.mission_client import (
     MissionClient,
@@ -324,3 +325,59 @@ def test_lossy_uploads_of_mission_and_fence_with_verify_all_succeed() -> None:
         r.client.upload(fence)
         assert compare_plans(mission, r.client.download(0)) == [], seed
         assert compare_plans(fence, r.client.download(1)) == [], seed
+
+
+def _recording(r, kind: str) -> list:
+    """Record every `kind` message the fake vehicle receives (it still handles them)."""
+    seen: list = []
+    name = "_on_" + kind
+    original = getattr(r.vehicle, name)
+
+    def record(msg, *args):
+        seen.append(msg)
+        return original(msg, *args)
+
+    setattr(r.vehicle, name, record)
+    return seen
+
+
+def test_set_current_sends_the_mission_command_with_its_fields() -> None:
+    """MAV_CMD_DO_SET_MISSION_CURRENT (mavlink.io): param1 the seq, the others 0, first
+    confirmation 0, to the vehicle's system and component."""
+    r = sim_rig()
+    r.client.upload(make_mission(6))
+    cmds = _recording(r, "command_long")
+    r.client.set_current(4)
+    assert [(m.target_system, m.target_component, m.command, m.confirmation)
+            for m in cmds] == [(1, 1, 224, 0)]
+    assert [cmds[0].param1, cmds[0].param2, cmds[0].param3, cmds[0].param4, cmds[0].param5,
+            cmds[0].param6, cmds[0].param7] == [4.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+
+
+def test_set_current_falls_back_to_the_legacy_message_after_three_commands() -> None:
+    """A vehicle that never answers the command (MAVSDK's server): the command is sent
+    with confirmation 0, 1, 2, then MISSION_SET_CURRENT, which it answers."""
+    r = sim_rig()
+    r.client.upload(make_mission(6))
+    cmds: list = []
+    r.vehicle._on_command_long = cmds.append  # heard, never answered
+    legacy = _recording(r, "mission_set_current")
+    r.client.set_current(3)
+    assert [(m.command, m.confirmation, m.param1) for m in cmds] == [
+        (224, 0, 3.0), (224, 1, 3.0), (224, 2, 3.0)]
+    assert legacy and {(m.target_system, m.target_component, m.seq) for m in legacy} == {
+        (1, 1, 3)}
+
+
+def test_set_current_goes_legacy_at_once_when_the_command_is_unsupported() -> None:
+    r = sim_rig()
+    r.client.upload(make_mission(6))
+
+    def unsupported(msg) -> None:
+        r.vehicle.conn.mav.command_ack_send(int(msg.command), mavlink.MAV_RESULT_UNSUPPORTED,
+                                            0, 0, msg.get_srcSystem(), msg.get_srcComponent())
+
+    r.vehicle._on_command_long = unsupported
+    legacy = _recording(r, "mission_set_current")
+    r.client.set_current(2)
+    assert [(m.target_system, m.target_component, m.seq) for m in legacy] == [(1, 1, 2)]
