@@ -172,5 +172,24 @@ def test_run_config_from_scenario_keeps_what_is_not_overridden(tmp_path) -> None
     assert (c.lethal, c.seed) == (True, 5)
     assert (c.planner.bound, c.planner.w, c.planner.w_step, c.planner.criterion) == (
         1.3, None, 0.1, "distance")
+    import dataclasses
+
+    bare = dataclasses.replace(small, planner=PlannerConfig())  # neither w nor bound
+    assert RunConfig.from_scenario(bare).planner.w == 1.0
     line = RunConfig.from_scenario(_line(tmp_path))  # [planner] w = 0.0
     assert (line.planner.w, line.planner.bound, line.lethal, line.seed) == (0.0, None, False, 0)
+
+
+def test_a_uav_shot_down_stops_where_it_was_hit(tmp_path) -> None:
+    """Lethal mode on the line scenario: the cells next to the agent are dangerous, so
+    some seed loses the UAV; it senses nothing where it was hit and flies no further."""
+    sc = _line(tmp_path)
+    runs = [simulate(sc, RunConfig(PlannerConfig(w=0.0), lethal=True, seed=s))
+            for s in range(6)]
+    lost = [r for r in runs if r.uavs[0].lost]
+    assert lost and len(lost) < len(runs)
+    for r in lost:
+        (u,) = r.uavs
+        assert not u.arrived and u.path[-1] in ROW[1:4] and u.path == ROW[:len(u.path)]
+        assert r.visits[1][-1][2] == () and all(s for _, _, s in r.visits[1][:-1])
+        assert r.mean()["lost"] == 1.0 and r.mean()["arrived"] == 0.0
