@@ -83,6 +83,25 @@ def test_arrival_and_loss_come_from_the_flight() -> None:
     assert got[3].lost and not got[3].arrived
 
 
+def test_heard_tolerance_bounds_are_inclusive() -> None:
+    """Visits one second apart and a tolerance of 0.5 s: reports exactly 0.5 s from a
+    visit, or 0.5 s late, are of that instant (all values exact in binary)."""
+    sc = load_scenario("small")
+    w = ref.world_from_toml(SMALL_TOML)
+    times = [float(i) for i in range(16)]
+    flights = [Flight(uid, [Visit(times[i], c, _block(w, c)) for i, c in enumerate(path)])
+               for uid, path in ROWS.items()]
+    p1 = ROWS[1]
+    reports = [(2.5, 2.5, 1, p1[2]),   # half a second after visit 2, at once: before it
+               (4.5, 0.0, 1, p1[0]),   # half a second before visit 5, late: after it
+               (7.0, 6.5, 1, p1[6])]   # at visit 7, half a second late: before it
+    heard = {2: [Heard(a, sent, snd, _block(w, c)) for a, sent, snd, c in reports]}
+    (_, u2) = sorted(evaluate(sc, flights, heard=heard, heard_tolerance_s=0.5),
+                     key=lambda u: u.id)
+    assert u2.prior_danger_sum == pytest.approx(
+        _own_prior(w, 2, ROWS[2], times, reports, tol=0.5), abs=1e-9)
+
+
 def test_a_flight_that_ends_short_of_its_goal_has_not_arrived() -> None:
     sc = load_scenario("small")
     w = ref.world_from_toml(SMALL_TOML)
@@ -105,19 +124,22 @@ def test_model_times_recover_the_event_order_from_jittered_clocks() -> None:
 
 
 def _own_prior(w: ref.World, uid: int, path: list[tuple[int, int]], times: list[float],
-               reports: list[tuple[float, float, int, tuple[int, int]]]) -> float:
+               reports: list[tuple[float, float, int, tuple[int, int]]],
+               tol: float = 0.0) -> float:
     """The prior sum of a UAV that knows only its own sensing and the reports it heard.
 
     reports: (arrival, sent, sender, block centre). Before entering the cell of a visit
     the UAV has learnt every report that arrived earlier, and those arriving at that very
-    instant sent then, without delay, by a UAV of lower id."""
+    instant sent then, without delay, by a UAV of lower id; "at that instant" and
+    "without delay" are within `tol` seconds."""
     k = ref.Knowledge(w)
     pending = list(reports)
     total = 0.0
     for i, (cell, t) in enumerate(zip(path, times, strict=True)):
         for r in list(pending):
             arrival, sent, sender, centre = r
-            if arrival < t or (arrival == t and sent == arrival and sender < uid):
+            if arrival < t - tol or (abs(arrival - t) <= tol and arrival - sent <= tol
+                                     and sender < uid):
                 ref.sense(w, k, centre)
                 pending.remove(r)
         if i > 0:
