@@ -41,7 +41,12 @@ TESTS: dict[str, list[str]] = {
                                         "same_seed_same_output_lethal",
                                         "small_scenario_deterministic",
                                         "block_centre_at_borders",
-                                        "sensor_noise_reads_as_the_sitl_sensor"))],
+                                        "sensor_noise_reads_as_the_sitl_sensor",
+                                        "a_run_reports_its_events_visits_and_progress",
+                                        "a_run_that_does_not_end_is_stopped",
+                                        "run_labels",
+                                        "run_config_from_scenario_keeps_what_is_not_overridden",
+                                        "a_uav_shot_down_stops_where_it_was_hit"))],
     # the budget ellipse's pruning and the threads are sweep.py's; test_ellipse.py checks
     # that neither changes a result
     "mission_planner/sweep.py": ["tests/mission_planner/test_sweep.py",
