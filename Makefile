@@ -45,7 +45,7 @@ fuzz: $(TEST_STAMP)
 # `habitat sweep`); docs/testing.md has the scores.
 MODULES ?=
 mutate: $(TEST_STAMP)
-	nice -n 15 $(BIN)/python tools/mutate.py $(MODULES) --json .mutation/scores.json
+	nice -n 19 $(BIN)/python tools/mutate.py $(MODULES) --json .mutation/scores.json
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache .mutation mutants

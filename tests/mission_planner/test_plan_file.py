@@ -722,3 +722,15 @@ def test_a_geofence_that_is_no_object_is_a_plan_defect() -> None:
     assert [(d.lst, d.index, d.field, str(d)) for d in scan.defects] == [
         ("plan", 0, "*", "geoFence: missing or not an object")]
     assert scan.data.fence == [] and len(scan.data.mission) == 1
+
+
+def test_scan_and_read_messages_name_their_source(tmp_path: Path) -> None:
+    with pytest.raises(MissionFileError, match=r"^<plan>: top level: must be a JSON object$"):
+        scan_plan("[]")
+    with pytest.raises(MissionFileError, match=r"^s\.plan: top level: must be a JSON object$"):
+        scan_plan("[]", "s.plan")
+    bad = tmp_path / "bad.plan"
+    bad.write_text("[]", "utf-8")
+    with pytest.raises(MissionFileError) as exc:
+        read_plan(bad)
+    assert str(exc.value) == f"{bad}: top level: must be a JSON object"
