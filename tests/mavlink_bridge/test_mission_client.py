@@ -381,3 +381,25 @@ def test_set_current_goes_legacy_at_once_when_the_command_is_unsupported() -> No
     legacy = _recording(r, "mission_set_current")
     r.client.set_current(2)
     assert [(m.target_system, m.target_component, m.seq) for m in legacy] == [(1, 1, 2)]
+
+
+@pytest.mark.parametrize(("call", "what"), [
+    (lambda c: c.clear(), "mission clear"),
+    (lambda c: c.clear(1), "fence clear"),
+    (lambda c: c.clear(255), "all clear"),
+    (lambda c: c.set_current(3), "set current item 3"),
+])
+def test_a_silent_vehicle_times_out_naming_the_operation(call, what: str) -> None:
+    _sched, a, _b = sim_pair()
+    client = MissionClient(MavConnection(a, 245, 190), target_system=7)
+    with pytest.raises(MissionTimeout) as exc:
+        call(client)
+    assert str(exc.value) == f"{what}: no answer from system 7 after 5 retries of 1.5 s"
+
+
+def test_a_refused_set_current_names_the_operation() -> None:
+    r = sim_rig()
+    r.client.upload(make_mission(6))
+    with pytest.raises(MissionTransferError) as exc:
+        r.client.set_current(40)
+    assert str(exc.value) == "set current item 40: vehicle answered MAV_RESULT_DENIED"
