@@ -180,12 +180,15 @@ def test_run_config_from_scenario_keeps_what_is_not_overridden(tmp_path) -> None
     assert (line.planner.w, line.planner.bound, line.lethal, line.seed) == (0.0, None, False, 0)
 
 
-def test_a_uav_shot_down_stops_where_it_was_hit(tmp_path) -> None:
+def test_a_uav_shot_down_stops_where_it_was_hit(tmp_path, caplog) -> None:
     """Lethal mode on the line scenario: the cells next to the agent are dangerous, so
     some seed loses the UAV; it senses nothing where it was hit and flies no further."""
+    import logging
+
     sc = _line(tmp_path)
-    runs = [simulate(sc, RunConfig(PlannerConfig(w=0.0), lethal=True, seed=s))
-            for s in range(6)]
+    with caplog.at_level(logging.INFO, logger="mission_planner.simulate"):
+        runs = [simulate(sc, RunConfig(PlannerConfig(w=0.0), lethal=True, seed=s))
+                for s in range(6)]
     lost = [r for r in runs if r.uavs[0].lost]
     assert lost and len(lost) < len(runs)
     for r in lost:
@@ -193,3 +196,7 @@ def test_a_uav_shot_down_stops_where_it_was_hit(tmp_path) -> None:
         assert not u.arrived and u.path[-1] in ROW[1:4] and u.path == ROW[:len(u.path)]
         assert r.visits[1][-1][2] == () and all(s for _, _, s in r.visits[1][:-1])
         assert r.mean()["lost"] == 1.0 and r.mean()["arrived"] == 0.0
+    # the log says when and where, once per loss (5 s a cell)
+    shots = [m.getMessage() for m in caplog.records if "shot down" in m.getMessage()]
+    assert shots == [f"t={5.0 * (len(r.uavs[0].path) - 1):.1f} s: UAV 1 shot down over "
+                     f"{r.uavs[0].path[-1]}" for r in lost]
