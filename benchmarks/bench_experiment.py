@@ -1,41 +1,52 @@
 """Campaign throughput: `paper-table2` tasks on 1 and 2 local workers, on a Dask cluster.
 
 Measures, on the same tasks (the first `BENCH_EXPERIMENT_SEEDS` habitats of the bundled
-`paper-table2` spec, four planner modes each, default 6 -> 24 tasks):
+`paper-table2` spec, four planner modes each, default 50 -> 200 tasks):
 
 - a plain loop of the same `simulate` calls in this process (the baseline);
 - the local engine with 1 and with 2 worker processes: tasks per second, speed-up of 2
   over 1 (target >= 1.8x), and the overhead per task of 1 worker against the loop
   (target < 5%); worker start-up (spawn, imports, numba kernels from the on-disk cache)
-  is timed separately, before the first task;
-- a Dask scheduler and two workers started here as processes on 127.0.0.1: wall time,
-  and whether its Parquet content (sorted) is identical to the local engine's.
+  is timed separately, before the first task, and the rate with it is shown too;
+- CPU-time accounting of each engine run, which holds on a shared machine where the wall
+  times do not: the parent's CPU seconds (what it takes from the workers), the workers'
+  CPU seconds per task (the same for 1 and 2 workers: no work added per worker), their
+  busy fraction (inside batches over the wall time) and their share of those seconds
+  spent waiting for a core (from /proc/PID/schedstat: the machine's other load);
+- a Dask scheduler and two workers started here as processes on 127.0.0.1, on the first
+  `BENCH_EXPERIMENT_DASK_SEEDS` habitats (default 6 -> 24 tasks): wall time, and whether
+  its Parquet content (sorted) is identical to the local engine's for those tasks.
+  `BENCH_EXPERIMENT_DASK_SEEDS=0` leaves it out (the throughput part only).
 
-Run: `python -m benchmarks experiment` (a few minutes; the machine may be shared, so
-the numbers of one run are what they are: see docs/benchmarks.md).
+Run: `python -m benchmarks experiment` (about 3-4 minutes on an idle 2-core machine; the
+machine may be shared, so the numbers of one run are what they are: see
+docs/benchmarks.md).
 """
 
 from __future__ import annotations
 
 import os
+import resource
 import shutil
 import socket
 import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass, field
+from multiprocessing import active_children
 from pathlib import Path
+from typing import Any
 
 from mavplan.experiments.engines import DaskEngine, Engine, LocalEngine, run_campaign
-from mavplan.experiments.results import ResultStore
+from mavplan.experiments.results import ResultStore, ResultWriter
 from mavplan.experiments.spec import load_spec
 from mavplan.experiments.tasks import Task, configure, expand, run_batch
 from mission_planner.search import warm_up
 from mission_planner.simulate import simulate
 
 
-def _tasks() -> list[Task]:
-    seeds = int(os.environ.get("BENCH_EXPERIMENT_SEEDS", "6"))
+def _tasks(seeds: int) -> list[Task]:
     return [t for t in expand(load_spec("paper-table2")) if t.seed < seeds]
 
 
@@ -48,32 +59,70 @@ def _plain_loop(tasks: list[Task]) -> float:
     return time.perf_counter() - t0
 
 
-BUSY: dict[str, float] = {}
+def _parent_cpu() -> float:
+    ru = resource.getrusage(resource.RUSAGE_SELF)   # every thread of this process
+    return ru.ru_utime + ru.ru_stime
 
 
-def _through(engine: Engine, tasks: list[Task], out: Path, tag: str) -> tuple[float, float]:
-    """(start-up seconds, campaign seconds) on an engine, results into `out`.
+def _schedstat(pid: int) -> tuple[float, float]:
+    """(seconds on a CPU, seconds runnable but waiting for one) of a process's main
+    thread, from the scheduler's own accounting."""
+    try:
+        with open(f"/proc/{pid}/schedstat") as fh:
+            on_cpu, waiting = fh.read().split()[:2]
+    except (OSError, ValueError):
+        return 0.0, 0.0
+    return int(on_cpu) / 1e9, int(waiting) / 1e9
 
-    BUSY[tag] gets the seconds the workers spent inside their batches: over the wall
-    time, how many workers were computing on average (2.0 = both all the time)."""
+
+@dataclass
+class Run:
+    """One engine run: its times and where the CPU went."""
+
+    startup_s: float = 0.0
+    wall_s: float = 0.0
+    busy_s: float = 0.0            # the workers' seconds inside batches
+    parent_cpu_s: float = 0.0
+    worker_cpu_s: float = 0.0      # the workers' CPU seconds in the campaign
+    worker_wait_s: float = 0.0     # their seconds runnable but without a core
+    workers: int = 0
+    pids: dict[int, tuple[float, float]] = field(default_factory=dict)
+
+
+def _through(engine: Engine, tasks: list[Task], out: Path, run: Run) -> Run:
+    """Run `tasks` on `engine` (results into `out`) and account for its time and CPU."""
     t0 = time.perf_counter()
     ready = engine.submit([])  # returns once a worker is up (initializer done)
     engine.result(ready)
     t1 = time.perf_counter()
-    store = ResultStore(out)
-    busy = 0.0
-    result = engine.result
+    run.startup_s += t1 - t0
+    run.workers = engine.workers
+    local = isinstance(engine, LocalEngine)
+    run.pids = {p.pid: _schedstat(p.pid) for p in active_children()
+                if local and p.pid is not None}
+    writer = ResultWriter(ResultStore(out))   # as `mavplan experiment` writes
+    result, close = engine.result, engine.close
 
-    def timed(fut: object) -> tuple[list[dict[str, object]], float]:
-        nonlocal busy
+    def timed(fut: Any) -> tuple[list[dict[str, Any]], float]:
         rows, secs = result(fut)
-        busy += secs
+        run.busy_s += secs
         return rows, secs
 
+    def accounted(cancel: bool = False) -> None:
+        for pid, (cpu0, wait0) in run.pids.items():   # before the workers exit
+            cpu1, wait1 = _schedstat(pid)
+            run.worker_cpu_s += cpu1 - cpu0
+            run.worker_wait_s += wait1 - wait0
+        close(cancel)
+
     engine.result = timed  # type: ignore[method-assign]
-    run_campaign(tasks, engine, lambda rows, n: store.append(rows))
-    BUSY[tag] = busy
-    return t1 - t0, time.perf_counter() - t1
+    engine.close = accounted  # type: ignore[method-assign]
+    c0 = _parent_cpu()
+    run_campaign(tasks, engine, lambda rows, n: writer.add(rows))
+    writer.flush()
+    run.wall_s = time.perf_counter() - t1
+    run.parent_cpu_s = _parent_cpu() - c0
+    return run
 
 
 def _canon(out: Path) -> list[dict[str, object]]:
@@ -90,7 +139,7 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def _dask(tasks: list[Task], out: Path, work: Path) -> tuple[float, float]:
+def _dask(tasks: list[Task], out: Path, work: Path) -> Run:
     from distributed import Client
 
     dask = str(Path(sys.executable).with_name("dask"))
@@ -119,7 +168,7 @@ def _dask(tasks: list[Task], out: Path, work: Path) -> tuple[float, float]:
         engine = DaskEngine(address)
         futs = [engine.client.submit(run_batch, [], pure=False) for _ in range(4)]
         engine.client.gather(futs)
-        return _through(engine, tasks, out, "dask")
+        return _through(engine, tasks, out, Run())
     finally:
         for p in reversed(procs):
             p.terminate()
@@ -131,40 +180,59 @@ def _dask(tasks: list[Task], out: Path, work: Path) -> tuple[float, float]:
                 p.wait()
 
 
+def _report(tag: str, r: Run, n: int) -> None:
+    print(f"{tag}: {r.wall_s:.1f} s ({n / r.wall_s:.2f} tasks/s; with start-up "
+          f"{r.startup_s:.1f} s: {n / (r.wall_s + r.startup_s):.2f} tasks/s), workers busy "
+          f"{r.busy_s / r.wall_s:.2f} of {r.workers} on average", flush=True)
+    line = f"   CPU: parent {r.parent_cpu_s:.2f} s ({100 * r.parent_cpu_s / r.wall_s:.1f}% of " \
+           f"one core, {1000 * r.parent_cpu_s / n:.1f} ms per task)"
+    if r.pids:
+        waited = r.worker_wait_s / max(r.worker_cpu_s + r.worker_wait_s, 1e-9)
+        line += (f"; workers {r.worker_cpu_s:.1f} s ({1000 * r.worker_cpu_s / n:.0f} ms per "
+                 f"task), {100 * waited:.0f}% of their runnable time waiting for a core")
+    print(line, flush=True)
+
+
 def run() -> None:
-    tasks = _tasks()
+    seeds = int(os.environ.get("BENCH_EXPERIMENT_SEEDS", "50"))
+    dask_seeds = min(seeds, int(os.environ.get("BENCH_EXPERIMENT_DASK_SEEDS", "6")))
+    tasks = _tasks(seeds)
     n = len(tasks)
     print(f"{n} paper-table2 tasks; load average at start {os.getloadavg()[0]:.1f}")
     loop_s = _plain_loop(tasks)
-    print(f"plain loop of simulate: {loop_s:.1f} s ({n / loop_s:.2f} tasks/s)")
+    print(f"plain loop of simulate: {loop_s:.1f} s ({n / loop_s:.2f} tasks/s)", flush=True)
     work = Path(tempfile.mkdtemp(prefix="bench-experiment-"))
     try:
-        res: dict[str, tuple[float, float]] = {}
+        res: dict[int, Run] = {}
         for workers in (1, 2):
-            tag = f"local{workers}"
             t0 = time.perf_counter()
             engine = LocalEngine(workers)   # spawns and warms every worker
-            spawn_s = time.perf_counter() - t0
-            up, wall = _through(engine, tasks, work / f"l{workers}", tag)
-            res[tag] = (up + spawn_s, wall)
-            up += spawn_s
-            print(f"local, {workers} worker(s): {wall:.1f} s ({n / wall:.2f} tasks/s), "
-                  f"start-up {up:.1f} s, workers busy {BUSY[tag] / wall:.2f} on average",
-                  flush=True)
-        res["dask"] = _dask(tasks, work / "dask", work)
-        up, wall = res["dask"]
-        print(f"dask, scheduler + 2 workers on 127.0.0.1: {wall:.1f} s ({n / wall:.2f} "
-              f"tasks/s), connect + warm-up {up:.1f} s, workers busy "
-              f"{BUSY['dask'] / wall:.2f} on average")
-        one, two = res["local1"][1], res["local2"][1]
-        print(f"speed-up 2 workers / 1 worker: {one / two:.2f}x (target >= 1.8x)")
-        print(f"overhead per task, 1 worker vs plain loop: {100 * (one - loop_s) / loop_s:+.1f}% "
-              f"({(one - loop_s) / n * 1000:+.0f} ms per task; target < 5%)")
+            r = Run(startup_s=time.perf_counter() - t0)
+            res[workers] = _through(engine, tasks, work / f"l{workers}", r)
+            _report(f"local, {workers} worker(s)", r, n)
+        one, two = res[1], res[2]
+        print(f"speed-up 2 workers / 1 worker: {one.wall_s / two.wall_s:.2f}x (target >= 1.8x;"
+              f" with start-up {(one.wall_s + one.startup_s) / (two.wall_s + two.startup_s):.2f}x)")
+        print(f"overhead per task, 1 worker vs plain loop: "
+              f"{100 * (one.wall_s - loop_s) / loop_s:+.1f}% "
+              f"({(one.wall_s - loop_s) / n * 1000:+.0f} ms per task; target < 5%)")
+        # what the CPU accounting says, whatever else runs on the machine: the work per
+        # task and the parent's share do not grow with the second worker
+        print(f"workers' CPU per task 2 / 1 workers: {two.worker_cpu_s / one.worker_cpu_s:.3f}; "
+              f"parent CPU {one.parent_cpu_s:.2f} s / {two.parent_cpu_s:.2f} s")
         local = _canon(work / "l2")
-        same = local == _canon(work / "dask")
         same1 = local == _canon(work / "l1")
-        print(f"Parquet content (sorted) identical: dask vs local {same}, "
-              f"1 vs 2 workers {same1}; {len(local)} rows")
+        msg = f"Parquet content (sorted) identical: 1 vs 2 workers {same1}; {len(local)} rows"
+        if dask_seeds > 0:
+            sub = [t for t in tasks if t.seed < dask_seeds]
+            d = _dask(sub, work / "dask", work)
+            _report(f"dask, scheduler + 2 workers on 127.0.0.1, {len(sub)} tasks", d,
+                    len(sub))
+            ids = {t.id for t in sub}
+            dask_rows = _canon(work / "dask")
+            same = [r for r in local if r["task"] in ids] == dask_rows
+            msg += f"; dask vs local {same} ({len(dask_rows)} rows)"
+        print(msg)
         print(f"load average at the end {os.getloadavg()[0]:.1f}")
     finally:
         shutil.rmtree(work, ignore_errors=True)

@@ -21,7 +21,7 @@ from mavplan.experiments.engines import (
 )
 from mavplan.experiments.plots import write_plots
 from mavplan.experiments.progress import Progress
-from mavplan.experiments.results import ResultStore
+from mavplan.experiments.results import ResultStore, ResultWriter
 from mavplan.experiments.spec import ExperimentSpec, bundled_specs, load_spec
 from mavplan.experiments.summary import task_means, write_summary
 from mavplan.experiments.tasks import Task, expand
@@ -132,9 +132,11 @@ def run(plan: Plan, show_progress: bool = True,
         log.info("%d tasks to run (%d already done) on %d workers", len(todo), skipped,
                  engine.workers)
 
+        writer = ResultWriter(store)
+
         def on_batch(rows: list[dict[str, object]], n: int) -> None:
             nonlocal ran
-            store.append(rows)
+            writer.add(rows)
             ran += n
             if bar is not None:
                 bar.update(ran)
@@ -142,9 +144,12 @@ def run(plan: Plan, show_progress: bool = True,
         try:
             run_campaign(todo, engine, on_batch)
         except KeyboardInterrupt:
+            writer.flush()   # every finished task is kept
             if bar is not None:
                 bar.close()
             raise Interrupted(skipped + ran, len(plan.tasks), plan.out) from None
+        finally:
+            writer.flush()
         if bar is not None:
             bar.close()
     wanted = {t.id for t in plan.tasks}  # the folder may hold other specs' tasks too

@@ -3,8 +3,12 @@
 Both engines take batches of tasks and give back their rows; `run_campaign` sizes the
 batches so that each takes at least `MIN_BATCH_S` (measured on the batches done so far),
 keeps every worker busy with two batches in flight, and hands each finished batch to
-the caller at once (it is written before the next one is waited for). Workers live for
-the whole campaign, so the numba kernels are loaded once per worker.
+the caller at once. Workers live for the whole campaign, so the numba kernels are loaded
+once per worker. The last `TAIL_FRACTION` of the tasks go longest first (by the mean
+time of the tasks of the same kind done so far: same scenario source and factor levels,
+any seed), so that the workers finish together rather than one waiting on the other's
+last long task; before that the tasks keep their order (id order from the campaign), so
+that the progress line's rate is that of the whole mix.
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ import os
 import re
 import signal
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Hashable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any, Protocol
 
@@ -29,6 +33,7 @@ log = logging.getLogger(__name__)
 
 MIN_BATCH_S = 0.1
 MAX_BATCH = 256
+TAIL_FRACTION = 0.25
 SCHEDULER_RE = re.compile(r"^(tcp|tls|inproc|ucx)://(\[[0-9a-fA-F:]+\]|[A-Za-z0-9.\-_]+):(\d+)$")
 
 Rows = list[dict[str, Any]]
@@ -139,10 +144,22 @@ def run_campaign(tasks: list[Task], engine: Engine,
         the number of tasks run. On KeyboardInterrupt (or a task that fails) the engine
         is stopped (what finished has already been handed over) and the error propagates.
     """
-    queue = deque(tasks)
-    inflight: dict[Any, int] = {}
+    identities: dict[int, str] = {}   # ScenarioSource.identity() of each source, once
+
+    def kind(task: Task) -> Hashable:
+        """Tasks that cost about the same: one scenario source and levels, any seed."""
+        key = id(task.source)
+        if key not in identities:
+            identities[key] = task.source.identity()
+        return (identities[key], task.levels)
+
+    queue: deque[tuple[Hashable, Task]] = deque((kind(t), t) for t in tasks)
+    tail = max(4 * engine.workers, math.ceil(TAIL_FRACTION * len(tasks)))
+    inflight: dict[Any, list[Hashable]] = {}
+    cost: dict[Hashable, list[float]] = {}    # kind -> [seconds, tasks] done so far
     spent_s, spent_tasks = 0.0, 0
     done = 0
+    sorted_at = -1   # spent_tasks when the tail was last put longest first
 
     def next_size() -> int:
         if spent_tasks == 0:
@@ -153,20 +170,33 @@ def run_campaign(tasks: list[Task], engine: Engine,
         share = max(1, len(queue) // (4 * engine.workers))
         return max(1, min(size, share, MAX_BATCH))
 
+    def longest_first() -> None:
+        nonlocal queue, sorted_at
+        means = {k: s / n for k, (s, n) in cost.items()}
+        unknown = max(means.values(), default=0.0)   # not seen yet: run it early
+        queue = deque(sorted(queue, key=lambda kt: -means.get(kt[0], unknown)))
+        sorted_at = spent_tasks
+
     try:
         while queue or inflight:
             while queue and len(inflight) < 2 * engine.workers:
+                if len(queue) <= tail and cost and sorted_at != spent_tasks:
+                    longest_first()
                 n = next_size()
                 batch = [queue.popleft() for _ in range(min(n, len(queue)))]
-                inflight[engine.submit(batch)] = len(batch)
+                inflight[engine.submit([t for _, t in batch])] = [k for k, _ in batch]
             finished, _ = engine.wait_any(set(inflight))
             for fut in finished:
-                n = inflight.pop(fut)
+                kinds = inflight.pop(fut)
                 rows, secs = engine.result(fut)
+                for k in kinds:
+                    c = cost.setdefault(k, [0.0, 0])
+                    c[0] += secs / len(kinds)
+                    c[1] += 1
                 spent_s += secs
-                spent_tasks += n
-                done += n
-                on_batch(rows, n)
+                spent_tasks += len(kinds)
+                done += len(kinds)
+                on_batch(rows, len(kinds))
     except BaseException:  # Ctrl-C or a failed task: stop the workers, keep what is written
         engine.close(cancel=True)
         raise

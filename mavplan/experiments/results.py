@@ -1,14 +1,19 @@
-"""The Parquet dataset of a campaign: one file per finished batch, written atomically.
+"""The Parquet dataset of a campaign: parts of finished tasks, each written atomically.
 
-A batch's rows go to `results/part-<hash>.parquet` through a temporary file and a
+Finished tasks' rows go to `results/part-<hash>.parquet` through a temporary file and a
 rename, so a campaign killed at any moment leaves only whole tasks behind; `--resume`
-reads the `task` column of the parts to skip what is done.
+reads the `task` column of the parts to skip what is done. `ResultWriter` gathers the
+rows of the batches that finish within `FLUSH_S` into one part: the campaign's own
+process then takes little CPU from the workers (a part costs it about 5 ms), and a
+SIGKILL loses at most the last `FLUSH_S` of finished work (run again by `--resume`).
 """
 
 from __future__ import annotations
 
 import hashlib
+import math
 import os
+import time
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -18,10 +23,11 @@ import pyarrow.parquet as pq
 
 from mavplan.experiments.tasks import ROW_COLUMNS
 
-__all__ = ["ResultStore", "SCHEMA"]
+__all__ = ["FLUSH_S", "ResultStore", "ResultWriter", "SCHEMA"]
 
 SCHEMA = pa.schema([(name, getattr(pa, kind)()) for name, kind in ROW_COLUMNS.items()])
 PART_GLOB = "part-*.parquet"
+FLUSH_S = 2.0
 
 
 class ResultStore:
@@ -67,6 +73,30 @@ class ResultStore:
             return SCHEMA.empty_table()
         table = pq.read_table(self.folder, schema=SCHEMA)
         return table.sort_by([("task", "ascending"), ("uav", "ascending")])
+
+
+class ResultWriter:
+    """Rows of finished tasks, written as one part once `flush_s` has passed since the
+    last (the first batch at once, so results show up early); `flush` writes the rest."""
+
+    def __init__(self, store: ResultStore, flush_s: float = FLUSH_S) -> None:
+        self.store = store
+        self.flush_s = flush_s
+        self.pending: list[dict[str, Any]] = []
+        self.last = -math.inf
+        self.parts_written = 0
+
+    def add(self, rows: list[dict[str, Any]]) -> None:
+        self.pending.extend(rows)
+        if time.monotonic() - self.last >= self.flush_s:
+            self.flush()
+
+    def flush(self) -> None:
+        if self.pending:
+            self.store.append(self.pending)
+            self.parts_written += 1
+            self.pending = []
+        self.last = time.monotonic()
 
 
 def rows_of(table: pa.Table) -> Iterable[dict[str, Any]]:

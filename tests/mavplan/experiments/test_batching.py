@@ -55,3 +55,36 @@ def test_long_tasks_run_one_per_batch() -> None:
     eng = _Recorder(per_task_s=2.0)
     run_campaign(_tasks(20), eng, lambda rows, n: None)
     assert set(eng.sizes) == {1}
+
+
+class _Kinds(_Recorder):
+    """Tasks whose cost depends on their factor level: `slow` ones take 4x."""
+
+    def __init__(self) -> None:
+        super().__init__(per_task_s=0.5)
+        self.batches: list[list[Task]] = []
+
+    def submit(self, batch: list[Task]) -> Any:
+        self.batches.append(batch)
+        return super().submit(batch) + (sum(self._cost(t) for t in batch),)
+
+    @staticmethod
+    def _cost(task: Task) -> float:
+        return 2.0 if task.level("mode") == "slow" else 0.5
+
+    def result(self, future: Any) -> tuple[list[dict[str, Any]], float]:
+        return [{"task": "x"}] * future[1], future[2]
+
+
+def test_the_tail_runs_longest_first() -> None:
+    src = ScenarioSource(label="s", toml_text="name = 's'")
+    tasks = [Task(src, (("mode", "slow" if seed % 3 == 0 else "fast"),), seed)
+             for seed in range(40)]
+    eng = _Kinds()
+    eng.workers = 2
+    assert run_campaign(tasks, eng, lambda rows, n: None) == 40
+    costs = [_Kinds._cost(t) for b in eng.batches for t in b]
+    head, tail = costs[:30], costs[30:]
+    assert head == [_Kinds._cost(t) for t in tasks[:30]]     # the campaign's order first
+    assert tail == sorted(tail, reverse=True) and 2.0 in tail and 0.5 in tail
+    assert sorted(t.seed for b in eng.batches for t in b) == list(range(40))
