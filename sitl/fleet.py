@@ -361,6 +361,7 @@ class Fleet:
         t, dt = self.t, self.opts.dt
         alive = [v for v in self.vehicles if v.alive]
         if self.opts.lockstep:
+            dt = self.lockstep.tick_s(t, dt)
             before = self.lockstep.before_tick(alive)
         for v in alive:
             v.step(t, dt, proto)

@@ -115,12 +115,23 @@ class FleetLockstep:
             if step == self.step and i in self.waiting:
                 self.waiting.discard(i)
                 v = self.vehicles[i]
-                if v.lockstep.wake_s > self._t:
-                    self._wake = min(self._wake, v.lockstep.wake_s)
+                # a wake-up that this physics step has passed already (asked at a centre
+                # reached within it): the next physics step is a step of its own
+                if math.isfinite(v.lockstep.wake_s):
+                    self._wake = min(self._wake, max(v.lockstep.wake_s, self._t))
                 state = v.lockstep.state(False)[0]
                 if state in (ls.STATE_DONE, ls.STATE_LOST):  # acknowledged: out of the loop
                     self._finished.add(i)
         return on_ack
+
+    def tick_s(self, t: float, dt: float) -> float:
+        """The length of the physics step from `t`: `dt`, or shorter so that it ends at
+        the wake-up time an agent's ACK asked for, and that instant is a step of its own
+        (two reports arriving within one 20 ms step are acted on apart, as in the
+        simulation)."""
+        if t + 1e-6 < self._wake < t + dt - 1e-9:
+            return self._wake - t
+        return dt
 
     def before_tick(self, alive: Sequence[Vehicle]) -> list[tuple[int, bool, bool]]:
         return [(v.sensing.obs_seq, v.nav.goal_reached, v.nav.complete) for v in alive]

@@ -57,3 +57,16 @@ def test_lockstep_with_range_relay_and_loss_equals_simulate(tmp_path: Path) -> N
     assert flown == sim
     # range and loss mattered: the same latency over a perfect link flies otherwise
     assert sim != _simulated({"latency_s": 0.9})
+
+
+def test_lockstep_with_recovery_equals_simulate(tmp_path: Path) -> None:
+    # retries every 0.25 s of many lost reports, no latency: arrivals and retries fall
+    # within one 20 ms physics step of each other and of cell centres; each is acted on
+    # at its own instant, so every UAV's replan count equals the simulation's
+    comms = {"range_m": 200.0, "relay": True, "latency_s": 0.0, "loss": 0.6,
+             "recovery": True, "retry_s": 0.25}
+    flown, sim = _lockstep_with_comms(tmp_path, "\n".join(
+        f"{k} = {str(v).lower() if isinstance(v, bool) else v}" for k, v in comms.items()))
+    assert flown == sim
+    # recovery mattered: without it the same lossy link flies otherwise
+    assert sim != _simulated({**comms, "recovery": False})
