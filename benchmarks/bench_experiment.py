@@ -50,13 +50,14 @@ def _tasks(seeds: int) -> list[Task]:
     return [t for t in expand(load_spec("paper-table2")) if t.seed < seeds]
 
 
-def _plain_loop(tasks: list[Task]) -> float:
+def _plain_loop(tasks: list[Task]) -> tuple[float, float]:
+    """(wall seconds, CPU seconds) of the same simulate calls in this process."""
     warm_up()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), _parent_cpu()
     for t in tasks:
         sc, cfg = configure(t)
         simulate(sc, cfg)
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, _parent_cpu() - c0
 
 
 def _parent_cpu() -> float:
@@ -115,7 +116,7 @@ def _through(engine: Engine, tasks: list[Task], out: Path, run: Run) -> Run:
             run.worker_wait_s += wait1 - wait0
         close(cancel)
 
-    engine.result = timed  # type: ignore[method-assign]
+    engine.result = timed  # type: ignore[method-assign,assignment]
     engine.close = accounted  # type: ignore[method-assign]
     c0 = _parent_cpu()
     run_campaign(tasks, engine, lambda rows, n: writer.add(rows))
@@ -199,8 +200,9 @@ def run() -> None:
     tasks = _tasks(seeds)
     n = len(tasks)
     print(f"{n} paper-table2 tasks; load average at start {os.getloadavg()[0]:.1f}")
-    loop_s = _plain_loop(tasks)
-    print(f"plain loop of simulate: {loop_s:.1f} s ({n / loop_s:.2f} tasks/s)", flush=True)
+    loop_s, loop_cpu = _plain_loop(tasks)
+    print(f"plain loop of simulate: {loop_s:.1f} s ({n / loop_s:.2f} tasks/s), CPU "
+          f"{loop_cpu:.1f} s", flush=True)
     work = Path(tempfile.mkdtemp(prefix="bench-experiment-"))
     try:
         res: dict[int, Run] = {}
@@ -220,6 +222,10 @@ def run() -> None:
         # task and the parent's share do not grow with the second worker
         print(f"workers' CPU per task 2 / 1 workers: {two.worker_cpu_s / one.worker_cpu_s:.3f}; "
               f"parent CPU {one.parent_cpu_s:.2f} s / {two.parent_cpu_s:.2f} s")
+        for r, tag in ((one, "1 worker"), (two, "2 workers")):
+            cpu = r.worker_cpu_s + r.parent_cpu_s
+            print(f"CPU overhead, {tag} (workers + parent) vs plain loop: "
+                  f"{100 * (cpu - loop_cpu) / loop_cpu:+.1f}%")
         local = _canon(work / "l2")
         same1 = local == _canon(work / "l1")
         msg = f"Parquet content (sorted) identical: 1 vs 2 workers {same1}; {len(local)} rows"
