@@ -51,13 +51,14 @@ def _tasks(seeds: int) -> list[Task]:
 
 
 def _plain_loop(tasks: list[Task]) -> tuple[float, float]:
-    """(wall seconds, CPU seconds) of the same simulate calls in this process."""
+    """(wall seconds, CPU seconds) of the same simulate calls in this process (its main
+    thread's, from /proc as for the workers)."""
     warm_up()
-    t0, c0 = time.perf_counter(), _parent_cpu()
+    t0, c0 = time.perf_counter(), _schedstat(os.getpid())[0]
     for t in tasks:
         sc, cfg = configure(t)
         simulate(sc, cfg)
-    return time.perf_counter() - t0, _parent_cpu() - c0
+    return time.perf_counter() - t0, _schedstat(os.getpid())[0] - c0
 
 
 def _parent_cpu() -> float:
