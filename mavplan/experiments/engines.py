@@ -180,7 +180,9 @@ def run_campaign(tasks: list[Task], engine: Engine,
     try:
         while queue or inflight:
             while queue and len(inflight) < 2 * engine.workers:
-                if len(queue) <= tail and cost and sorted_at != spent_tasks:
+                # sorted again as the means firm up, a few times (a sort is O(n log n))
+                if len(queue) <= tail and cost and (sorted_at < 0
+                                                    or spent_tasks > 1.1 * sorted_at):
                     longest_first()
                 n = next_size()
                 batch = [queue.popleft() for _ in range(min(n, len(queue)))]
