@@ -79,11 +79,17 @@ class SwarmSync:
         return Resend(d.sender, mine) if mine else None
 
     def converged(self, since: float, now: float) -> bool:
-        """Every live peer has sent, since `since`, a digest of exactly what this agent
-        holds."""
+        """Every peer ever heard from holds exactly what this agent holds: a live peer by
+        a digest sent since `since`, a silent one by its last digest.
+
+        A silent peer is not excused: it may be silent only because the link drops its
+        digests, and its last digest is the only evidence of what it held. A peer that
+        left after matching still counts as matched; one that left holding something
+        else keeps this agent waiting until the caller's deadline.
+        """
         mine = {o: (n, c) for o, n, c in self.store.digest()}
-        return all(p.seen > since and p.held == mine for s, p in self._peers.items()
-                   if now - p.seen < self.silent_s)
+        return all(p.held == mine and (p.seen > since or now - p.seen >= self.silent_s)
+                   for p in self._peers.values())
 
     def peers_finished(self, now: float) -> bool:
         """Every live peer's last digest says its vehicle is done (or lost)."""

@@ -56,12 +56,46 @@ def test_converged_needs_a_matching_digest_since_the_start() -> None:
     assert not sync.converged(since=2.0, now=3.3)
 
 
-def test_silent_peers_do_not_block_convergence_or_the_end() -> None:
+def test_silent_peers_do_not_block_the_end() -> None:
     sync = SwarmSync(1, _store(_obs(1, 0)))
     sync.on_digest(ls.Digest(2, (), finished=False), now=1.0)
     assert not sync.peers_finished(now=1.5)
-    later = 1.0 + PEER_SILENT_S + 0.1
-    assert sync.peers_finished(now=later) and sync.converged(since=later, now=later)
+    assert sync.peers_finished(now=1.0 + PEER_SILENT_S + 0.1)
+
+
+def test_a_peer_silent_when_the_final_sync_starts_is_not_taken_as_converged() -> None:
+    # the bad-links chaos flake: agent 2's digests were all lost for PEER_SILENT_S, and
+    # its last one shows it lacks agent 1's two last reports; agent 1 must not leave
+    # at once, but wait and answer agent 2's next digest
+    sync = SwarmSync(1, _store(_obs(1, 0), _obs(1, 1), _obs(1, 2)))
+    sync.on_digest(ls.Digest(2, ((1, 1, 1),)), now=1.0)
+    start = 1.0 + PEER_SILENT_S + 0.1
+    assert not sync.converged(since=start, now=start)
+    r = sync.on_digest(ls.Digest(2, ((1, 1, 1),)), now=start + 0.2)
+    assert r is not None and [(o.observer, o.seq) for o in r.observations] == [(1, 1), (1, 2)]
+    assert not sync.converged(since=start, now=start + 0.3)
+    sync.on_digest(ls.Digest(2, ((1, 3, 3),)), now=start + 0.4)
+    assert sync.converged(since=start, now=start + 0.5)
+
+
+def test_a_peer_gone_silent_holding_more_keeps_this_agent_waiting() -> None:
+    # agent 2 left (or its digests are lost) while holding reports this agent lacks
+    sync = SwarmSync(1, _store(_obs(2, 0)))
+    start = 5.0
+    sync.on_digest(ls.Digest(2, ((2, 3, 3),)), now=start + 0.1)
+    later = start + 0.1 + PEER_SILENT_S + 0.1
+    assert not sync.converged(since=start, now=later)
+
+
+def test_a_peer_that_matched_and_then_left_still_counts_as_converged() -> None:
+    sync = SwarmSync(1, _store(_obs(1, 0)))
+    start = 5.0
+    sync.on_digest(ls.Digest(2, ((1, 1, 1),)), now=start + 0.1)     # 2 matches, then leaves
+    sync.on_digest(ls.Digest(3, ()), now=start + 1.0)               # 3 still lacks 1:0
+    later = start + 0.1 + PEER_SILENT_S + 0.1
+    assert not sync.converged(since=start, now=later)
+    sync.on_digest(ls.Digest(3, ((1, 1, 1),)), now=later)
+    assert sync.converged(since=start, now=later + 0.1)
 
 
 def test_peers_finished_from_their_digests() -> None:
