@@ -12,8 +12,9 @@ import os
 
 os.environ["MAVLINK20"] = "1"
 
-import importlib  # noqa: E402  (after MAVLINK20)
-from typing import TYPE_CHECKING, Any  # noqa: E402
+from typing import TYPE_CHECKING  # noqa: E402  (after MAVLINK20)
+
+from mission_planner.lazy_exports import install  # noqa: E402
 
 if TYPE_CHECKING:
     from mavlink_bridge.connection import MavConnection, open_connection
@@ -39,14 +40,4 @@ __all__ = ["MavConnection", "MissionClient", "MissionError", "MissionTimeout",
 
 
 
-def __getattr__(name: str) -> Any:  # PEP 562: import on first use (no dialect until then)
-    sub = _WHERE.get(name)
-    if sub is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{sub}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_WHERE))
+__getattr__, __dir__ = install(__name__, _WHERE)  # PEP 562: no dialect until first use

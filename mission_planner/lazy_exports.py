@@ -5,6 +5,7 @@ load only when a function that needs them is first looked up.
 
 from __future__ import annotations
 
+import functools
 import importlib
 import sys
 import types
@@ -25,6 +26,29 @@ class _Package(types.ModuleType):
         super().__setattr__(name, value)
 
 
+def lookup(package: str, where: dict[str, str], name: str) -> Any:
+    """`package`'s public `name`, imported from the submodule `where` maps it to and kept
+    in the package (PEP 562 `__getattr__`; for a package that must not import this one
+    until a name is looked up, such as `sitl` under the pytest plugin).
+
+    Raises
+    ------
+    AttributeError
+        `name` is not in `where`.
+    """
+    sub = where.get(name)
+    if sub is None:
+        raise AttributeError(f"module {package!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{package}.{sub}"), name)
+    sys.modules[package].__dict__[name] = value
+    return value
+
+
+def names(package: str, where: dict[str, str]) -> list[str]:
+    """`dir(package)`: what it holds and what it exports lazily."""
+    return sorted(set(sys.modules[package].__dict__) | set(where))
+
+
 def install(package: str, where: dict[str, str]) -> tuple[Callable[[str], Any],
                                                           Callable[[], list[str]]]:
     """Make `package` export each name of `where` from the submodule it maps to.
@@ -34,16 +58,4 @@ def install(package: str, where: dict[str, str]) -> tuple[Callable[[str], Any],
     module = sys.modules[package]
     module.__dict__["_lazy_exports"] = where
     module.__class__ = _Package
-
-    def getattr_(name: str) -> Any:
-        sub = where.get(name)
-        if sub is None:
-            raise AttributeError(f"module {package!r} has no attribute {name!r}")
-        value = getattr(importlib.import_module(f"{package}.{sub}"), name)
-        module.__dict__[name] = value
-        return value
-
-    def dir_() -> list[str]:
-        return sorted(set(module.__dict__) | set(where))
-
-    return getattr_, dir_
+    return functools.partial(lookup, package, where), functools.partial(names, package, where)

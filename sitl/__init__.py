@@ -6,7 +6,6 @@ docs/api.md. Names are imported on first use.
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -20,14 +19,11 @@ __all__ = ["Fleet", "FleetOptions", "Vehicle", "VehicleOptions"]
 
 
 
-def __getattr__(name: str) -> Any:  # PEP 562: import on first use (the plugin stays light)
-    sub = _WHERE.get(name)
-    if sub is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{sub}"), name)
-    globals()[name] = value
-    return value
+def __getattr__(name: str) -> Any:  # PEP 562; mission_planner loads on the first lookup
+    from mission_planner.lazy_exports import lookup  # (the pytest plugin stays light)
+    return lookup(__name__, _WHERE, name)
 
 
 def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_WHERE))
+    from mission_planner.lazy_exports import names
+    return names(__name__, _WHERE)
