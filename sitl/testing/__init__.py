@@ -8,7 +8,6 @@ forkserver child process. Names are imported on first use, so that loading the p
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -23,7 +22,6 @@ _WHERE = {"FixtureArgumentError": "spec", "LinkReport": "handle", "SitlFleet": "
           "VehicleState": "handle", "start_fleet": "launch", "start_vehicle": "launch"}
 
 
-def __getattr__(name: str) -> Any:
-    if name not in _WHERE:
-        raise AttributeError(f"module 'sitl.testing' has no attribute {name!r}")
-    return getattr(importlib.import_module(f"sitl.testing.{_WHERE[name]}"), name)
+def __getattr__(name: str) -> Any:  # PEP 562; mission_planner loads on the first lookup
+    from mission_planner.lazy_exports import lookup  # (the pytest plugin stays light)
+    return lookup(__name__, _WHERE, name)
