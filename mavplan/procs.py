@@ -6,21 +6,11 @@ import contextlib
 import os
 import random
 import signal
-import socket
 import subprocess
 import time
 from typing import Any
 
-
-def port_free(port: int, host: str = "127.0.0.1") -> bool:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        s.bind((host, port))
-        return True
-    except OSError:
-        return False
-    finally:
-        s.close()
+from mavlink_bridge.udp import udp_port_free
 
 
 def free_port_blocks(n: int) -> tuple[int, int]:
@@ -31,7 +21,7 @@ def free_port_blocks(n: int) -> tuple[int, int]:
         swarm = base + 50
         ports = [base + i for i in range(n)] + [base - 40 + i for i in range(n)] + [
             swarm + i for i in range(n)]
-        if all(port_free(p) for p in ports):
+        if all(udp_port_free(p) for p in ports):
             return base, swarm
     raise RuntimeError("no free port block on 127.0.0.1")
 

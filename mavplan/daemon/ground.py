@@ -28,6 +28,7 @@ from typing import Any
 from mavlink_bridge.connection import DEFAULT_GCS_SYSTEM, MavConnection, parse_url
 from mavlink_bridge.dialect import mavlink
 from mavlink_bridge.signing import SigningConfig
+from mavlink_bridge.udp import bind_udp
 from mission_planner.errors import InputError
 
 log = logging.getLogger(__name__)
@@ -76,15 +77,9 @@ class _Socket:
     datagram = True
 
     def __init__(self, listen: tuple[str, int] | None, targets: list[tuple[str, int]]) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         bind = listen or ("0.0.0.0" if any(not h.startswith("127.") for h, _ in targets)
                           else "127.0.0.1", 0)
-        try:
-            self.sock.bind(bind)
-        except OSError as exc:
-            self.sock.close()
-            raise InputError(f"--gcs udpin:{bind[0]}:{bind[1]}: {exc.strerror or exc}") from None
-        self.sock.setblocking(False)
+        self.sock = bind_udp(bind, f"--gcs udpin:{bind[0]}:{bind[1]}")
         self.targets = list(targets)
         self.peers: dict[tuple[str, int], float] = {}
         self.sent = 0

@@ -12,7 +12,6 @@ from __future__ import annotations
 import contextlib
 import heapq
 import select
-import socket
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -30,8 +29,8 @@ from mavlink_bridge.observations import (
     tunnel_payload,
 )
 from mavlink_bridge.signing import SigningConfig
+from mavlink_bridge.udp import bind_udp
 from mavplan.daemon.comms_link import LockstepComms
-from mission_planner.errors import InputError
 
 
 @dataclass
@@ -49,14 +48,7 @@ class SwarmTransport:
 
     def __init__(self, bind: tuple[str, int], peers: list[tuple[str, int]],
                  link: LinkConfig | None = None, index: int = 0) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
-        try:
-            self.sock.bind(bind)
-        except OSError as exc:
-            self.sock.close()
-            raise InputError(f"--swarm-bind {bind[0]}:{bind[1]}: {exc.strerror or exc}") from None
-        self.sock.setblocking(False)
+        self.sock = bind_udp(bind, f"--swarm-bind {bind[0]}:{bind[1]}", rcvbuf=4 << 20)
         self.peers = list(peers)
         self.stats = SwarmStats()
         self._models: dict[tuple[str, int], LinkModel] | None = None

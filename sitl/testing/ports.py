@@ -13,10 +13,11 @@ import contextlib
 import fcntl
 import os
 import random
-import socket
 import tempfile
 import time
 from pathlib import Path
+
+from mavlink_bridge.udp import udp_port_free
 
 __all__ = ["PortReservation", "reserve_ports"]
 
@@ -31,17 +32,6 @@ def _search_range() -> tuple[int, int]:
     except (OSError, ValueError, IndexError):
         return _FALLBACK
     return (_FALLBACK[0], lo - 1) if lo > _FALLBACK[0] + 2000 else (10000, max(lo - 1, 10500))
-
-
-def _bindable(port: int, host: str) -> bool:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        s.bind((host, port))
-        return True
-    except OSError:
-        return False
-    finally:
-        s.close()
 
 
 class PortReservation:
@@ -97,7 +87,7 @@ def reserve_ports(n: int, host: str = "127.0.0.1", tries: int = 2000) -> PortRes
         except OSError:
             os.close(fd)
             continue
-        if not _bindable(port, host):
+        if not udp_port_free(port, host):
             os.close(fd)
             continue
         ports.append(port)

@@ -13,8 +13,8 @@ import pytest
 from mavlink_bridge.connection import open_connection
 from mavlink_bridge.dialect import mavlink
 from mavlink_bridge.signing import write_key
+from mavlink_bridge.udp import udp_port_free
 from mavplan.demo import flights_from_report
-from mavplan.procs import port_free
 from mission_planner.metrics import evaluate
 from mission_planner.scenario import load_scenario
 from tests.mavplan.loop_helpers import Loop, wait_daemon
@@ -82,7 +82,7 @@ class _NeverReady:
 
 
 def test_vehicle_never_ready_is_named_and_the_others_fly(loop: Loop) -> None:
-    port = next(p for p in range(loop.base - 30, loop.base - 10) if port_free(p))
+    port = next(p for p in range(loop.base - 30, loop.base - 10) if udp_port_free(p))
     loop.start_sitl("--speedup", "20")
     with _NeverReady(port, sysid=7):
         d = loop.start_daemon("--exit-when-done", "--w", "0.5", "--ready-timeout", "4",

@@ -17,7 +17,8 @@ from typing import Any
 
 import pytest
 
-from mavplan.procs import free_port_blocks, port_free, stop_process
+from mavlink_bridge.udp import udp_port_free
+from mavplan.procs import free_port_blocks, stop_process
 from mission_planner.geodesy import georef_for
 from mission_planner.scenario import load_scenario
 from tests.mavplan.loop_helpers import PY
@@ -66,7 +67,7 @@ def test_real_arducopter_fleet(tmp_path: Path, procs: list[subprocess.Popen[Any]
     vehicles = []
     for i, (lat, lon) in enumerate(_starts()):
         port = base + i
-        assert port_free(port)
+        assert udp_port_free(port)
         work = tmp_path / f"uav{i + 1}"
         work.mkdir()
         cmd = [binary, "-S", "--model", "quad", "-I", str(i), "--sysid", str(i + 1),
@@ -89,7 +90,7 @@ def test_real_arducopter_fleet(tmp_path: Path, procs: list[subprocess.Popen[Any]
                     reason="PX4_SITL does not name a PX4 px4_sitl_sih build folder")
 def test_real_px4_sih_fleet(tmp_path: Path, procs: list[subprocess.Popen[Any]]) -> None:
     build = Path(os.environ["PX4_SITL"])
-    if not all(port_free(14540 + i) for i in range(3)):
+    if not all(udp_port_free(14540 + i) for i in range(3)):
         pytest.skip("PX4's API ports 14540..14542 are in use")
     for i, (lat, lon) in enumerate(_starts()):
         work = tmp_path / f"uav{i + 1}"
