@@ -21,7 +21,6 @@ import numpy as np
 import numpy.typing as npt
 
 from mission_planner import mission_items as mi
-from mission_planner.errors import MissionFileError
 from mission_planner.geodesy import WGS84, georef_for
 from mission_planner.mission_items import MissionItem
 from mission_planner.plan_file import PlanData
@@ -153,15 +152,10 @@ def fence_features(fence: Sequence[MissionItem], src: str = "<fence>") -> list[M
         A polygon whose vertex count (param1) disagrees with its consecutive vertices.
     """
     out: list[MapFeature] = []
-    i = 0
-    while i < len(fence):
-        it = fence[i]
+    for group in mi.fence_groups(fence, src):
+        it = group[0]
         if it.command in mi.POLYGON_COMMANDS:
-            n = int(it.param1 + 0.5)
-            group = fence[i:i + n]
-            if n < 3 or len(group) != n or any(g.command != it.command for g in group):
-                raise MissionFileError(f"{src}: fence item {i}: polygon of {n} vertices is "
-                                       f"inconsistent (run mavplan check)")
+            n = len(group)
             inclusion = it.command == mi.CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION
             ring = _ccw_closed([(_deg(g.y), _deg(g.x)) for g in group])
             out.append(MapFeature("fence_polygon", "Polygon", ring,
@@ -169,9 +163,7 @@ def fence_features(fence: Sequence[MissionItem], src: str = "<fence>") -> list[M
                                    "vertices": n},
                                   name=f"{'inclusion' if inclusion else 'exclusion'} fence "
                                        f"{it.seq}"))
-            i += n
-            continue
-        if it.command in mi.CIRCLE_COMMANDS:
+        elif it.command in mi.CIRCLE_COMMANDS:
             inclusion = it.command == mi.CMD_NAV_FENCE_CIRCLE_INCLUSION
             lat, lon = _deg(it.x), _deg(it.y)
             out.append(MapFeature("fence_circle", "Polygon", _circle_ring(lat, lon, it.param1),
@@ -179,14 +171,10 @@ def fence_features(fence: Sequence[MissionItem], src: str = "<fence>") -> list[M
                                    "radius_m": it.param1, "center": [lon, lat]},
                                   name=f"{'inclusion' if inclusion else 'exclusion'} circle "
                                        f"{it.seq}"))
-        elif it.command == mi.CMD_NAV_FENCE_RETURN_POINT:
+        else:
             out.append(MapFeature("breach_return", "Point", ((_deg(it.y), _deg(it.x)),),
                                   {"seq": it.seq, "alt_m": it.z}, (it.z,),
                                   _FRAME_ALT_REF.get(it.frame, "home"), "breach return"))
-        else:
-            raise MissionFileError(f"{src}: fence item {i}: command {it.command} is not a "
-                                   f"fence item")
-        i += 1
     return out
 
 

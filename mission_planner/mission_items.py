@@ -8,7 +8,10 @@ from __future__ import annotations
 
 import math
 import struct
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, fields, replace
+
+from mission_planner.errors import MissionFileError
 
 # MAV_FRAME
 FRAME_GLOBAL = 0
@@ -136,3 +139,31 @@ def home_item(home: tuple[float, float, float], current: int = 0) -> MissionItem
                        autocontinue=1, param1=0.0, param2=0.0, param3=0.0, param4=0.0,
                        x=deg_to_e7(lat), y=deg_to_e7(lon), z=f32(alt),
                        mission_type=MISSION_TYPE_MISSION)
+
+
+def fence_groups(fence: Sequence[MissionItem], src: str) -> Iterator[Sequence[MissionItem]]:
+    """The shapes of a FENCE list in order: each polygon's vertices together (param1 is
+    their count, on every vertex), each circle and the breach return point alone.
+
+    Raises
+    ------
+    MissionFileError
+        A polygon whose vertex count disagrees with its consecutive vertices, or an item
+        that is no fence item (`src: fence item I: ...`).
+    """
+    i = 0
+    while i < len(fence):
+        it = fence[i]
+        if it.command in POLYGON_COMMANDS:
+            n = int(it.param1 + 0.5)
+            group = fence[i:i + n]
+            if n < 3 or len(group) != n or any(g.command != it.command for g in group):
+                raise MissionFileError(f"{src}: fence item {i}: polygon of {n} vertices is "
+                                       f"inconsistent (run mavplan check)")
+        elif it.command in CIRCLE_COMMANDS or it.command == CMD_NAV_FENCE_RETURN_POINT:
+            group = fence[i:i + 1]
+        else:
+            raise MissionFileError(f"{src}: fence item {i}: command {it.command} is not a "
+                                   f"fence item")
+        yield group
+        i += len(group)

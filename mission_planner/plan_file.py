@@ -52,6 +52,7 @@ from mission_planner.mission_items import (
     MissionItem,
     deg_to_e7,
     f32,
+    fence_groups,
     home_item,
     renumber,
 )
@@ -128,31 +129,19 @@ def _fence_json(fence: Sequence[MissionItem], src: str) -> dict[str, Any]:
     polygons: list[dict[str, Any]] = []
     circles: list[dict[str, Any]] = []
     out: dict[str, Any] = {"version": 2, "polygons": polygons, "circles": circles}
-    i = 0
-    while i < len(fence):
-        it = fence[i]
+    for group in fence_groups(fence, src):
+        it = group[0]
         if it.command in POLYGON_COMMANDS:
-            n = int(it.param1 + 0.5)
-            group = fence[i:i + n]
-            if n < 3 or len(group) != n or any(g.command != it.command for g in group):
-                raise MissionFileError(f"{src}: fence item {i}: polygon of {n} vertices is "
-                                       f"inconsistent (run mavplan check)")
             polygons.append({"inclusion": it.command == CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
                              "polygon": [[_deg(g.x), _deg(g.y)] for g in group],
                              "version": 1})
-            i += n
         elif it.command in CIRCLE_COMMANDS:
             circles.append({"inclusion": it.command == CMD_NAV_FENCE_CIRCLE_INCLUSION,
                             "circle": {"center": [_deg(it.x), _deg(it.y)],
                                        "radius": _num(it.param1)},
                             "version": 1})
-            i += 1
-        elif it.command == CMD_NAV_FENCE_RETURN_POINT:
-            out["breachReturn"] = [_deg(it.x), _deg(it.y), _num(it.z)]
-            i += 1
         else:
-            raise MissionFileError(f"{src}: fence item {i}: command {it.command} is not a "
-                                   f"fence item")
+            out["breachReturn"] = [_deg(it.x), _deg(it.y), _num(it.z)]
     return out
 
 
