@@ -67,7 +67,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--protocol-clock", choices=("wall", "sim"), default="wall",
                    help="clock of the mission protocol timers (default wall)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
-                   help="stop after S simulated seconds (default: run until interrupted)")
+                   help="stop after S simulated seconds, at the first physics step that "
+                        "reaches S (default: run until interrupted)")
     p.add_argument("--status-every", type=float, default=5.0, metavar="S",
                    help="seconds between status lines when stdout is not a terminal")
     p.add_argument("--autopilot", default="px4", metavar="LIST",

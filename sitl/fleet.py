@@ -296,6 +296,10 @@ class Fleet:
         self.stats.wall_started, self.stats.sim_started = self._wall0, self.t
         next_sample = self._wall0
         last_flush = self._wall0
+        # the first whole physics step at or after max_sim_s (a limit below one step
+        # still runs one step, and the loop ends)
+        limit = None if max_sim_s is None else self._sim0 + max(
+            1, math.ceil(max_sim_s / dt - 1e-9)) * dt
         try:
             while not self._stop.is_set():
                 now = time.perf_counter()
@@ -312,8 +316,8 @@ class Fleet:
                         target = self.t
                 else:
                     target = self._sim0 + (now - self._wall0) * opts.speedup
-                if max_sim_s is not None:
-                    target = min(target, self._sim0 + max_sim_s)
+                if limit is not None:
+                    target = min(target, limit)
                 n = 0
                 behind = False
                 while self.t + dt <= target + 1e-9:
@@ -338,7 +342,7 @@ class Fleet:
                 self._deliver_delayed(time.perf_counter())
                 if until is not None and until(self):
                     break
-                if max_sim_s is not None and self.t >= self._sim0 + max_sim_s - 1e-9:
+                if limit is not None and self.t >= limit - 1e-9:
                     break
                 if max_wall_s is not None and now - self._wall0 >= max_wall_s:
                     break

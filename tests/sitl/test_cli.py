@@ -53,6 +53,15 @@ def test_mavplan_sitl_runs_for_a_duration() -> None:
     assert "stopped: t=    20.0s" in res.stdout
 
 
+def test_a_duration_shorter_than_one_physics_step_still_stops() -> None:
+    base = free_udp_block(3)
+    res = subprocess.run([sys.executable, "-m", "mavplan", "sitl", "small", "--duration",
+                          "0.01", "--base-port", str(base)],
+                         cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=30)
+    assert res.returncode == 0, res.stderr
+    assert "stopped: t=     0.0s" in res.stdout and "armed 0" in res.stdout
+
+
 def test_bad_flags_and_busy_ports_are_one_line_errors() -> None:
     res = subprocess.run([sys.executable, "-m", "mavplan", "sitl", "small", "--speedup", "0"],
                          cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=30)

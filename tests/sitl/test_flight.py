@@ -257,3 +257,15 @@ def test_pause_and_continue_a_mission(small: Scenario) -> None:
     assert _cmd(v, M.MAV_CMD_DO_PAUSE_CONTINUE, 1.0) == 0
     _run(v, 60.0)
     assert v.nav.complete
+
+
+@pytest.mark.parametrize("max_sim_s,ticks", [(0.01, 1), (0.02, 1), (0.05, 3), (1.0, 50)])
+def test_a_sim_time_limit_ends_the_run_at_the_first_step_reaching_it(
+        small: Scenario, max_sim_s: float, ticks: int) -> None:
+    # nothing armed, a limit shorter than one physics step (dt 0.02) included
+    f = _fleet(small)
+    try:
+        f.run(max_sim_s=max_sim_s)
+    finally:
+        f.close()
+    assert f.stats.ticks == ticks and f.t == pytest.approx(ticks * 0.02)
