@@ -21,6 +21,13 @@ SHARED = REPO.parent / "shared"
 REQUIRE_SHARED = "MAVPLAN_REQUIRE_SHARED"
 
 
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Slow (end-to-end) tests first, in collection order otherwise: under
+    `-n 2 --dist worksteal` (make test) the long ones start early and the short ones
+    fill the gaps, so no long test is left to run alone at the end."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+
+
 def need_shared(path: Path) -> Path:
     """path if it exists; else skip (or fail, with MAVPLAN_REQUIRE_SHARED=1) naming it."""
     if path.exists():

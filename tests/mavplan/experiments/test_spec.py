@@ -59,6 +59,7 @@ def test_bad_flag_is_named(tmp_path: Path, capsys: pytest.CaptureFixture[str],
     _fails(capsys, ["experiment", str(spec), "--out", str(out), *flags], needle, out)
 
 
+@pytest.mark.slow   # the dask client tries for its whole 10 s connect timeout
 def test_unreachable_scheduler_writes_nothing(tmp_path: Path,
                                               capsys: pytest.CaptureFixture[str]) -> None:
     from tests.conftest import free_tcp_port
