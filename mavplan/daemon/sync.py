@@ -17,6 +17,7 @@ from mavlink_bridge.observations import Observation
 from mavplan.daemon.store import ObservationStore
 
 PEER_SILENT_S = 3.0         # a peer without digests for this long is taken as gone
+PEER_GONE_S = 10.0          # ... and for this long as gone for good (failed, crashed)
 RESEND_LIMIT = 32           # observations resent in answer to one digest
 DIGEST_PERIOD_S = 0.5
 
@@ -42,10 +43,11 @@ class SwarmSync:
     """What one agent knows about its peers' holdings; decides what to send to whom."""
 
     def __init__(self, me: int, store: ObservationStore, silent_s: float = PEER_SILENT_S,
-                 resend_limit: int = RESEND_LIMIT) -> None:
+                 resend_limit: int = RESEND_LIMIT, gone_s: float = PEER_GONE_S) -> None:
         self.me = me
         self.store = store
         self.silent_s = silent_s
+        self.gone_s = gone_s
         self.resend_limit = resend_limit
         self.last_digest = -1e18
         self._peers: dict[int, _Peer] = {}
@@ -79,16 +81,17 @@ class SwarmSync:
         return Resend(d.sender, mine) if mine else None
 
     def converged(self, since: float, now: float) -> bool:
-        """Every peer ever heard from holds exactly what this agent holds: a live peer by
-        a digest sent since `since`, a silent one by its last digest.
+        """Every peer holds exactly what this agent holds: a live peer by a digest sent
+        since `since`, a silent one by its last digest; only a peer silent for `gone_s`
+        (failed or crashed long ago) no longer counts.
 
-        A silent peer is not excused: it may be silent only because the link drops its
-        digests, and its last digest is the only evidence of what it held. A peer that
-        left after matching still counts as matched; one that left holding something
-        else keeps this agent waiting until the caller's deadline.
+        A peer silent for a few seconds is not excused: the link may only be dropping
+        its digests, and its last digest is the only evidence of what it holds. A peer
+        that left after matching still counts as matched.
         """
         mine = {o: (n, c) for o, n, c in self.store.digest()}
-        return all(p.held == mine and (p.seen > since or now - p.seen >= self.silent_s)
+        return all(now - p.seen >= self.gone_s
+                   or (p.held == mine and (p.seen > since or now - p.seen >= self.silent_s))
                    for p in self._peers.values())
 
     def peers_finished(self, now: float) -> bool:
@@ -96,4 +99,4 @@ class SwarmSync:
         return all(p.finished for p in self._peers.values() if now - p.seen < self.silent_s)
 
 
-__all__ = ["DIGEST_PERIOD_S", "PEER_SILENT_S", "Resend", "SwarmSync"]
+__all__ = ["DIGEST_PERIOD_S", "PEER_GONE_S", "PEER_SILENT_S", "Resend", "SwarmSync"]

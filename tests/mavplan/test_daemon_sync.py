@@ -5,7 +5,7 @@ from __future__ import annotations
 from mavlink_bridge import lockstep as ls
 from mavlink_bridge.observations import Observation
 from mavplan.daemon.store import ObservationStore
-from mavplan.daemon.sync import PEER_SILENT_S, SwarmSync
+from mavplan.daemon.sync import PEER_GONE_S, PEER_SILENT_S, SwarmSync
 
 
 def _obs(observer: int, seq: int) -> Observation:
@@ -85,6 +85,17 @@ def test_a_peer_gone_silent_holding_more_keeps_this_agent_waiting() -> None:
     sync.on_digest(ls.Digest(2, ((2, 3, 3),)), now=start + 0.1)
     later = start + 0.1 + PEER_SILENT_S + 0.1
     assert not sync.converged(since=start, now=later)
+
+
+def test_a_peer_gone_for_good_long_before_the_end_does_not_block_it() -> None:
+    # agent 2 failed to start (or crashed) long ago, lacking agent 1's reports
+    sync = SwarmSync(1, _store(_obs(1, 0), _obs(1, 1)))
+    sync.on_digest(ls.Digest(2, ()), now=1.0)
+    start = 1.0 + PEER_SILENT_S + 1.0                               # silent, maybe not gone
+    sync.on_digest(ls.Digest(3, ((1, 2, 2),)), now=start + 0.1)
+    assert not sync.converged(since=start, now=start + 0.2)
+    sync.on_digest(ls.Digest(3, ((1, 2, 2),)), now=1.0 + PEER_GONE_S)
+    assert sync.converged(since=start, now=1.0 + PEER_GONE_S + 0.1)  # gone for good
 
 
 def test_a_peer_that_matched_and_then_left_still_counts_as_converged() -> None:
