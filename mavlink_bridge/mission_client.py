@@ -9,7 +9,7 @@ there. The rules that make it so:
 * Timing adapts to the link (mavlink_bridge.rtt): every answered request gives a
   round-trip sample (never a re-sent one); the pending message (MISSION_COUNT, the last
   item, a request) is re-sent after RTO = SRTT + 4 RTTVAR, kept between
-  `MissionTiming.min_timeout` and the spec's 1.5 s (`ack_timeout`); from the second
+  `MissionTiming.min_timeout` and the spec's 1.5 s (`ack_timeout`); from the third
   timeout in a row each re-send doubles the RTO until the vehicle answers again, so one
   message is in flight at a time and a dead link is never flooded. A step only fails
   after `max_retries` whole `ack_timeout` periods without hearing anything from the
@@ -79,8 +79,12 @@ _GIVEN_UP_S = 1.0
 """... provided, for an upload, the vehicle was silent this long: a vehicle still in the
 transfer re-requests on its own every 250 ms (PX4) or 500 ms (MAVSDK),
 docs/protocol.md#timeouts-and-retries.
-A download (where the vehicle only answers) waits the spec's 1.5 s: starting a long
-download over costs far more than waiting."""
+A download (where the vehicle only answers) waits `_DOWNLOAD_GIVEN_UP` ack timeouts."""
+_DOWNLOAD_GIVEN_UP = 2.0
+"""Ack timeouts (2 x 1.5 s) of silence before a download starts over from item 0:
+starting a long download over costs far more than waiting, and at 36 % failed
+exchanges (20 % loss each way) a run of unanswered re-sends lasting 1.5 s happened
+about once per 500-item download, although the vehicle was still in it."""
 _MISSION_TYPE_NAMES = {**{v: k for k, v in MISSION_TYPE_NAMES.items()}, MISSION_TYPE_ALL: "all"}
 _GLOBAL_FRAMES = {FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_INT,
                   FRAME_GLOBAL_RELATIVE_ALT_INT, FRAME_GLOBAL_TERRAIN_ALT,
@@ -132,7 +136,7 @@ class MissionTiming:
     item_timeout: float = 0.25
     ack_timeout: float = 1.5
     max_retries: int = 5
-    min_timeout: float = 0.03
+    min_timeout: float = 0.015
     max_restarts: int = 3
     reorder_hold: float = 0.04
 
@@ -180,10 +184,12 @@ class _Retry:
     windows: int = 0
     unanswered: int = 0
     heard_any: bool = False
+    heard_at: float = 0.0
+    """When the vehicle last answered (or the step started)."""
 
     def __post_init__(self) -> None:
         now = self.client.conn.now()
-        self.last_send = self.first_send = self.window_start = now
+        self.last_send = self.first_send = self.window_start = self.heard_at = now
 
     def sent(self, fresh: bool = True) -> None:
         now = self.client.conn.now()
@@ -198,7 +204,7 @@ class _Retry:
             self.client.rtt.sample(now - self.first_send)
         else:
             self.client.rtt.answered()
-        self.window_start = now
+        self.window_start = self.heard_at = now
         self.windows = 0
         self.unanswered = 0
         self.heard_any = True
@@ -208,7 +214,7 @@ class _Retry:
         return self.last_send + self.client.rtt.rto
 
     def silent_for(self) -> float:
-        return self.client.conn.now() - self.window_start
+        return self.client.conn.now() - self.heard_at
 
     def tick(self) -> None:
         """Call when `due` has passed: maybe give up, else back off and re-send."""
@@ -519,7 +525,8 @@ class MissionClient:
             msg = self._next(retry.due, types)
             if msg is None:
                 if (count is not None and retry.unanswered >= _RESTART_AFTER
-                        and retry.silent_for() >= self.timing.ack_timeout):
+                        and retry.silent_for()
+                        >= _DOWNLOAD_GIVEN_UP * self.timing.ack_timeout):
                     # e.g. a duplicated ACK ended the vehicle's side: ask again from 0
                     raise _Restart(f"the vehicle stopped answering requests at item "
                                    f"{len(items)} of {count}")

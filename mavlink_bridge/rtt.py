@@ -4,10 +4,11 @@ Why: a fixed 250 ms / 1.5 s timer makes every lost packet on a fast link cost fa
 than the round trip. The client measures each answered request (Karn's rule: never from
 a re-sent one), keeps SRTT and RTTVAR, and re-sends after RTO = SRTT + 4 RTTVAR, kept
 between a floor (the vehicle needs some time to answer) and the mission protocol's
-1.5 s ceiling (mavlink.io/en/services/mission.html, "Timeouts and retries"). A single
-timeout re-sends at the same RTO (one lost packet on a radio link says nothing about
-congestion); each further timeout in a row doubles it (backoff) until an answer
-arrives, so a dead link is never flooded.
+1.5 s ceiling (mavlink.io/en/services/mission.html, "Timeouts and retries"). The first
+`_FREE_TIMEOUTS` timeouts in a row re-send at the same RTO (on a radio link that loses a
+fifth of the packets each way, one exchange in three fails and two in a row are common:
+they say nothing about congestion); each further timeout in a row doubles it (backoff)
+until an answer arrives, so a dead link is never flooded.
 docs/protocol.md describes the timing.
 """
 
@@ -21,6 +22,7 @@ _ALPHA = 0.125   # RFC 6298 gain for SRTT
 _BETA = 0.25     # ... and for RTTVAR
 _K = 4.0
 _MAX_BACKOFF = 6
+_FREE_TIMEOUTS = 2
 
 
 @dataclass
@@ -44,8 +46,8 @@ class RttEstimator:
 
     @property
     def backoff(self) -> int:
-        """Doublings of the RTO: none for the first timeout, one per further one."""
-        return min(max(0, self.timeouts - 1), _MAX_BACKOFF)
+        """Doublings of the RTO: none for the first two timeouts, one per further one."""
+        return min(max(0, self.timeouts - _FREE_TIMEOUTS), _MAX_BACKOFF)
 
     def sample(self, rtt: float) -> None:
         """Add one measured round trip (seconds); ends any backoff."""
@@ -59,8 +61,8 @@ class RttEstimator:
         self.samples += 1
 
     def timed_out(self) -> None:
-        """A re-send was needed (from the second in a row on, the RTO doubles)."""
-        self.timeouts = min(self.timeouts + 1, _MAX_BACKOFF + 1)
+        """A re-send was needed (from the third in a row on, the RTO doubles)."""
+        self.timeouts = min(self.timeouts + 1, _MAX_BACKOFF + _FREE_TIMEOUTS)
 
     def answered(self) -> None:
         """The peer answered (even if the answer gives no clean sample): stop backing off."""

@@ -7,8 +7,9 @@ PX4 (docs/protocol.md#px4-vehicle-side, docs/missions.md#frames, docs/missions.m
 - address check (target_system == own, target_component in {own, 190, 0});
 - one transfer at a time; a MISSION_COUNT while busy is answered MISSION_ACK(ERROR), except
   a repeat from the same partner still waiting for item 0 (re-requests item 0);
-- the pending request is re-sent every `retry_s` (250 ms) with no cap; the transfer is
-  abandoned after `timeout_s` (5 s) without any message from the partner;
+- the pending request is re-sent with no cap, at most every `retry_s` (250 ms, PX4's
+  fixed period); the transfer is abandoned after `timeout_s` (5 s) without any message
+  from the partner;
 - out-of-order items are dropped silently (the retry re-requests the expected seq);
 - exactly one final ACK, carrying opaque_id = PX4's running CRC32 of the items; a
   duplicate last item after completion is re-ACKed with the same opaque_id;
@@ -23,6 +24,11 @@ PX4 (docs/protocol.md#px4-vehicle-side, docs/missions.md#frames, docs/missions.m
 Deliberate deviations, to follow the spec where PX4 does not: MISSION_REQUEST (legacy) is
 answered with MISSION_ITEM_INT; downloads return the items exactly as uploaded (PX4
 re-formats them, e.g. frame 3 comes back as 6), so verify-by-download compares exactly.
+With `adaptive_retry` (the default) the re-request period adapts to the measured round
+trip (mavlink_bridge.rtt: RTO = SRTT + 4 RTTVAR from request to item, Karn's rule, floor
+`retry_floor_s`, PX4's `retry_s` as the ceiling), so a lost request on a fast link costs a
+few round trips instead of 250 ms; it is never slower than PX4 (docs/protocol.md,
+"Transfer timing"). `adaptive_retry=False` is PX4's fixed timer.
 """
 
 from __future__ import annotations
@@ -35,6 +41,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from mavlink_bridge.dialect import mavlink
+from mavlink_bridge.rtt import RttEstimator
 from mission_planner import mav_cmd as C
 from mission_planner.mission_items import MissionItem
 from sitl.wire import crc32part, item_crc_bytes
@@ -134,6 +141,10 @@ class _Transfer:
     current_seq: int = -1
     last_recv: float = 0.0
     last_sent: float = 0.0
+    first_sent: float = 0.0
+    """When the pending request was first sent (its answer's round trip starts here)."""
+    resent: bool = False
+    """The pending request was re-sent: its answer gives no round-trip sample (Karn)."""
 
 
 def validate_item(item: MissionItem, int_mode: bool) -> int:
@@ -160,6 +171,7 @@ class MissionServer:
 
     def __init__(self, sysid: int, compid: int, send: Callable[[Any], None], *,
                  retry_s: float = 0.25, timeout_s: float = 5.0,
+                 adaptive_retry: bool = True, retry_floor_s: float = 0.02,
                  capacity: dict[int, int] | None = None,
                  on_plan: Callable[[Plan, int], None] | None = None,
                  get_current: Callable[[], int] | None = None,
@@ -170,6 +182,10 @@ class MissionServer:
         self._send = send
         self.retry_s = retry_s
         self.timeout_s = timeout_s
+        self.adaptive_retry = adaptive_retry
+        # the round trip request -> item, kept across transfers (the link stays the same)
+        self.rtt = RttEstimator(initial=retry_s, floor=min(retry_floor_s, retry_s),
+                                ceiling=retry_s)
         self.capacity = dict(DEFAULT_CAPACITY if capacity is None else capacity)
         self.plans: dict[int, Plan] = {t: Plan(t) for t in (MISSION, FENCE, RALLY)}
         self._on_plan = on_plan
@@ -196,8 +212,12 @@ class MissionServer:
         self._send(mavlink.MAVLink_mission_ack_message(
             partner[0], partner[1], result, mission_type, opaque_id))
 
-    def _request(self, x: _Transfer, now: float) -> None:
+    def _request(self, x: _Transfer, now: float, fresh: bool = True) -> None:
         x.last_sent = now
+        if fresh:
+            x.first_sent, x.resent = now, False
+        else:
+            x.resent = True
         cls = (mavlink.MAVLink_mission_request_int_message if self._int_mode
                else mavlink.MAVLink_mission_request_message)
         self._send(cls(x.partner[0], x.partner[1], x.next_seq, x.mission_type))
@@ -224,8 +244,13 @@ class MissionServer:
         handler(self, msg, now)
         return True
 
+    @property
+    def retry_period(self) -> float:
+        """Seconds before the pending request is sent again (retry_s unless adaptive)."""
+        return self.rtt.rto if self.adaptive_retry else self.retry_s
+
     def tick(self, now: float) -> None:
-        """Timers: re-request every retry_s; give up after timeout_s of silence."""
+        """Timers: re-request after retry_period; give up after timeout_s of silence."""
         x = self._xfer
         if x is None:
             return
@@ -234,9 +259,10 @@ class MissionServer:
             self._text("Operation timeout")
             self._xfer = None
             return
-        if x.kind == "upload" and now - x.last_sent >= self.retry_s:
+        if x.kind == "upload" and now - x.last_sent >= self.retry_period:
             self.stats.requests_resent += 1
-            self._request(x, now)
+            self.rtt.timed_out()
+            self._request(x, now, fresh=False)
 
     # ------------------------------------------------------------------ upload
     def _on_count(self, msg: Any, now: float) -> None:
@@ -248,7 +274,7 @@ class MissionServer:
             if (x.kind == "upload" and x.partner == partner and x.next_seq == 0
                     and mtype in self.capacity and 0 < msg.count <= self.capacity[mtype]):
                 x.count, x.mission_type, x.last_recv = msg.count, mtype, now
-                self._request(x, now)
+                self._request(x, now, fresh=False)
                 return
             self.stats.busy_rejections += 1
             self._text("IGN MISSION_COUNT: Busy" if x.kind == "download"
@@ -298,6 +324,10 @@ class MissionServer:
         if result != ACCEPTED:
             self._fail(x, result)
             return
+        if x.resent:
+            self.rtt.answered()
+        else:
+            self.rtt.sample(now - x.first_sent)
         x.crc = crc32part(self._crc_bytes(msg, is_int), x.crc)
         if msg.current:
             x.current_seq = msg.seq

@@ -31,10 +31,11 @@ def test_floor_and_ceiling_bound_the_timeout() -> None:
     assert e.rto == 1.5
 
 
-def test_backoff_starts_at_the_second_timeout_and_an_answer_ends_it() -> None:
+def test_backoff_starts_at_the_third_timeout_and_an_answer_ends_it() -> None:
     e = RttEstimator(floor=0.05, ceiling=1.5)
     e.sample(0.01)
     base = e.rto
+    e.timed_out()
     e.timed_out()
     assert e.rto == base
     e.timed_out()

@@ -30,7 +30,7 @@ OTHER = (250, 1)
 
 
 class Harness:
-    def __init__(self) -> None:
+    def __init__(self, adaptive_retry: bool = True) -> None:
         self.out: list[Any] = []
         self.plans: list[tuple[Plan, int]] = []
         self.current = 0
@@ -38,7 +38,8 @@ class Harness:
         self.srv = MissionServer(1, 1, self.out.append, on_plan=self._plan,
                                  get_current=lambda: self.current,
                                  on_set_current=self._set_current,
-                                 statustext=lambda t, s: self.texts.append(t))
+                                 statustext=lambda t, s: self.texts.append(t),
+                                 adaptive_retry=adaptive_retry)
         self.now = 100.0
 
     def _plan(self, plan: Plan, current: int) -> None:
@@ -117,7 +118,8 @@ def test_repeated_count_before_item0_rerequests_item0(h: Harness) -> None:
     assert [(m.get_type(), m.seq) for m in out] == [("MISSION_REQUEST_INT", 0)]
 
 
-def test_rerequest_every_250ms_and_abort_after_5s(h: Harness, mission: list[MissionItem]) -> None:
+def test_rerequest_every_250ms_and_abort_after_5s(mission: list[MissionItem]) -> None:
+    h = Harness(adaptive_retry=False)  # PX4's fixed timer
     h.rx(M.MAVLink_mission_count_message(1, 1, len(mission), 0, 0))
     h.rx(item_msg(mission[0]))
     assert h.tick(0.1) == []
@@ -131,6 +133,25 @@ def test_rerequest_every_250ms_and_abort_after_5s(h: Harness, mission: list[Miss
     assert not h.srv.busy and "Operation timeout" in h.texts
     assert h.srv.plans[MISSION].count == 0  # nothing half-written
     assert h.rx(item_msg(mission[1])) == []
+
+
+def test_adaptive_rerequest_follows_the_round_trip_and_never_waits_past_250ms(
+        mission: list[MissionItem]) -> None:
+    h = Harness()
+    out = h.rx(M.MAVLink_mission_count_message(1, 1, len(mission), 0, 0))
+    for it in mission[:3]:  # every item answered 10 ms after its request
+        h.tick(0.01)
+        out = h.rx(item_msg(it))
+    assert [(m.get_type(), m.seq) for m in out] == [("MISSION_REQUEST_INT", 3)]
+    rto = h.srv.retry_period
+    assert 0.01 < rto < 0.25
+    assert h.tick(rto * 0.9) == []
+    out = h.tick(rto * 0.2)
+    assert [(m.get_type(), m.seq) for m in out] == [("MISSION_REQUEST_INT", 3)]
+    for _ in range(12):  # the vehicle keeps asking; backed off, at most PX4's 250 ms apart
+        h.tick(0.25)
+    assert h.srv.retry_period == 0.25
+    assert h.srv.busy
 
 
 def test_out_of_order_item_is_dropped(h: Harness, mission: list[MissionItem]) -> None:
