@@ -10,12 +10,19 @@
    Then a 500-item mission through the same link (BENCH_UPLOAD_BIG_TRIALS, default 3;
    target under 20 s), and MAVSDK 4.1's MissionRaw client doing the same 6 + 4 upload and
    verify on the same seeds (BENCH_UPLOAD_MAVSDK_TRIALS, default 20), so that the two
-   clients are measured in the same run. The 500-item case runs first with the download
-   hold of the RTO alone (`MissionTiming(reorder_hold=0)`, the baseline), then as shipped,
-   on the same seeds: the ratio of the medians is the number to compare across machines.
-3. The same link in virtual time (the fake PX4 vehicle, mavlink_bridge.link.SimScheduler):
-   6 and 500 items, upload + verify, baseline and as shipped, mean over
-   BENCH_UPLOAD_VIRTUAL_SEEDS seeds (default 16): free of the machine's load.
+   clients are measured in the same run. The 500-item case runs first with the previous
+   client timing (`BEFORE`: 30 ms RTO floor, backoff from the second timeout in a row, the
+   baseline), then as shipped, on the same seeds: the ratio of the medians is the number
+   to compare across machines. Each 500-item trial prints where its time went (upload /
+   download, client timeouts and the time waited on them, download holds, restarts).
+3. The same link in virtual time (mavlink_bridge.link.SimScheduler, the SITL's mission
+   server `sitl.mission_server.MissionServer` ticked every 20 ms as in the SITL): 6 and
+   500 items, upload + verify, mean over BENCH_UPLOAD_VIRTUAL_SEEDS seeds (default 16),
+   for the previous client against PX4's fixed 250 ms re-request timer, the shipped
+   client against that timer, and the shipped client against the SITL's adaptive timer:
+   free of the machine's load, with the exchanges, timeouts and restarts counted.
+
+BENCH_UPLOAD_PARTS=loss-free,virtual,lossy (default: all three) picks the parts.
 """
 
 from __future__ import annotations
@@ -31,11 +38,14 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable, Iterator
+from dataclasses import replace
 from typing import Any
 
 N_ITEMS = 500
 REPEATS = 5
 LOSSY = {"loss": 0.2, "dup": 0.1, "reorder": 0.1, "latency_ms": 5.0}
+BEFORE = {"min_timeout": 0.03, "free_timeouts": 1}
+"""MissionTiming of the previous client: the baseline measured in the same run."""
 
 
 def _free_port() -> int:
@@ -137,8 +147,17 @@ class _Sitl:
             self.proc.wait(10)
 
 
+def _split(stats: Any, before: Any) -> str:
+    """What one trial's transfers cost, from the client's TransferStats (after - before)."""
+    d = {k: getattr(stats, k) - getattr(before, k) for k in vars(stats)}
+    return (f"{d['resends']} timeouts waiting {d['waited_s']:.1f} s, {d['holds']} holds "
+            f"{d['hold_s']:.1f} s, restarts {d['upload_restarts']} up / "
+            f"{d['download_restarts']} down")
+
+
 def _ours(gport: int, link: Callable[[int], Any], seeds: range, mission: list,
-          fence: list, timing: Any = None) -> list[tuple[bool, float, str]]:
+          fence: list, timing: Any = None,
+          detail: bool = False) -> list[tuple[bool, float, str]]:
     from mavlink_bridge.connection import open_connection
     from mavlink_bridge.mission_client import (
         MissionClient,
@@ -158,11 +177,18 @@ def _ours(gport: int, link: Callable[[int], Any], seeds: range, mission: list,
             with link(k):
                 t0 = time.perf_counter()
                 why = ""
+                at_start = replace(client.stats)
                 try:
                     client.upload(mission)
                     if fence:
                         client.upload(fence)
+                    t_up = time.perf_counter() - t0
+                    at_up = replace(client.stats)
                     diffs = compare_plans(mission, client.download(0))
+                    if detail:
+                        print(f"    seed {k}: upload {t_up:.1f} s ({_split(at_up, at_start)}); "
+                              f"download {time.perf_counter() - t0 - t_up:.1f} s "
+                              f"({_split(client.stats, at_up)})", flush=True)
                     if fence:
                         diffs += compare_plans(fence, client.download(1))
                     ok = not diffs
@@ -271,12 +297,12 @@ def _lossy() -> None:
             from mavlink_bridge.mission_client import MissionTiming
 
             seeds = range(1000, 1000 + big)
-            # baseline in the same run: the download hold of the RTO alone
-            before = _ours(gport, link, seeds, _mission(N_ITEMS), [],
-                           MissionTiming(reorder_hold=0.0))
-            _report("ours, hold = RTO (before)", f"uploads + verify of {N_ITEMS} items at "
-                                                 f"{label}", before)
-            rs = _ours(gport, link, seeds, _mission(N_ITEMS), [])
+            # baseline in the same run: the previous client timing
+            before = _ours(gport, link, seeds, _mission(N_ITEMS), [], MissionTiming(**BEFORE),
+                           detail=True)
+            _report("ours, previous timing (before)", f"uploads + verify of {N_ITEMS} items "
+                                                      f"at {label}", before)
+            rs = _ours(gport, link, seeds, _mission(N_ITEMS), [], detail=True)
             _report("ours", f"uploads + verify of {N_ITEMS} items at {label} "
                             f"(target < 20 s)", rs)
             ratio = (statistics.median(t for _, t, _ in rs)
@@ -296,43 +322,73 @@ def _lossy() -> None:
 
 
 def _virtual() -> None:
-    """The same link in virtual time (mavlink_bridge.link.SimScheduler, the fake PX4
-    vehicle of mavlink_bridge.testing): no process scheduling in the numbers, so the
-    ratio of two timings is the protocol's alone. Baseline in the same run: the download
-    hold of the RTO alone (reorder_hold 0)."""
+    """The same link in virtual time (mavlink_bridge.link.SimScheduler, the SITL's mission
+    server ticked every 20 ms as in the SITL): no process scheduling in the numbers, so
+    the ratio of two timings is the protocol's alone. Baseline in the same run: the
+    previous client against PX4's fixed re-request timer."""
     from mavlink_bridge.connection import MavConnection
     from mavlink_bridge.link import LinkConfig, sim_pair
     from mavlink_bridge.mission_client import MissionClient, MissionTiming, compare_plans
-    from mavlink_bridge.testing import FakeVehicle
+    from sitl.mission_server import MissionServer
 
     seeds = range(int(os.environ.get("BENCH_UPLOAD_VIRTUAL_SEEDS", "16")))
-    cfg = dict(LOSSY)
+    combos = (("before: previous client, PX4 250 ms timer", MissionTiming(**BEFORE), False),
+              ("ours, PX4 250 ms timer", MissionTiming(), False),
+              ("ours, SITL adaptive timer", MissionTiming(), True))
     for n in (6, N_ITEMS):
         means = {}
-        for name, timing in (("before", MissionTiming(reorder_hold=0.0)),
-                             ("ours", MissionTiming())):
-            total, restarts = 0.0, 0
+        for name, timing, adaptive in combos:
+            up = down = 0.0
+            tot: dict[str, float] = {}
             for seed in seeds:
-                sched, a, b = sim_pair(LinkConfig(seed=seed, **cfg))
-                veh = FakeVehicle(MavConnection(b, 1, 1), capacity=1000)
-                veh.attach_sim(b)
+                sched, a, b = sim_pair(LinkConfig(seed=seed, **LOSSY))
+                vconn = MavConnection(b, 1, 1)
+                server = MissionServer(1, 1, vconn.send, adaptive_retry=adaptive)
+                b.on_receive = lambda d, v=vconn, s=server, c=sched: [
+                    s.handle(m, c.now()) for m in v.feed(d)]
+                sched.every(0.02, lambda s=server, c=sched: s.tick(c.now()))
                 client = MissionClient(MavConnection(a, 245, 190), 1, 1, timing)
                 items = _mission(n)
                 t0 = sched.now()
                 client.upload(items)
+                t1 = sched.now()
+                mid = replace(client.stats)
                 assert not compare_plans(items, client.download())
-                total += sched.now() - t0
-                restarts += client.stats.download_restarts
-            means[name] = total / len(seeds)
-            print(f"virtual time, {n} items upload + verify, {name}: mean {means[name]:.2f} s "
-                  f"over {len(seeds)} seeds, {restarts} download restarts")
-        print(f"    ratio ours / before: {means['ours'] / means['before']:.2f}")
+                up += t1 - t0
+                down += sched.now() - t1
+                for k, v in (("up timeouts", mid.resends), ("up waited", mid.waited_s),
+                             ("vehicle re-requests", server.stats.requests_resent),
+                             ("down timeouts", client.stats.resends - mid.resends),
+                             ("down waited", client.stats.waited_s - mid.waited_s),
+                             ("holds", client.stats.holds), ("held", client.stats.hold_s),
+                             ("restarts", client.stats.download_restarts
+                              + client.stats.upload_restarts)):
+                    tot[k] = tot.get(k, 0.0) + v
+            k_ = len(seeds)
+            means[name] = (up + down) / k_
+            m = {k: v / k_ for k, v in tot.items()}
+            print(f"virtual time, {n} items, {name}: upload {up / k_:.2f} s + verify "
+                  f"{down / k_:.2f} s = {means[name]:.2f} s (mean of {k_} seeds)\n"
+                  f"    upload: {n} exchanges, {m['up timeouts']:.0f} client timeouts waiting "
+                  f"{m['up waited']:.2f} s, {m['vehicle re-requests']:.0f} vehicle re-requests;"
+                  f" download: {n + 1} exchanges, {m['down timeouts']:.0f} timeouts waiting "
+                  f"{m['down waited']:.2f} s, {m['holds']:.0f} holds {m['held']:.2f} s; "
+                  f"{m['restarts']:.2f} restarts", flush=True)
+        first = combos[0][0]
+        for name, _, _ in combos[1:]:
+            print(f"    ratio {name} / before: {means[name] / means[first]:.2f}")
+
+
+def _parts() -> list[str]:
+    return [p for p in os.environ.get("BENCH_UPLOAD_PARTS", "loss-free,virtual,lossy")
+            .split(",") if p]
 
 
 def run() -> None:
-    _loss_free()
-    _virtual()
-    _lossy()
+    parts = _parts()
+    for name, fn in (("loss-free", _loss_free), ("virtual", _virtual), ("lossy", _lossy)):
+        if name in parts:
+            fn()
 
 
 if __name__ == "__main__":

@@ -128,6 +128,7 @@ class MissionTiming:
     min_timeout: floor of the adaptive re-send timeout.
     ack_timeout: its ceiling, and the unit of the silence budget (max_retries of them).
     max_restarts: whole-transfer restarts after the vehicle gave up on one.
+    free_timeouts: timeouts in a row at the same RTO before it doubles (mavlink_bridge.rtt).
     reorder_hold: least wait, after the last copy of a re-sent download request, before
         the next request (MissionClient._hold): longer than the link delays a reordered
         packet (30 ms on the benchmark's proxy); 0 = the RTO alone.
@@ -139,10 +140,11 @@ class MissionTiming:
     min_timeout: float = 0.015
     max_restarts: int = 3
     reorder_hold: float = 0.04
+    free_timeouts: int = 2
 
     def estimator(self) -> RttEstimator:
         return RttEstimator(initial=self.item_timeout, floor=self.min_timeout,
-                            ceiling=self.ack_timeout)
+                            ceiling=self.ack_timeout, free_timeouts=self.free_timeouts)
 
 
 @dataclass
@@ -155,6 +157,11 @@ class TransferStats:
     upload_restarts: int = 0
     recovered_by_download: int = 0
     speculative_items: int = 0
+    waited_s: float = 0.0
+    """Seconds spent waiting for answers that did not come (one RTO per timeout)."""
+    holds: int = 0
+    hold_s: float = 0.0
+    """Download requests held back after a re-sent one (MissionClient._hold), and how long."""
 
 
 @dataclass(frozen=True)
@@ -230,6 +237,7 @@ class _Retry:
         self.client.rtt.timed_out()
         self.resend()
         self.client.stats.resends += 1
+        self.client.stats.waited_s += now - self.last_send
         self.resent = True
         self.unanswered += 1
         self.last_send = now
@@ -563,7 +571,7 @@ class MissionClient:
                     self._last_download_type = mtype
                     return []
                 if hold > 0:
-                    self._next(self.conn.now() + hold, frozenset())  # drain, discard
+                    self._wait(hold)
                 state["last"] = self._requester(0, mtype)
                 state["last"]()
                 retry.sent()
@@ -587,10 +595,16 @@ class MissionClient:
                 return items
             wait = max(pace, hold)
             if wait > 0 and len(items) < count:
-                self._next(self.conn.now() + wait, frozenset())  # drain, discard
+                self._wait(wait)
             state["last"] = self._requester(len(items), mtype)
             state["last"]()
             retry.sent()
+
+    def _wait(self, seconds: float) -> None:
+        """Hold the next download request back (draining and discarding what comes)."""
+        self.stats.holds += 1
+        self.stats.hold_s += seconds
+        self._next(self.conn.now() + seconds, frozenset())
 
     def _hold(self) -> float:
         """How long after the last copy of a re-sent request the next request waits: a

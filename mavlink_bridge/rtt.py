@@ -5,7 +5,7 @@ than the round trip. The client measures each answered request (Karn's rule: nev
 a re-sent one), keeps SRTT and RTTVAR, and re-sends after RTO = SRTT + 4 RTTVAR, kept
 between a floor (the vehicle needs some time to answer) and the mission protocol's
 1.5 s ceiling (mavlink.io/en/services/mission.html, "Timeouts and retries"). The first
-`_FREE_TIMEOUTS` timeouts in a row re-send at the same RTO (on a radio link that loses a
+`free_timeouts` (2) timeouts in a row re-send at the same RTO (on a radio link that loses a
 fifth of the packets each way, one exchange in three fails and two in a row are common:
 they say nothing about congestion); each further timeout in a row doubles it (backoff)
 until an answer arrives, so a dead link is never flooded.
@@ -22,7 +22,6 @@ _ALPHA = 0.125   # RFC 6298 gain for SRTT
 _BETA = 0.25     # ... and for RTTVAR
 _K = 4.0
 _MAX_BACKOFF = 6
-_FREE_TIMEOUTS = 2
 
 
 @dataclass
@@ -33,11 +32,13 @@ class RttEstimator:
     ----------
     initial : RTO before the first measurement (seconds).
     floor, ceiling : bounds of the RTO (seconds); the backed-off RTO never exceeds ceiling.
+    free_timeouts : timeouts in a row re-sent at the same RTO before the backoff starts.
     """
 
     initial: float = 0.25
     floor: float = 0.05
     ceiling: float = 1.5
+    free_timeouts: int = 2
     srtt: float | None = None
     rttvar: float = 0.0
     timeouts: int = 0
@@ -46,8 +47,8 @@ class RttEstimator:
 
     @property
     def backoff(self) -> int:
-        """Doublings of the RTO: none for the first two timeouts, one per further one."""
-        return min(max(0, self.timeouts - _FREE_TIMEOUTS), _MAX_BACKOFF)
+        """Doublings of the RTO: none for the first `free_timeouts`, one per further one."""
+        return min(max(0, self.timeouts - self.free_timeouts), _MAX_BACKOFF)
 
     def sample(self, rtt: float) -> None:
         """Add one measured round trip (seconds); ends any backoff."""
@@ -62,7 +63,7 @@ class RttEstimator:
 
     def timed_out(self) -> None:
         """A re-send was needed (from the third in a row on, the RTO doubles)."""
-        self.timeouts = min(self.timeouts + 1, _MAX_BACKOFF + _FREE_TIMEOUTS)
+        self.timeouts = min(self.timeouts + 1, _MAX_BACKOFF + self.free_timeouts)
 
     def answered(self) -> None:
         """The peer answered (even if the answer gives no clean sample): stop backing off."""
