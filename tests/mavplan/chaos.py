@@ -284,7 +284,8 @@ def partition(lp: Loop, speedup: float, after_visits: int, cut_s: float, timeout
 
 class Flood:
     """Forged swarm traffic at the agents' ports: unsigned observation packets, and
-    packets signed with a key that is not the swarm's, `rate` of each per second."""
+    packets signed with a key that is not the swarm's, `rate` of each per second at each
+    port (2 x rate datagrams a second per port). `cpu_s`: the flooder's own CPU time."""
 
     def __init__(self, ports: list[int], rate: float, key_file: Path) -> None:
         self.ports = ports
@@ -296,6 +297,7 @@ class Flood:
         self.unsigned = _Packer(None)
         self.forged = _Packer(SigningConfig(load_key(key_file)))
         self.sent = 0
+        self.cpu_s = 0.0
         self.keys: set[ObsKey] = set()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="chaos-flood", daemon=True)
@@ -303,6 +305,7 @@ class Flood:
     def _run(self) -> None:
         # packed beforehand and sent in bursts every 10 ms: the flood costs the sender
         # little, the agents' ports get `rate` of each kind per second
+        cpu0 = time.thread_time()
         frames = []
         for k in range(_POOL):
             obs = Observation(FORGED_OBSERVER, 1_000_000 + k, 0, (((0, 0), True),))
@@ -322,6 +325,7 @@ class Flood:
                             self.sent += 1
                 k = (k + 1) % _POOL
             nxt += tick
+            self.cpu_s = time.thread_time() - cpu0
             self._stop.wait(max(0.0, nxt - time.monotonic()))
 
     def __enter__(self) -> Flood:
@@ -390,6 +394,7 @@ def signed_run(lp: Loop, speedup: float, flood_rate: float, timeout: float,
     acked = set().union(*watch.seen.values(), acknowledged(state))
     extra: dict[str, Any] = {
         "flood_sent": flood.sent if flood else 0,
+        "flooder_cpu_s": round(flood.cpu_s, 2) if flood else 0.0,
         "unsigned_rejected": sum(int(u["swarm_conn"]["unsigned"]) for u in uavs),
         "bad_signature_rejected": sum(int(u["swarm_conn"]["bad_signature"]) for u in uavs),
         "forged_accepted": len(acked & flood.keys) if flood else 0,
