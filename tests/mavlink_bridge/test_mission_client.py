@@ -324,3 +324,26 @@ def test_lossy_uploads_of_mission_and_fence_with_verify_all_succeed() -> None:
         r.client.upload(fence)
         assert compare_plans(mission, r.client.download(0)) == [], seed
         assert compare_plans(fence, r.client.download(1)) == [], seed
+
+
+def test_a_two_second_blackout_mid_download_does_not_start_it_over() -> None:
+    # every answer lost for 2 s: longer than the spec's 1.5 s, shorter than the 3 s of
+    # silence after which a download is taken for abandoned and started from item 0
+    from mavlink_bridge.link import LinkModel
+
+    r = sim_rig()
+    items = make_mission(40)
+    r.client.upload(items)
+    good = r.veh_end.model
+    got: list[int] = []
+
+    def progress(done: int, total: int) -> None:
+        if done == 20 and not got:
+            got.append(done)
+            r.veh_end.model = LinkModel(LinkConfig(loss=1.0), 1)
+            r.sched.call_later(2.0, lambda: setattr(r.veh_end, "model", good))
+
+    assert compare_plans(items, r.client.download(progress=progress)) == []
+    assert got == [20]
+    assert r.client.stats.download_restarts == 0
+    assert r.client.stats.waited_s >= 2.0
