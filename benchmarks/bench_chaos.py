@@ -159,8 +159,8 @@ def _flood_cost(n: int = 4000) -> str:
         shutil.rmtree(d, ignore_errors=True)
 
 
-def _latency(r: chaos.ChaosResult) -> tuple[float, float]:
-    xs: list[float] = r.extra.get("replan_latency_ms", [])
+def _latency(r: chaos.ChaosResult, key: str = "replan_latency_ms") -> tuple[float, float]:
+    xs: list[float] = r.extra.get(key, [])
     if not xs:
         return float("nan"), float("nan")
     return statistics.median(xs), xs[min(len(xs) - 1, int(0.9 * len(xs)))]
@@ -183,7 +183,7 @@ def run() -> None:
                 print(f"{name}: FAILED: {exc}", flush=True)
                 continue
             for r in results:
-                shown = {k: v for k, v in r.extra.items() if k != "replan_latency_ms"}
+                shown = {k: v for k, v in r.extra.items() if not k.startswith("replan_")}
                 line = chaos.ChaosResult(r.name, r.uavs, r.returncodes, r.acknowledged,
                                          r.lost, r.wall_s, shown, r.acked_when).summary()
                 print(f"  {line}", flush=True)
@@ -196,6 +196,12 @@ def run() -> None:
                       f"median {fm:.1f} ms p90 {f90:.1f} ms: ratio {fm / qm:.2f} (median), "
                       f"{f90 / q90:.2f} (p90); target <= 2; load average now "
                       f"{os.getloadavg()[0]:.1f}", flush=True)
+                for r in results:
+                    (pm, p90), (um, u90) = (_latency(r, "replan_plan_ms"),
+                                            _latency(r, "replan_upload_ms"))
+                    print(f"    {r.name}: {len(r.extra['replan_latency_ms'])} replans; planning "
+                          f"median {pm:.1f} ms p90 {p90:.1f} ms; upload median {um:.1f} ms "
+                          f"p90 {u90:.1f} ms", flush=True)
     finally:
         if not keep:
             shutil.rmtree(root, ignore_errors=True)

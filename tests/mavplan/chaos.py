@@ -401,6 +401,9 @@ def signed_run(lp: Loop, speedup: float, flood_rate: float, timeout: float,
         # every replan in flight: from the observation that triggered it to the vehicle
         # holding the new mission (or to the plan, if the path did not change)
         "replan_latency_ms": sorted(r["latency_ms"] for u in uavs for r in u["replans"]),
+        "replan_plan_ms": sorted(r["plan_ms"] for u in uavs for r in u["replans"]),
+        "replan_upload_ms": sorted(r["upload_ms"] for u in uavs for r in u["replans"]
+                                   if r["uploaded"]),
     }
     return ChaosResult("flood" if flood_rate else "quiet", uavs, codes, acked,
                        lost_of(acked, state) | watch.dropped(), time.monotonic() - t0, extra,
