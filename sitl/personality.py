@@ -149,6 +149,7 @@ class Px4(Personality):
 
     def make_server(self, v: Vehicle) -> MissionServer:
         return MissionServer(v.sysid, v.compid, v.send_msg, retry_s=v.opts.retry_s,
+                             adaptive_retry=v.opts.adaptive_retry,
                              timeout_s=v.opts.timeout_s, on_plan=v.on_plan,
                              get_current=lambda: v.nav.current,
                              on_set_current=v.nav.set_current, statustext=v.statustext)

@@ -100,6 +100,7 @@ class VehicleOptions:
     heartbeat_interval_s: float = 1.0       # simulated seconds
     retry_s: float = 0.25
     timeout_s: float = 5.0
+    adaptive_retry: bool = True   # re-request after an RTO of at most retry_s (False: PX4)
     home_amsl: float = 0.0
     model_params: ModelParams | None = None
     signing_key: bytes | None = field(default=None, repr=False)  # 32 bytes: sign and check

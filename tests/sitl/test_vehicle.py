@@ -272,12 +272,12 @@ def _timer_run(small: Scenario, opts: Any) -> tuple[list[float], float | None]:
 
 @pytest.mark.parametrize(("retry", "timeout"), [(None, None), (0.6, 2.0)])
 def test_vehicle_options_drive_the_mission_protocol_timers(small: Scenario, retry, timeout):
-    """The vehicle re-requests every VehicleOptions.retry_s (PX4: 250 ms) and gives up
-    after VehicleOptions.timeout_s (PX4: 5 s) of silence."""
+    """With PX4's fixed timer the vehicle re-requests every VehicleOptions.retry_s (PX4:
+    250 ms) and gives up after VehicleOptions.timeout_s (PX4: 5 s) of silence."""
     from sitl.vehicle import VehicleOptions
 
-    opts = VehicleOptions() if retry is None else VehicleOptions(retry_s=retry,
-                                                                 timeout_s=timeout)
+    opts = VehicleOptions(adaptive_retry=False) if retry is None else VehicleOptions(
+        retry_s=retry, timeout_s=timeout, adaptive_retry=False)
     want_retry, want_timeout = (0.25, 5.0) if retry is None else (retry, timeout)
     resent, gave_up = _timer_run(small, opts)
     assert resent, "no re-request at all"
@@ -285,6 +285,18 @@ def test_vehicle_options_drive_the_mission_protocol_timers(small: Scenario, retr
     assert all(g == pytest.approx(want_retry, abs=0.006) for g in gaps), gaps
     assert gave_up == pytest.approx(50.0 + want_timeout, abs=0.006)
     assert len(resent) == int(want_timeout / want_retry)
+
+
+def test_adaptive_timer_backs_off_to_retry_s_and_still_gives_up_after_timeout_s(
+        small: Scenario) -> None:
+    from sitl.vehicle import VehicleOptions
+
+    resent, gave_up = _timer_run(small, VehicleOptions(retry_s=0.6, timeout_s=2.0))
+    gaps = [b - a for a, b in zip([50.0, *resent], resent, strict=False)]
+    assert gaps[0] < 0.05  # item 0 answered its request at once: the RTO starts at its floor
+    assert all(g <= 0.6 + 0.006 for g in gaps), gaps
+    assert gaps[-1] == pytest.approx(0.6, abs=0.006)  # backed off to the ceiling
+    assert gave_up == pytest.approx(52.0, abs=0.006)
 
 
 def test_fleet_options_reach_each_vehicles_protocol_timers(small: Scenario) -> None:
