@@ -303,7 +303,7 @@ class Fleet:
                     self.stats.samples.append((now, self.t))
                     next_sample = now + 0.5
                 if opts.lockstep:
-                    target = math.inf if not lockstep.waiting else self.t
+                    target = lockstep.target(now, self.t)
                     boot = opts.boot_s(len(self.vehicles)) if lockstep.step < 0 else 0.0
                     if boot > 0.0 and self.t <= boot:
                         target = boot + dt  # boot first: no agent can start before
@@ -343,7 +343,8 @@ class Fleet:
                 if max_wall_s is not None and now - self._wall0 >= max_wall_s:
                     break
                 if opts.lockstep:
-                    wait = 0.05 if lockstep.waiting else 0.0
+                    wait = 0.05 if lockstep.waiting else (
+                        max(0.0, self.t + dt - target) if lockstep.all_finished else 0.0)
                 else:
                     wait = 0.0 if behind else max(
                         0.0, (self.t + dt - target) / opts.speedup)

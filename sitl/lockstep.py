@@ -104,11 +104,32 @@ class FleetLockstep:
         self._hb = 0.0
         self._t = 0.0              # the fleet's simulated time after the last tick
         self._wake = math.inf      # an agent asked for a step at this simulated time
+        self._idle: tuple[float, float] | None = None  # (wall, sim) when all left the loop
 
     def attach(self, i: int, v: Vehicle) -> None:
         """Vehicle i (new, or rebooted) is in the loop and its acks come here."""
         v.lockstep.on_ack = self._ack_handler(i)
         self._finished.discard(i)
+
+    @property
+    def all_finished(self) -> bool:
+        """Every vehicle is out of the loop (done or lost, and told)."""
+        return len(self._finished) >= len(self.vehicles)
+
+    def target(self, now: float, t: float) -> float:
+        """How far simulated time may run now: held while an agent has a step to
+        acknowledge; free up to the next event otherwise; in real time once every vehicle
+        is out of the loop (nothing is waited for any more: running free would only burn
+        a core until the agents and the SITL are stopped)."""
+        if self.waiting:
+            self._idle = None
+            return t
+        if not self.all_finished:
+            self._idle = None
+            return math.inf
+        if self._idle is None:
+            self._idle = (now, t)
+        return self._idle[1] + (now - self._idle[0])
 
     def _ack_handler(self, i: int) -> Callable[[int], None]:
         def on_ack(step: int) -> None:

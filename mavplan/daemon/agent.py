@@ -15,8 +15,10 @@ and swarm sync (sync.py over swarm.py's link).
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
+import select
 import threading
 import time
 from collections import deque
@@ -107,6 +109,7 @@ class Agent:
         self.swarm.conn.add_listener(self._on_swarm)
         self.sync = SwarmSync(self.agent_id, self.store)
         self.swarm_rx = ObservationReceiver(grid_size=(sc.grid.nx, sc.grid.ny))
+        self._swarm_drained = True
 
         self.flight = FlightLifecycle(
             sc, self.spec, self.vehicle, self.report, self.knowledge, self.tracker,
@@ -190,14 +193,34 @@ class Agent:
     # ------------------------------------------------------------------ main loop
 
     def _pump(self, timeout: float) -> None:
+        if self._wait_either(timeout):
+            timeout = 0.0
         self.vehicle.pump(timeout, PUMP_BATCH)
+        self._swarm_drained = False
         for _ in range(PUMP_BATCH):
             if self.swarm.conn.recv(0.0) is None:
+                self._swarm_drained = True
                 break
         self._pump_control()
         if self.sync.digest_due(time.monotonic()):
             self._send_digest()
             self.vehicle.heartbeat()
+
+    def _wait_either(self, timeout: float) -> bool:
+        """Wait up to `timeout` for a datagram from the vehicle or the swarm, whichever
+        comes first (waiting on the vehicle alone would leave a peer's report in the swarm
+        socket for the whole timeout: in lockstep, every step). False if it cannot (then
+        the vehicle link waits on its own)."""
+        vfd = self.vehicle.fileno()
+        if vfd is None:
+            return False
+        if timeout > 0.0 and self.vehicle.drained and self._swarm_drained:
+            due = self.swarm.transport.next_due()
+            if due is not None:
+                timeout = min(timeout, max(0.0, due - time.monotonic()))
+            with contextlib.suppress(OSError, ValueError):
+                select.select([vfd, self.swarm.transport.fileno()], [], [], timeout)
+        return True
 
     def _pump_for(self, seconds: float) -> None:
         end = time.monotonic() + seconds
@@ -381,6 +404,10 @@ class Agent:
             if self.sync.digest_due(now, LOCKSTEP_DIGEST_S):
                 self._send_digest()
             if self.sync.converged(since=start, now=now):
+                # a last digest: a peer that started its final sync after the one this
+                # agent sent last sees at once that it holds the same (else it would wait
+                # until this agent has been silent for PEER_SILENT_S)
+                self._send_digest()
                 return
         if not self.stop_event.is_set():
             self.log.warning("leaving the swarm after %g s without matching digests from "

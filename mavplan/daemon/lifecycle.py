@@ -25,6 +25,11 @@ log = logging.getLogger(__name__)
 
 ATTITUDE_INTERVAL_US = 1_000_000
 POSITION_INTERVAL_US = 200_000
+# in lockstep the STEPs say where the vehicle is: positions and status once a simulated
+# second are plenty (at the PX4 default rates most of a lockstep run's CPU went into
+# encoding and parsing telemetry nobody reads)
+LOCKSTEP_INTERVAL_US = 1_000_000
+LOCKSTEP_SLOWED = (mavlink.MAVLINK_MSG_ID_SYS_STATUS, mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE)
 VEHICLE_BACK_S = 10.0      # a silent vehicle (restarting?) is taken as lost after this
 
 
@@ -118,11 +123,14 @@ class FlightLifecycle:
     def ask_for_telemetry(self, sensor: SensorSource) -> None:
         assert self.adapter is not None
         position_us = (round(POSITION_INTERVAL_S * 1e6) if sensor.wants_positions
-                       else POSITION_INTERVAL_US)
+                       else LOCKSTEP_INTERVAL_US if self.lockstep else POSITION_INTERVAL_US)
         # the agent needs positions and progress, not a 50 Hz attitude stream
         self.vehicle.set_message_interval(mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
                                           position_us)
         self.vehicle.set_message_interval(mavlink.MAVLINK_MSG_ID_ATTITUDE, ATTITUDE_INTERVAL_US)
+        if self.lockstep:
+            for msg_id in LOCKSTEP_SLOWED:
+                self.vehicle.set_message_interval(msg_id, LOCKSTEP_INTERVAL_US)
         self.adapter.request_telemetry(self.vehicle)
 
     @property

@@ -85,6 +85,13 @@ class SwarmTransport:
         if self.on_flush is not None:
             self.on_flush()
 
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def next_due(self) -> float | None:
+        """When the next delayed datagram of the fake link is due (monotonic), if any."""
+        return self._pending[0][0] if self._pending else None
+
     def send_now(self, peer: tuple[str, int], data: bytes) -> None:
         """To one peer, past the fake link (the caller's link model decided already)."""
         self.stats.sent_packets += 1

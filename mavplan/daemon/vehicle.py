@@ -190,6 +190,11 @@ class VehicleLink:
                 self.drained = True
                 break
 
+    def fileno(self) -> int | None:
+        """The descriptor to wait on for the vehicle's next datagram (None: unknown)."""
+        fd = getattr(getattr(self.conn.transport, "conn", None), "fd", None)
+        return fd if isinstance(fd, int) and fd >= 0 else None
+
     @property
     def lost(self) -> bool:
         """No HEARTBEAT for HEARTBEAT_LOST_S of the vehicle's time although everything the
