@@ -11,7 +11,9 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import numba
 import numpy as np
+import numpy.typing as npt
 
 from mission_planner.scenario import Cell
 from mission_planner.search import SQRT2, Region, octile
@@ -23,10 +25,24 @@ __all__ = ["REGION_MARGIN", "budget_region"]
 REGION_MARGIN = 1e-6
 
 
-def _octile_grid(xs: np.ndarray, ys: np.ndarray, c: Cell) -> np.ndarray:
-    dx = np.abs(xs[None, :] - c[0])
-    dy = np.abs(ys[:, None] - c[1])
-    return (SQRT2 - 1.0) * np.minimum(dx, dy) + np.maximum(dx, dy)
+@numba.njit(cache=True, nogil=True)
+def _mark_ellipse(allowed: npt.NDArray[np.bool_], ox: int, oy: int, box: tuple[int, int, int, int],
+                  s: tuple[int, int], g: tuple[int, int],
+                  limit: float) -> None:  # pragma: no cover - jit
+    """allowed[y - oy, x - ox] |= octile(s, c) + octile(c, g) <= limit over the box, in
+    `octile`'s operations (the same numbers as the numpy expression, to the bit)."""
+    r2 = SQRT2 - 1.0
+    x0, y0, x1, y1 = box
+    for y in range(y0, y1 + 1):
+        dys = abs(y - s[1])
+        dyg = abs(y - g[1])
+        for x in range(x0, x1 + 1):
+            dxs = abs(x - s[0])
+            dxg = abs(x - g[0])
+            a = r2 * min(dxs, dys) + max(dxs, dys)
+            b = r2 * min(dxg, dyg) + max(dxg, dyg)
+            if a + b <= limit:
+                allowed[y - oy, x - ox] = True
 
 
 def budget_region(shape: tuple[int, int], goal: Cell,
@@ -63,8 +79,6 @@ def budget_region(shape: tuple[int, int], goal: Cell,
     wy1 = max(b[3] for b in boxes)
     allowed = np.zeros((wy1 - wy0 + 1, wx1 - wx0 + 1), dtype=bool)
     for (s, b), (x0, y0, x1, y1) in zip(trips, boxes, strict=True):
-        xs = np.arange(x0, x1 + 1)
-        ys = np.arange(y0, y1 + 1)
-        inside = _octile_grid(xs, ys, s) + _octile_grid(xs, ys, goal) <= b + REGION_MARGIN
-        allowed[y0 - wy0:y1 - wy0 + 1, x0 - wx0:x1 - wx0 + 1] |= inside
+        _mark_ellipse(allowed, wx0, wy0, (x0, y0, x1, y1), (int(s[0]), int(s[1])),
+                      (int(goal[0]), int(goal[1])), float(b) + REGION_MARGIN)
     return Region(wx0, wy0, allowed)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -110,10 +111,9 @@ class Belief:
         self.n_occupied = 0
         self.version = 0
         self._danger: FloatMap | None = None
-        # cells whose danger is not the all-unknown value (near the border or an
-        # observation), kept up to date from the cells observed since (`_fresh`)
-        self._special: npt.NDArray[np.bool_] | None = None
-        self._special_idx: npt.NDArray[np.int64] | None = None
+        # the kernel patterns of the cells near the border or an observation
+        # (`danger_kernel.DangerPatterns`), kept up to date from the cells observed since
+        self._patterns: Any = None
         self._fresh: list[Cell] = []
 
     @classmethod
@@ -147,7 +147,7 @@ class Belief:
                 self.n_occupied += 1
             self.state[y, x] = target
             new.append(((x, y), bool(occupied)))
-            if self._special is not None:
+            if self._patterns is not None:
                 self._fresh.append((x, y))
         if new:
             self.version += 1
@@ -173,57 +173,36 @@ class Belief:
         p[self.state == OCCUPIED] = 1.0
         return p
 
-    def _special_cells(self, reach: int) -> npt.NDArray[np.int64]:
-        ny, nx = self.state.shape
-        if self._special is None:
-            sp = np.zeros((ny, nx), dtype=bool)
-            sp[:reach, :] = sp[ny - reach:, :] = True
-            sp[:, :reach] = sp[:, nx - reach:] = True
-            ys, xs = np.nonzero(self.state != UNKNOWN)
-            self._special, self._fresh = sp, []
-            self._mark(xs, ys, reach)
-        elif self._fresh:
-            arr = np.asarray(self._fresh, dtype=np.int64)
-            self._fresh = []
-            self._mark(arr[:, 0], arr[:, 1], reach)
-        if self._special_idx is None:
-            self._special_idx = np.flatnonzero(self._special)
-        return self._special_idx
-
-    def _mark(self, xs: npt.NDArray[np.int64], ys: npt.NDArray[np.int64], reach: int) -> None:
-        assert self._special is not None
-        if len(xs) == 0:
-            return
-        ny, nx = self._special.shape
-        for dy in range(-reach, reach + 1):
-            for dx in range(-reach, reach + 1):
-                self._special[np.clip(ys + dy, 0, ny - 1), np.clip(xs + dx, 0, nx - 1)] = True
-        self._special_idx = None
-
     def danger(self) -> FloatMap:
         """Eq. 3 with the assumed firing strength; cached until the belief changes.
 
         Every cell whose kernel reaches only unknown cells inside the grid has the same
-        danger (a function of the prior q alone): it is computed once, the other cells one
-        by one, in `danger_map`'s order of operations (the same numbers to the bit).
+        danger (a function of the prior q alone): it is computed once; every other cell's
+        danger is that of its kernel pattern (`danger_kernel.DangerPatterns`, updated only
+        around the cells observed since the last map), each distinct pattern computed in
+        `danger_map`'s order of operations (the same numbers to the bit).
         """
         if self._danger is None:
             off = self.kernel.offsets()
-            reach = max([max(abs(o[0]), abs(o[1])) for o in off] + [0])
             fs = self.threat.firing_strength
             a_unk = self.prior * fs
             survive = 1.0
             for _, _, k in off:
                 survive *= 1.0 - k * a_unk
-            ny, nx = self.state.shape
-            d = np.full((ny, nx), 1.0 - survive)
-            idx = self._special_cells(reach)
-            from mission_planner.danger_kernel import belief_danger
+            from mission_planner.danger_kernel import DangerPatterns
 
-            belief_danger(self.state, self.prior, fs,
-                           np.array([o[0] for o in off], dtype=np.int64),
-                           np.array([o[1] for o in off], dtype=np.int64),
-                           np.array([o[2] for o in off], dtype=np.float64), idx, d)
+            ks = np.array([o[2] for o in off], dtype=np.float64)
+            if self._patterns is None:
+                self._patterns = DangerPatterns(
+                    self.state, np.array([o[0] for o in off], dtype=np.int64),
+                    np.array([o[1] for o in off], dtype=np.int64))
+                self._fresh = []
+            elif self._fresh:
+                arr = np.asarray(self._fresh, dtype=np.int64)
+                self._fresh = []
+                self._patterns.update(self.state, arr[:, 0], arr[:, 1])
+            d = np.full(self.state.shape, 1.0 - survive)
+            self._patterns.fill(d, self.prior, fs, ks)
             d.setflags(write=False)
             self._danger = d
         return self._danger

@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mission_planner.ellipse import budget_region
+from mission_planner.ellipse import REGION_MARGIN, budget_region
 from mission_planner.plans import PlanRequest
 from mission_planner.search import GoalTree, node_costs, octile
 from mission_planner.sweep import Planner
@@ -91,3 +91,25 @@ def test_region_holds_exactly_the_cells_within_the_budget() -> None:
 
 def test_no_region_when_the_budget_is_below_the_octile_distance() -> None:
     assert budget_region((10, 10), (9, 9), [((0, 0), 5.0)]) is None
+
+
+@FAST
+@given(st.integers(0, 2**32 - 1))
+def test_region_of_several_trips_is_the_union_of_their_ellipses(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    ny, nx = int(rng.integers(3, 30)), int(rng.integers(3, 30))
+    goal = (int(rng.integers(0, nx)), int(rng.integers(0, ny)))
+    trips = []
+    for _ in range(int(rng.integers(1, 4))):
+        s = (int(rng.integers(0, nx)), int(rng.integers(0, ny)))
+        trips.append((s, octile(s, goal) * float(rng.choice([1.0, 1.05, 1.3, 2.0]))))
+    region = budget_region((ny, nx), goal, trips)
+    assert region is not None
+    for y in range(ny):
+        for x in range(nx):
+            inside = any(octile(s, (x, y)) + octile((x, y), goal) <= b + REGION_MARGIN
+                         for s, b in trips)
+            ly, lx = y - region.y0, x - region.x0
+            held = (0 <= ly < region.shape[0] and 0 <= lx < region.shape[1]
+                    and bool(region.allowed[ly, lx]))
+            assert held == inside

@@ -273,3 +273,23 @@ def test_belief_danger_equals_danger_map_to_the_bit_as_observations_come() -> No
         ref = danger_map(belief.occupancy() * sc.threat.firing_strength, belief.kernel)
         assert np.array_equal(belief.danger(), ref)
         assert point == [float(ref[c[1], c[0]]) for c in probe]
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_belief_danger_stays_bit_equal_to_danger_map_with_any_kernel_and_upgrades(
+        seed: int) -> None:
+    from mission_planner.habitat import Belief, Kernel, danger_map
+    from mission_planner.scenario import Grid, Threat
+
+    rng = np.random.default_rng(seed)
+    nx, ny = int(rng.integers(1, 12)), int(rng.integers(1, 12))
+    ks = [float(v) for v in rng.choice([0.0, 0.1, 0.3, 0.5, 1.0], 3)]
+    threat = Threat(n_hostile=3, firing_strength=float(rng.uniform(0.2, 1.0)), k_o=ks[0],
+                    k_n1=ks[1], k_n2=ks[2])
+    belief = Belief(Grid(nx, ny, 10.0, 47.0, 8.0), threat)
+    for _ in range(12):
+        cells = [((int(rng.integers(-1, nx + 1)), int(rng.integers(-1, ny + 1))),
+                  bool(rng.random() < 0.3)) for _ in range(int(rng.integers(0, 6)))]
+        belief.observe(cells)   # empty cells later seen occupied are upgraded
+        ref = danger_map(belief.occupancy() * threat.firing_strength, Kernel.from_threat(threat))
+        assert np.array_equal(belief.danger(), ref)
