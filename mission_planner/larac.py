@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from mission_planner.ellipse import budget_region
 from mission_planner.habitat import FloatMap
 from mission_planner.plans import BUDGET_EPS, PathPlan, PlanChoice, PlanRequest, make_plan
-from mission_planner.search import GoalTree, Region, node_costs, octile
+from mission_planner.search import Region, octile, tree_walks
 
 __all__ = ["MAX_SEARCHES", "larac"]
 
@@ -46,16 +46,9 @@ class _Searcher:
         self.count += 1
         r = self.request
         region = region or self.region
-        win = self.danger
-        if region is not None:  # node costs of the window only
-            h, wd = region.shape
-            win = self.danger[region.y0:region.y0 + h, region.x0:region.x0 + wd]
-        ncost = node_costs(win, w, self.cost_mode)
-        sec = node_costs(win, 1.0, self.cost_mode) if tie_to_risk else None
         step = (1.0 - w) * self.psi
-        tree = GoalTree(ncost, step, r.goal, [r.start], region=region, sec=sec,
-                        windowed=True)
-        xy, cost, length = tree.walk(r.start)
+        ((xy, cost, length),) = tree_walks(self.danger, w, step, r.goal, [r.start], region,
+                                           self.cost_mode, tie_to_risk)
         return make_plan(self.danger, self.cost_mode, w, xy, cost, length)
 
 

@@ -39,6 +39,7 @@ import logging
 import math
 import os
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numba
@@ -319,35 +320,78 @@ def _tree_state(nx: int, ny: int) -> FloatMap:  # pragma: no cover - jit
 
 
 @numba.njit(cache=True, nogil=True)
-def _tree_kernel(nx: int, ny: int, flat: FloatMap, step: float, goal: int, targets: IntArray,
-                 width: float, nslots: int, mode: int, cheap: float, pool_chunks: int,
-                 heap_cap: int, sec_flat: FloatMap, sec_fac: float,
-                 blocked: npt.NDArray[np.uint8]
-                 ) -> tuple[FloatMap, ByteArray, int, int]:  # pragma: no cover - jit
+def _prepare(src: FloatMap, ox: int, oy: int, ny: int, nx: int, factor: float,
+             sec_src: FloatMap, has_sec: bool, allowed: npt.NDArray[np.bool_], has_mask: bool,
+             step: float, nc: FloatMap, snc: FloatMap,
+             dl: FloatMap) -> tuple[float, float, float]:  # pragma: no cover - jit
+    """One pass over the (ny, nx) window at (ox, oy) of src and sec_src (same shape) into a
+    search's padded arrays: node costs
+    nc = factor * src (the same operation as `node_costs`' w * P_s), the second key's
+    costs snc = sec_src, and dl = inf, with the border and the cells not allowed settled at
+    dist -1 (never entered). Returns `_cost_range` of factor * src, over every cell."""
+    pw, ph = nx + 2, ny + 2
+    for x in range(pw):
+        for c in (x, (ph - 1) * pw + x):
+            nc[c] = 0.0
+            snc[c] = 0.0
+            dl[2 * c] = -1.0
+            dl[2 * c + 1] = -1.0
+    lo = np.inf
+    hi = -np.inf
+    pos = np.inf
+    nan = False
+    for y in range(ny):
+        row = (y + 1) * pw
+        for c in (row, row + pw - 1):
+            nc[c] = 0.0
+            snc[c] = 0.0
+            dl[2 * c] = -1.0
+            dl[2 * c + 1] = -1.0
+        for x in range(nx):
+            c = row + x + 1
+            v = factor * src[oy + y, ox + x]
+            nc[c] = v
+            if has_sec:
+                snc[c] = sec_src[oy + y, ox + x]
+            if v != v:
+                nan = True
+            lo = min(lo, v)
+            hi = max(hi, v)
+            if v + step > 0.0 and v < pos:
+                pos = v
+            if has_mask and not allowed[y, x]:
+                dl[2 * c] = -1.0
+                dl[2 * c + 1] = -1.0
+            else:
+                dl[2 * c] = np.inf
+                dl[2 * c + 1] = np.inf
+    if nan:
+        hi = np.nan
+    if lo + step > 0.0:
+        pos = lo
+    return lo, hi, pos
+
+
+@numba.njit(cache=True, nogil=True)
+def _tree_run(nx: int, ny: int, nc: FloatMap, snc: FloatMap, sec_fac: float, dl: FloatMap,
+              succ: ByteArray, want: npt.NDArray[np.uint8], step: float, goal: int,
+              targets: IntArray, width: float, nslots: int, mode: int, cheap: float,
+              ent: npt.NDArray[np.int32], cnext: npt.NDArray[np.int32], k1: FloatMap,
+              k2: FloatMap, ids: IntArray) -> tuple[int, int]:  # pragma: no cover - jit
+    # The search proper, over arrays prepared by `_prepare` (or `_tree_kernel`) and owned
+    # by the caller: nothing of the grid's size is allocated here. `want` is all zero on
+    # entry and on return; succ needs no initial value (read only where a label was set).
     # A cell is settled when its length is stored negated (-0.0 for the goal, which no
     # relaxation can improve anyway). An entry of a bucket is stale exactly when its cell is
     # settled: improvements only move a cell to an earlier bucket, drained before. Indices
     # are cast to uint64 in the hot loops: numba then skips its negative-index wraparound.
-    # The second key is the length plus sec_fac * sec_flat[entered cell] (sec_fac = 0: the
+    # The second key is the length plus sec_fac * snc[entered cell] (sec_fac = 0: the
     # length alone). Blocked cells look like the border: settled, never entered.
     pw = nx + 2
-    nc = _pad(flat, nx, ny)
-    snc = _pad(sec_flat, nx, ny) if sec_fac != 0.0 else nc
-    dl = _tree_state(nx, ny)
-    p = pw * (ny + 2)
-    if len(blocked) > 0:
-        for y in range(ny):
-            for x in range(nx):
-                if blocked[y * nx + x]:
-                    c = (y + 1) * pw + x + 1
-                    dl[2 * c] = -1.0
-                    dl[2 * c + 1] = -1.0
-    succ = np.full(p, -1, dtype=np.int8)
     dlt = _deltas(pw)
     sd = np.empty(8)
     for k in range(8):
         sd[k] = step * _DD[k]
-    want = np.zeros(p, dtype=np.uint8)
     remaining = 0
     for t in targets:
         tp = (t // nx + 1) * pw + t % nx + 1
@@ -359,8 +403,8 @@ def _tree_kernel(nx: int, ny: int, flat: FloatMap, step: float, goal: int, targe
     check = mode == _FIFO_HOT
     # bucket ring: each slot a FIFO list of chunks from one pool (cnext doubles as free list)
     ch = _CHUNK
-    ent = np.empty(pool_chunks * ch, dtype=np.int32)
-    cnext = np.empty(pool_chunks, dtype=np.int32)
+    pool_chunks = len(cnext)
+    heap_cap = len(k1)
     for c in range(pool_chunks - 1):
         cnext[c] = c + 1
     cnext[pool_chunks - 1] = -1
@@ -371,9 +415,6 @@ def _tree_kernel(nx: int, ny: int, flat: FloatMap, step: float, goal: int, targe
     fill = np.zeros(nslots, dtype=np.int32)
     hot = np.zeros(nslots, dtype=np.uint8)
     # heap that drains a bucket whose cells may improve each other
-    k1 = np.empty(heap_cap)
-    k2 = np.empty(heap_cap)
-    ids = np.empty(heap_cap, dtype=np.int64)
     hsize = 0
 
     g = (goal // nx + 1) * pw + goal % nx + 1
@@ -549,6 +590,39 @@ def _tree_kernel(nx: int, ny: int, flat: FloatMap, step: float, goal: int, targe
                 elif clen == l0 and cur < m - dlt[succ[m]]:
                     succ[m] = k
         curb += 1
+    for t in targets:
+        want[(t // nx + 1) * pw + t % nx + 1] = 0
+    return settled, status
+
+
+@numba.njit(cache=True, nogil=True)
+def _tree_kernel(nx: int, ny: int, flat: FloatMap, step: float, goal: int, targets: IntArray,
+                 width: float, nslots: int, mode: int, cheap: float, pool_chunks: int,
+                 heap_cap: int, sec_flat: FloatMap, sec_fac: float,
+                 blocked: npt.NDArray[np.uint8]
+                 ) -> tuple[FloatMap, ByteArray, int, int]:  # pragma: no cover - jit
+    """`_tree_run` on freshly allocated arrays (flat node costs, flat blocked mask)."""
+    pw = nx + 2
+    nc = _pad(flat, nx, ny)
+    snc = _pad(sec_flat, nx, ny) if sec_fac != 0.0 else nc
+    dl = _tree_state(nx, ny)
+    p = pw * (ny + 2)
+    if len(blocked) > 0:
+        for y in range(ny):
+            for x in range(nx):
+                if blocked[y * nx + x]:
+                    c = (y + 1) * pw + x + 1
+                    dl[2 * c] = -1.0
+                    dl[2 * c + 1] = -1.0
+    succ = np.full(p, -1, dtype=np.int8)
+    want = np.zeros(p, dtype=np.uint8)
+    ent = np.empty(pool_chunks * _CHUNK, dtype=np.int32)
+    cnext = np.empty(pool_chunks, dtype=np.int32)
+    k1 = np.empty(heap_cap)
+    k2 = np.empty(heap_cap)
+    ids = np.empty(heap_cap, dtype=np.int64)
+    settled, status = _tree_run(nx, ny, nc, snc, sec_fac, dl, succ, want, step, goal, targets,
+                                width, nslots, mode, cheap, ent, cnext, k1, k2, ids)
     return dl, succ, settled, status
 
 
@@ -664,6 +738,12 @@ def bucket_plan(ncost: FloatMap, step: float, method: str | None = None) -> Buck
     if method is not None and method not in METHODS:
         raise ValueError(f"unknown goal-tree method {method!r}")
     cmin, cmax, cpos = _cost_range(np.ascontiguousarray(ncost, np.float64).ravel(), step)
+    return _plan_from_range(cmin, cmax, cpos, step, method)
+
+
+def _plan_from_range(cmin: float, cmax: float, cpos: float, step: float,
+                     method: str | None) -> BucketPlan:
+    """`bucket_plan` from `_cost_range`'s (min, max, least c with c + step > 0)."""
     lo = step + cmin
     hi = step * SQRT2 + cmax
     _check_costs(step, lo, hi)
@@ -835,6 +915,142 @@ class GoalTree:
         return self._walk_from(start).reshape(-1, 2)
 
 
+class _Workspace:
+    """The arrays of one goal-tree search of up to `cells` padded cells, reused from search
+    to search (allocating and zeroing some 40 bytes per cell costs milliseconds per search
+    on a large grid)."""
+
+    def __init__(self, cells: int) -> None:
+        self.cells = cells
+        self.nc = np.empty(cells)
+        self.snc = np.empty(cells)
+        self.dl = np.empty(2 * cells)
+        self.succ = np.empty(cells, dtype=np.int8)
+        self.want = np.zeros(cells, dtype=np.uint8)
+        self.room(cells // (_CHUNK * 4) + min(MAX_BUCKET_SLOTS, cells // _CHUNK) + 64,
+                  max(1 << 14, cells // 16))
+
+    def room(self, pool: int, heap_cap: int) -> None:
+        self.ent = np.empty(pool * _CHUNK, dtype=np.int32)
+        self.cnext = np.empty(pool, dtype=np.int32)
+        self.k1 = np.empty(heap_cap)
+        self.k2 = np.empty(heap_cap)
+        self.ids = np.empty(heap_cap, dtype=np.int64)
+
+
+# Workspaces not in use. list.pop and list.append are atomic, so searches in several
+# threads each take their own; at most _POOL_SIZE are kept, none above _POOL_MAX_CELLS.
+_POOL: list[_Workspace] = []
+_POOL_SIZE = 4
+_POOL_MAX_CELLS = 1 << 22
+
+
+def _take_workspace(cells: int) -> _Workspace:
+    try:
+        ws = _POOL.pop()
+    except IndexError:
+        return _Workspace(cells)
+    if ws.cells < cells:
+        return _Workspace(max(cells, ws.cells))
+    return ws
+
+
+def _give_back(ws: _Workspace) -> None:
+    if ws.cells <= _POOL_MAX_CELLS and len(_POOL) < _POOL_SIZE:
+        _POOL.append(ws)
+
+
+def tree_walks(danger: FloatMap, w: float, step: float, goal: Cell, starts: Sequence[Cell],
+               region: Region | None = None, cost_mode: str = "linear",
+               tie_to_risk: bool = False) -> list[tuple[IntArray, float, float]]:
+    """The paths of `GoalTree(node_costs(danger, w, cost_mode), step, goal, starts,
+    region=region, sec=node_costs(danger, 1, cost_mode) if tie_to_risk)` from each start.
+
+    The same labels and paths, but the node costs are computed in the search's own pass
+    over the window (no whole-grid temporaries), the search's arrays are reused from call
+    to call, and the paths are read before they are released.
+
+    Parameters
+    ----------
+    danger : P_s over the whole grid, (ny, nx).
+    w, step : the eq. 5 weight and the step cost (1 - w) * psi.
+    goal, starts : grid cells (starts inside the region).
+    region : search only its allowed cells (None: the whole grid).
+    cost_mode : "linear" or "survival".
+    tie_to_risk : ties on cost go to the least length + risk (at w = 0: the least risk
+        among the shortest paths).
+
+    Returns
+    -------
+    (path as an (n, 2) array of grid (x, y), start first; cost; length) per start.
+
+    Raises
+    ------
+    ValueError : a cell outside the search grid, or costs that are not finite and
+        non-negative.
+    """
+    x0 = y0 = 0
+    ny, nx = danger.shape
+    if region is not None:
+        x0, y0 = region.x0, region.y0
+        ny, nx = region.shape
+    if danger.dtype != np.float64 or not danger.flags.c_contiguous:
+        danger = np.ascontiguousarray(danger, dtype=np.float64)
+    ox, oy = x0, y0
+    if cost_mode == "linear":
+        src, factor, sec_src = danger, float(w), danger   # node_costs: w * P_s; sec: 1 * P_s
+    else:
+        win = danger[y0:y0 + ny, x0:x0 + nx]
+        src, factor, ox, oy = node_costs(win, w, cost_mode), 1.0, 0, 0
+        sec_src = node_costs(win, 1.0, cost_mode) if tie_to_risk else src
+    g = _local_index(goal, x0, y0, nx, ny)
+    targets = np.array([_local_index(c, x0, y0, nx, ny) for c in starts] or [g],
+                       dtype=np.int64)
+    cells = (nx + 2) * (ny + 2)
+    mask = region.allowed if region is not None else _NO_MASK
+    has_mask = region is not None and not bool(region.allowed.all())
+    ws = _take_workspace(cells)
+    try:
+        snc = ws.snc if tie_to_risk else ws.nc
+        while True:
+            lo, hi, pos = _prepare(src, ox, oy, ny, nx, factor, sec_src, tie_to_risk, mask,
+                                   has_mask, float(step), ws.nc, snc, ws.dl)
+            plan = _plan_from_range(lo, hi, pos, float(step), None)
+            _settled, status = _tree_run(nx, ny, ws.nc, snc, 1.0 if tie_to_risk else 0.0,
+                                         ws.dl, ws.succ, ws.want, float(step), g, targets,
+                                         plan.width, plan.nslots, plan.mode, plan.cheap,
+                                         ws.ent, ws.cnext, ws.k1, ws.k2, ws.ids)
+            if status == _OK:
+                break
+            ws.room(4 * len(ws.cnext), 4 * len(ws.k1))  # rare: rerun with more room
+            log.debug("goal tree queue overflow on %d x %d: rerun", nx, ny)
+        out = []
+        pw = nx + 2
+        for c, t in zip(starts, targets.tolist(), strict=False):
+            flat = _walk(ws.dl, ws.succ, nx, t, g)
+            if len(flat) == 0:
+                raise ValueError(f"cell {c} was not settled by this goal tree")
+            xy = flat.reshape(-1, 2)
+            if x0 or y0:
+                xy = xy + np.array([x0, y0], dtype=np.int64)
+            p = 2 * ((t // nx + 1) * pw + t % nx + 1)
+            length = (path_length(xy) if tie_to_risk else -float(ws.dl[p + 1]) + 0.0)
+            out.append((xy, float(ws.dl[p]), length))
+        return out
+    finally:
+        _give_back(ws)
+
+
+def _local_index(cell: Cell, x0: int, y0: int, nx: int, ny: int) -> int:
+    x, y = cell[0] - x0, cell[1] - y0
+    if not (0 <= x < nx and 0 <= y < ny):
+        raise ValueError(f"cell {cell} outside the {nx} x {ny} search grid")
+    return y * nx + x
+
+
+_NO_MASK = np.ones((1, 1), dtype=np.bool_)
+
+
 def goal_tree_paths(ncost: FloatMap, step: float, goal: Cell,
                     starts: list[Cell]) -> list[SearchResult]:
     """One reverse search for every start heading to `goal`."""
@@ -842,27 +1058,49 @@ def goal_tree_paths(ncost: FloatMap, step: float, goal: Cell,
     return [tree.path_from(s) for s in starts]
 
 
+def _kernel_modules() -> list[dict[str, object]]:
+    # the modules whose kernels a plan uses (imported here: they import this module)
+    from mission_planner import danger_kernel, ellipse
+
+    return [globals(), vars(ellipse), vars(danger_kernel)]
+
+
 def kernels_cached() -> bool:
-    """True if numba's on-disk cache has an index for every kernel of this module, i.e.
-    using them loads machine code instead of compiling it (the first run on an install)."""
-    for obj in list(globals().values()):
-        if not isinstance(obj, numba.core.registry.CPUDispatcher):
-            continue
-        if obj.targetoptions.get("inline", "never") != "never":
-            continue  # inlined into its callers, never compiled (nor cached) on its own
-        cache = getattr(obj, "_cache", None)
-        index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
-        if not isinstance(index, str) or not os.path.exists(index):
-            return False
+    """True if numba's on-disk cache has an index for every kernel a plan uses (this
+    module's, the budget ellipse's and the danger map's), i.e. using them loads machine
+    code instead of compiling it (the first run on an install)."""
+    for objs in _kernel_modules():
+        for obj in list(objs.values()):
+            if not isinstance(obj, numba.core.registry.CPUDispatcher):
+                continue
+            if obj.targetoptions.get("inline", "never") != "never":
+                continue  # inlined into its callers, never compiled (nor cached) on its own
+            cache = getattr(obj, "_cache", None)
+            index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
+            if not isinstance(index, str) or not os.path.exists(index):
+                return False
     return True
 
 
 def warm_up() -> float:
     """Compile (or load from the on-disk cache) every search kernel; returns seconds spent."""
+    from mission_planner.danger_kernel import DangerPatterns
+    from mission_planner.ellipse import budget_region
+
     t0 = time.perf_counter()
     ncost = np.zeros((3, 3))
     ncost[1, 1] = 1.0
     astar(ncost, 1.0, (0, 0), (2, 2))
     for method in METHODS:
         GoalTree(ncost, 1.0, (2, 2), [(0, 0)], method=method).path_from((0, 0))
+    region = budget_region((3, 3), (2, 2), [((0, 0), 4.0)])
+    frozen = ncost.copy()
+    frozen.setflags(write=False)   # a belief's danger map is read-only
+    for danger in (ncost, frozen):
+        for mode in ("linear", "survival"):
+            tree_walks(danger, 0.5, 0.5, (2, 2), [(0, 0)], region, mode, tie_to_risk=True)
+    state = np.full((3, 3), -1, dtype=np.int8)
+    state[1, 1] = 1
+    pat = DangerPatterns(state, np.array([0, 1]), np.array([0, 0]))
+    pat.fill(np.zeros((3, 3)), 0.1, 0.5, np.array([1.0, 0.5]))
     return time.perf_counter() - t0

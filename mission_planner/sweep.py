@@ -25,7 +25,7 @@ from mission_planner.habitat import FloatMap
 from mission_planner.larac import larac
 from mission_planner.plans import BUDGET_EPS, PathPlan, PlanChoice, PlanRequest, make_plan
 from mission_planner.scenario import Cell
-from mission_planner.search import GoalTree, Region, node_costs, octile
+from mission_planner.search import Region, octile, tree_walks
 
 __all__ = ["BUDGET_EPS", "SEARCHES", "PathPlan", "PlanChoice", "PlanRequest", "Planner",
            "budget_for", "l_min", "select", "sweep_weights"]
@@ -86,18 +86,12 @@ class Planner:
 
     def _plans(self, danger: FloatMap, w: float, goal: Cell, starts: list[Cell],
                region: Region | None = None) -> dict[Cell, PathPlan]:
-        win = danger
-        if region is not None:  # node costs of the window only
-            h, wd = region.shape
-            win = danger[region.y0:region.y0 + h, region.x0:region.x0 + wd]
         step = (1.0 - w) * self.psi
         todo = sorted({s for s in starts if s != goal})
         out = {goal: PathPlan(w, [goal], 0.0, 0.0, 0.0, 1.0, 0.0)}
         if todo:
-            tree = GoalTree(node_costs(win, w, self.cost_mode), step, goal, todo,
-                            region=region, windowed=True)
-            for s in todo:
-                xy, cost, length = tree.walk(s)
+            walks = tree_walks(danger, w, step, goal, todo, region, self.cost_mode)
+            for s, (xy, cost, length) in zip(todo, walks, strict=True):
                 out[s] = make_plan(danger, self.cost_mode, w, xy, cost, length)
         return out
 

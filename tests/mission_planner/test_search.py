@@ -11,6 +11,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from mission_planner.ellipse import budget_region
 from mission_planner.search import (
     METHODS,
     GoalTree,
@@ -21,6 +22,7 @@ from mission_planner.search import (
     goal_tree_paths,
     node_costs,
     octile,
+    tree_walks,
     warm_up,
 )
 from tests.mission_planner.reference_model import simple_paths
@@ -425,3 +427,68 @@ def test_warm_up_compiles_every_kernel() -> None:
     for method in METHODS:
         GoalTree(ncost, 0.3, (8, 6), [(0, 0), (3, 2)], method=method).path_from((3, 2))
     assert {name: len(f.signatures) for name, f in kernels.items()} == before
+
+
+# ----------------------------------------------------------------------------- tree_walks
+
+
+def _region_for(draw: st.DrawFn, shape: tuple[int, int], start: Cell, goal: Cell):
+    slack = draw(st.sampled_from([None, 1.0, 1.2, 2.0]))
+    if slack is None:
+        return None
+    return budget_region(shape, goal, [(start, slack * octile(start, goal) + 0.5)])
+
+
+@FAST
+@given(problems(), st.data())
+def test_tree_walks_cost_equals_reference_dijkstra_inside_the_region(prob, data) -> None:
+    ncost, step, start, goal, danger, w, mode = prob
+    region = _region_for(data.draw, danger.shape, start, goal)
+    ((xy, cost, length),) = tree_walks(danger, w, step, goal, [start], region, mode)
+    masked = ncost.copy()
+    if region is not None:   # the reference may only enter the region's allowed cells
+        inside = np.zeros(danger.shape, dtype=bool)
+        h, wd = region.shape
+        inside[region.y0:region.y0 + h, region.x0:region.x0 + wd] = region.allowed
+        masked[~inside] = math.inf
+    assert close(cost, float(ref_to(masked, step, goal)[start[1], start[0]]))
+    path = [(int(x), int(y)) for x, y in xy]
+    assert_valid(path, start, goal, danger.shape)
+    pc, pl = path_cost(masked, step, path)
+    assert close(pc, cost) and close(pl, length)
+
+
+@FAST
+@given(problems(), st.data(), st.booleans())
+def test_tree_walks_give_the_goal_trees_paths(prob, data, tie_to_risk: bool) -> None:
+    ncost, step, start, goal, danger, w, mode = prob
+    region = _region_for(data.draw, danger.shape, start, goal)
+    frozen = danger.copy()
+    frozen.setflags(write=False)
+    sec = node_costs(danger, 1.0, mode) if tie_to_risk else None
+    tree = GoalTree(ncost, step, goal, [start], region=region, sec=sec)
+    ((xy, cost, length),) = tree_walks(frozen, w, step, goal, [start], region, mode,
+                                       tie_to_risk)
+    want_xy, want_cost, want_length = tree.walk(start)
+    assert np.array_equal(xy, want_xy)
+    assert cost == want_cost and length == want_length
+
+
+def test_tree_walks_reuse_their_arrays_without_leftovers() -> None:
+    rng = np.random.default_rng(4)
+    big, small = rng.random((30, 40)), rng.random((7, 9))
+    runs = [(big, (38, 27), [(0, 0), (5, 20)]), (small, (0, 0), [(8, 6)]),
+            (big, (1, 1), [(39, 29)])]
+    fresh = [[t.walk(s) for s in starts] for d, g, starts in runs
+             for t in [GoalTree(node_costs(d, 0.4), 0.06, g, starts)]]
+    for _ in range(2):   # the second round reuses the pooled arrays of the first
+        got = [tree_walks(d, 0.4, 0.06, g, starts) for d, g, starts in runs]
+        for a, b in zip(got, fresh, strict=True):
+            for (xa, ca, la), (xb, cb, lb) in zip(a, b, strict=True):
+                assert np.array_equal(xa, xb) and ca == cb and la == lb
+
+
+def test_tree_walks_reject_a_start_outside_the_region() -> None:
+    region = budget_region((10, 10), (9, 9), [((5, 5), 6.0)])
+    with pytest.raises(ValueError, match="outside"):
+        tree_walks(np.zeros((10, 10)), 0.5, 0.5, (9, 9), [(0, 0)], region)
