@@ -57,7 +57,8 @@ def _fits(p: PathPlan, budget: float) -> bool:
 
 
 def larac(danger: FloatMap, request: PlanRequest, psi: float, cost_mode: str = "linear",
-          criterion: str = "risk", prune: bool = True) -> PlanChoice:
+          criterion: str = "risk", prune: bool = True, *,
+          least_risk: PathPlan | None = None) -> PlanChoice:
     """The LARAC path of one bounded request.
 
     Parameters
@@ -68,6 +69,10 @@ def larac(danger: FloatMap, request: PlanRequest, psi: float, cost_mode: str = "
     criterion : "risk" (least risk within the budget) or "distance" (the shortest path,
         ties to the least risk: one search).
     prune : search only the budget ellipse.
+    least_risk : the w = 1 path from the start found by a search over a superset of this
+        request's search region (a fleet's shared goal tree). Used in place of this
+        request's own w = 1 search when it fits the budget: it then lies inside the
+        ellipse and is the path that search would find (`Planner.choose`).
 
     Returns
     -------
@@ -98,7 +103,11 @@ def larac(danger: FloatMap, request: PlanRequest, psi: float, cost_mode: str = "
         lb = shortest.risk if _fits(shortest, budget) and criterion == "risk" else None
         return PlanChoice(shortest, budget, [shortest] if _fits(shortest, budget) else [],
                           "larac", s.count, lb)
-    pc = s.at(1.0)
+    if least_risk is not None and _fits(least_risk, budget):
+        s.count += 1   # the shared search, made (in part) for this request
+        pc = least_risk
+    else:
+        pc = s.at(1.0)
     found = [shortest]
     if _fits(pc, budget):
         # least risk overall and it fits: optimal, the bound is its own risk

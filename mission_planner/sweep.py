@@ -124,8 +124,11 @@ class Planner:
             if search == "sweep":
                 chosen = self._sweep(danger, sub, sweep_weights(w_step), criterion)
             elif search == "larac":
-                chosen = _pmap(lambda r: larac(danger, r, self.psi, self.cost_mode, criterion,
-                                               self.prune), sub, self.workers)
+                shared = self._least_risk(danger, sub) if criterion == "risk" else {}
+                chosen = _pmap(lambda ir: larac(danger, ir[1], self.psi, self.cost_mode,
+                                                criterion, self.prune,
+                                                least_risk=shared.get(ir[0])),
+                               list(enumerate(sub)), self.workers)
             else:
                 chosen = _pmap(lambda r: exact_path(danger, r, self.psi, self.cost_mode)
                                if criterion == "risk" else
@@ -134,6 +137,39 @@ class Planner:
             for i, c in zip(bounded, chosen, strict=True):
                 result[i] = c
         return [r for r in result if r is not None]
+
+    def _least_risk(self, danger: FloatMap,
+                    requests: Sequence[PlanRequest]) -> dict[int, PathPlan]:
+        """The w = 1 path of every request whose goal two or more requests share: one goal
+        tree per goal, over the union of their ellipses, for LARAC.
+
+        A path of it that fits a request's budget lies inside that request's ellipse, and
+        it is then exactly the path of LARAC's own w = 1 search over the ellipse: along it
+        the labels of the larger region and of the ellipse agree, and the tie rule (the
+        lowest-index successor among those offering the least label) picks among fewer
+        candidates that include the larger region's choice. A path that does not fit is
+        not used (LARAC searches its ellipse itself).
+        """
+        by_goal: dict[Cell, list[int]] = {}
+        for i, r in enumerate(requests):
+            if r.start != r.goal and r.budget is not None:
+                by_goal.setdefault(r.goal, []).append(i)
+        tasks = [(g, idx) for g, idx in by_goal.items() if len(idx) > 1]
+
+        def one(task: tuple[Cell, list[int]]) -> dict[int, PathPlan]:
+            goal, idx = task
+            trips = [(requests[i].start, float(requests[i].budget or 0.0)) for i in idx]
+            region = budget_region(danger.shape, goal, trips) if self.prune else None
+            starts = sorted({requests[i].start for i in idx})
+            walks = tree_walks(danger, 1.0, 0.0, goal, starts, region, self.cost_mode)
+            plans = {s: make_plan(danger, self.cost_mode, 1.0, xy, cost, length)
+                     for s, (xy, cost, length) in zip(starts, walks, strict=True)}
+            return {i: plans[requests[i].start] for i in idx}
+
+        out: dict[int, PathPlan] = {}
+        for res in _pmap(one, tasks, self.workers):
+            out.update(res)
+        return out
 
     def _sweep(self, danger: FloatMap, requests: Sequence[PlanRequest], ws: list[float],
                criterion: str) -> list[PlanChoice]:

@@ -67,3 +67,23 @@ def test_a_fitting_least_risk_path_is_optimal_with_zero_gap() -> None:
     req = PlanRequest((0, 0), (5, 5), 2.0 * octile((0, 0), (5, 5)))
     got = larac(danger, req, PSI)
     assert got.gap == 0.0 and got.lower_bound == got.chosen.risk
+
+
+@FAST
+@given(st.integers(0, 2**32 - 1), st.sampled_from([1.0, 1.05, 1.2, 1.5, 3.0]),
+       st.sampled_from(["linear", "survival"]), st.booleans())
+def test_a_fleet_sharing_a_goal_gets_each_requests_own_larac_answer(
+        seed: int, bound: float, cost: str, prune: bool) -> None:
+    # the fleet's shared w = 1 goal tree stands in for each request's own w = 1 search
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(6, 16))
+    danger = np.where(rng.random((n, n)) < 0.35, rng.random((n, n)), 0.02)
+    goal = (n - 1, int(rng.integers(0, n)))
+    starts = sorted({(int(rng.integers(0, n // 2)), int(rng.integers(0, n))) for _ in range(4)})
+    reqs = [PlanRequest(s, goal, bound * octile(s, goal)) for s in starts]
+    fleet = Planner(PSI, cost, prune=prune, workers=1).choose(danger, reqs, search="larac")
+    for r, got in zip(reqs, fleet, strict=True):
+        alone = larac(danger, r, PSI, cost, prune=prune)
+        assert got.chosen == alone.chosen
+        assert got.searches == alone.searches
+        assert got.lower_bound == alone.lower_bound
