@@ -325,15 +325,37 @@ def _prepare(src: FloatMap, ox: int, oy: int, ny: int, nx: int, factor: float,
              step: float, nc: FloatMap, snc: FloatMap,
              dl: FloatMap) -> tuple[float, float, float]:  # pragma: no cover - jit
     """One pass over the (ny, nx) window at (ox, oy) of src and sec_src (same shape) into a
-    search's padded arrays: node costs
-    nc = factor * src (the same operation as `node_costs`' w * P_s), the second key's
-    costs snc = sec_src, and dl = inf, with the border and the cells not allowed settled at
-    dist -1 (never entered). Returns `_cost_range` of factor * src, over every cell."""
+    search's padded arrays: node costs nc = factor * src (the same operation as
+    `node_costs`' w * P_s), the second key's costs snc = sec_src, and dl = inf, with the
+    border and the cells not allowed settled at dist -1 (never entered).
+
+    With a mask, only the allowed cells and the cells next to them are written (row by
+    row, between the allowed extents of the row and its two neighbours, one cell wider):
+    a search reads nothing else. Returns `_cost_range` of factor * src over the allowed
+    cells (the others are never entered)."""
     pw, ph = nx + 2, ny + 2
+    first = np.zeros(ny + 2, dtype=np.int64)   # per padded row: allowed x extent
+    last = np.full(ny + 2, -1, dtype=np.int64)
+    first[0] = first[ny + 1] = nx
+    for y in range(ny):
+        if not has_mask:
+            first[y + 1] = 0
+            last[y + 1] = nx - 1
+            continue
+        f = nx
+        lx = -1
+        for x in range(nx):
+            if allowed[y, x]:
+                f = x
+                break
+        for x in range(nx - 1, f - 1, -1):
+            if allowed[y, x]:
+                lx = x
+                break
+        first[y + 1] = f
+        last[y + 1] = lx
     for x in range(pw):
         for c in (x, (ph - 1) * pw + x):
-            nc[c] = 0.0
-            snc[c] = 0.0
             dl[2 * c] = -1.0
             dl[2 * c + 1] = -1.0
     lo = np.inf
@@ -343,12 +365,18 @@ def _prepare(src: FloatMap, ox: int, oy: int, ny: int, nx: int, factor: float,
     for y in range(ny):
         row = (y + 1) * pw
         for c in (row, row + pw - 1):
-            nc[c] = 0.0
-            snc[c] = 0.0
             dl[2 * c] = -1.0
             dl[2 * c + 1] = -1.0
-        for x in range(nx):
+        a = min(first[y], first[y + 1], first[y + 2]) - 1
+        b = max(last[y], last[y + 1], last[y + 2]) + 1
+        a = max(a, 0)
+        b = min(b, nx - 1)
+        for x in range(a, b + 1):
             c = row + x + 1
+            if has_mask and not allowed[y, x]:
+                dl[2 * c] = -1.0
+                dl[2 * c + 1] = -1.0
+                continue
             v = factor * src[oy + y, ox + x]
             nc[c] = v
             if has_sec:
@@ -359,12 +387,8 @@ def _prepare(src: FloatMap, ox: int, oy: int, ny: int, nx: int, factor: float,
             hi = max(hi, v)
             if v + step > 0.0 and v < pos:
                 pos = v
-            if has_mask and not allowed[y, x]:
-                dl[2 * c] = -1.0
-                dl[2 * c + 1] = -1.0
-            else:
-                dl[2 * c] = np.inf
-                dl[2 * c + 1] = np.inf
+            dl[2 * c] = np.inf
+            dl[2 * c + 1] = np.inf
     if nan:
         hi = np.nan
     if lo + step > 0.0:
@@ -1009,6 +1033,10 @@ def tree_walks(danger: FloatMap, w: float, step: float, goal: Cell, starts: Sequ
     cells = (nx + 2) * (ny + 2)
     mask = region.allowed if region is not None else _NO_MASK
     has_mask = region is not None and not bool(region.allowed.all())
+    if has_mask:
+        for c in (goal, *starts):
+            if not mask[c[1] - y0, c[0] - x0]:
+                raise ValueError(f"cell {c} outside the search region")
     ws = _take_workspace(cells)
     try:
         snc = ws.snc if tie_to_risk else ws.nc
