@@ -23,8 +23,8 @@ runs through this module (`python -m benchmarks.bench_loop daemon OUT ARGS...` i
 
 `paper` (10 UAVs) flies whole missions; `large` (1024 x 1024, 10 UAVs) runs for a
 bounded wall time and reports the replans that happened in it. Numbers: docs/benchmarks.md.
-Run: `python -m benchmarks loop` (about 2.5 minutes). BENCH_LOOP_LARGE_S sets the wall time
-of the `large` case (default 75), BENCH_LOOP_KEEP=DIR keeps the logs and reports,
+Run: `python -m benchmarks loop` (about 3.5 minutes). BENCH_LOOP_LARGE_S sets the wall time
+of the `large` case (default 120), BENCH_LOOP_KEEP=DIR keeps the logs and reports,
 BENCH_LOOP_CASES=0,3 runs only those cases (indices into CASES), BENCH_LOOP_TLOGS=1 adds
 the daemon's --tlog-dir and --missions-dir (for diagnosis; it costs time). A whole-flight
 case that times out gets SIGUSR1 first: the daemon dumps every thread's stack to its log.
@@ -52,7 +52,7 @@ import numpy as np
 from mavplan.procs import free_port_blocks, stop_process
 
 REPO = Path(__file__).resolve().parents[1]
-LARGE_S = float(os.environ.get("BENCH_LOOP_LARGE_S", "75"))
+LARGE_S = float(os.environ.get("BENCH_LOOP_LARGE_S", "120"))
 TUNNEL_ID = 385
 PAYLOAD_OBSERVATION = 32800      # mavlink_bridge.observations.PAYLOAD_TYPE_OBSERVATION
 PAYLOAD_DIGEST = 32811           # mavlink_bridge.lockstep.PAYLOAD_TYPE_DIGEST
@@ -389,12 +389,12 @@ def _daemon_main(out_path: Path, argv: list[str]) -> int:
     end, after observations that arrived during the replan may have reset it).
     """
     from mavplan import cli
-    from mavplan.daemon import agent, swarm
+    from mavplan.daemon import replanner, swarm
 
     counts: dict[str, dict[str, int]] = {}
     latency: dict[str, list[float | None]] = {}
     original_write = swarm.SwarmTransport._write   # broadcasts and unicast resends
-    original_replan = agent.Agent.replan
+    original_replan = replanner.Replanner.replan
 
     def write(self: swarm.SwarmTransport, peers: list[tuple[str, int]], data: bytes) -> None:
         key = getattr(self, "_bench_key", None)
@@ -407,13 +407,13 @@ def _daemon_main(out_path: Path, argv: list[str]) -> int:
         c[f"{kind}_bytes"] = c.get(f"{kind}_bytes", 0) + len(data)
         original_write(self, peers, data)
 
-    def replan(self: agent.Agent, trigger: str, first: bool = False) -> bool:
-        since = getattr(self, "dirty_since", None)
+    def replan(self: replanner.Replanner, trigger: str, first: bool = False) -> bool:
+        since = self.knowledge.dirty_since
         n = len(self.report.replans)
         ok = original_replan(self, trigger, first)
         if len(self.report.replans) > n:
             r = self.report.replans[-1]
-            lat = latency.setdefault(str(self.uav_id), [])
+            lat = latency.setdefault(str(self.spec.id), [])
             lat.extend([None] * (n - len(lat)))
             lat.append(None if since is None else
                        r.t_wall * 1e3 + r.plan_ms + r.upload_ms - since * 1e3)
@@ -421,7 +421,7 @@ def _daemon_main(out_path: Path, argv: list[str]) -> int:
 
     faulthandler.register(signal.SIGUSR1, all_threads=True)
     swarm.SwarmTransport._write = write  # type: ignore[method-assign]
-    agent.Agent.replan = replan  # type: ignore[method-assign]
+    replanner.Replanner.replan = replan  # type: ignore[method-assign]
     try:
         return cli.main(argv)
     finally:

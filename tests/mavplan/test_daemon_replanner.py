@@ -15,6 +15,7 @@ from mavplan.daemon.knowledge import Knowledge
 from mavplan.daemon.lifecycle import FlightLifecycle
 from mavplan.daemon.replanner import Replanner
 from mavplan.daemon.report import AgentReport
+from mavplan.daemon.sensors import make_sensor
 from mavplan.daemon.tracker import PlanTracker, TimeRate
 from mavplan.daemon.vehicle import VehicleState
 from mission_planner.metrics import Flight
@@ -139,3 +140,32 @@ def test_no_heartbeat_fails_naming_the_vehicle() -> None:
     p = Parts(Px4Adapter(), FIXED)
     p.flight.fail("no HEARTBEAT in 5 s")
     assert p.report.error == "uav 2 (vehicle fake:, system 2): no HEARTBEAT in 5 s"
+
+
+class RecordingVehicle(FakeVehicle):
+    def __init__(self) -> None:
+        super().__init__(FakeClient())
+        self.intervals: dict[int, int] = {}
+
+    def set_message_interval(self, msg_id: int, interval_us: int) -> bool:
+        self.intervals[msg_id] = interval_us
+        return True
+
+
+def _asked_for(lockstep: bool) -> dict[int, int]:
+    p = Parts(Px4Adapter(), FIXED, lockstep=lockstep)
+    vehicle = RecordingVehicle()
+    p.flight.vehicle = vehicle  # type: ignore[assignment]
+    p.flight.ask_for_telemetry(make_sensor("vehicle", SC, 2, 0, 0))
+    return vehicle.intervals
+
+
+def test_lockstep_asks_for_positions_and_status_once_a_second() -> None:
+    """In lockstep the STEPs say where the vehicle is: the streams go down to 1 Hz."""
+    asked = _asked_for(lockstep=True)
+    for mid in (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mavlink.MAVLINK_MSG_ID_SYS_STATUS,
+                mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE):
+        assert asked[mid] == 1_000_000
+    real_time = _asked_for(lockstep=False)
+    assert real_time[mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT] == 200_000
+    assert mavlink.MAVLINK_MSG_ID_SYS_STATUS not in real_time   # PX4's own rate

@@ -148,3 +148,32 @@ def test_lockstep_cli_flag_prints_lockstep(tmp_path: Any) -> None:
     proc.terminate()
     proc.wait(timeout=10)
     assert proc.returncode == 0
+
+
+def test_time_runs_in_real_time_once_every_vehicle_is_out_of_the_loop() -> None:
+    """Held while a step is unacknowledged, free up to the next event, then (everyone
+    done and told) paced to the wall clock instead of as fast as the machine allows."""
+    from types import SimpleNamespace
+
+    from sitl.lockstep import FleetLockstep
+
+    states = [ls.STATE_FLYING, ls.STATE_FLYING]
+    vehicles = [SimpleNamespace(lockstep=SimpleNamespace(
+        wake_s=math.inf, on_ack=None,
+        state=lambda centre, k=k: (states[k], (0, 0), (-1, -1)))) for k in range(2)]
+    fl = FleetLockstep(vehicles, resend_s=0.25)  # type: ignore[arg-type]
+    for i, v in enumerate(vehicles):
+        fl.attach(i, v)  # type: ignore[arg-type]
+    fl.step, fl.waiting = 4, {0, 1}
+    assert fl.target(now=10.0, t=3.0) == 3.0          # held for the acks
+    vehicles[0].lockstep.on_ack(4)
+    states[1] = ls.STATE_DONE
+    vehicles[1].lockstep.on_ack(4)
+    assert not fl.waiting and not fl.all_finished
+    assert fl.target(now=10.0, t=3.0) == math.inf     # free up to the next event
+    states[0] = ls.STATE_DONE
+    fl.step, fl.waiting = 5, {0}
+    vehicles[0].lockstep.on_ack(5)
+    assert fl.all_finished
+    assert fl.target(now=20.0, t=7.0) == 7.0
+    assert fl.target(now=21.5, t=7.02) == pytest.approx(8.5)   # one second per second
