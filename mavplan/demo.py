@@ -8,6 +8,7 @@ missions are then evaluated with the same bookkeeping as `mavplan simulate`
 from __future__ import annotations
 
 import json
+import multiprocessing as mp
 import os
 import shutil
 import subprocess
@@ -15,7 +16,7 @@ import sys
 import tempfile
 import threading
 import time
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor, ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -33,6 +34,7 @@ from mission_planner.scenario import Scenario
 from mission_planner.simulate import MissionPlanner, RunConfig, fleet_mean
 
 MAX_PARALLEL_FLEET = 40  # a free port block (mavplan.procs) holds 40 vehicles
+MAX_DOC_WORKERS = 4      # processes drawing documents and figures at once, at most
 
 
 @dataclass
@@ -284,6 +286,23 @@ def _figures(opts: DemoOptions, cfg: RunConfig, doc: dict[str, Any],
                opts.out / f"{sc.name}_{tag}_hindsight.png")
 
 
+def document(opts: DemoOptions, cfg: RunConfig, report: dict[str, Any]) -> dict[str, Any]:
+    """One flown configuration's document, with its figures written (a worker's job)."""
+    doc = run_doc(opts, cfg, report)
+    _figures(opts, cfg, doc, report)
+    return doc
+
+
+def _documents_pool(n: int) -> ProcessPoolExecutor | None:
+    """Worker processes for the documents and figures (about a second of CPU each, all
+    due as the flights end: several cores draw at once); None for a single one, drawn
+    here."""
+    workers = min(n, os.cpu_count() or 1, MAX_DOC_WORKERS)
+    if workers < 2:
+        return None
+    return ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
+
+
 def run_demo(opts: DemoOptions, json_out: bool = False, stream: IO[str] = sys.stdout) -> int:
     out = opts.out
     out.mkdir(parents=True, exist_ok=True)
@@ -298,24 +317,35 @@ def run_demo(opts: DemoOptions, json_out: bool = False, stream: IO[str] = sys.st
     t0 = time.monotonic()
     jobs = demo_jobs(opts)
     blocks = port_blocks(opts, jobs)
+    docs_pool = _documents_pool(len(opts.configs)) if jobs > 1 else None
     with tempfile.TemporaryDirectory(prefix="mavplan-demo-") as tmp, \
             ThreadPoolExecutor(max_workers=jobs) as pool:
-        # the flights run in child processes (threads here only wait for them); the
-        # documents and figures (pyplot: one thread) follow in configuration order
+        # the flights run in child processes (threads here only wait for them); each
+        # document and its figures are made as its flight ends, in worker processes when
+        # several flights end together (pyplot: one thread per process), and listed in
+        # configuration order
         abort = threading.Event()
-        flights = [pool.submit(fly_once, opts, cfg, Path(tmp), info, ports, abort)
-                   for cfg, ports in zip(opts.configs, blocks, strict=True)]
+        flights = {pool.submit(fly_once, opts, cfg, Path(tmp), info, ports, abort): k
+                   for k, (cfg, ports) in enumerate(zip(opts.configs, blocks, strict=True))}
+        docs: dict[int, Future[dict[str, Any]] | dict[str, Any]] = {}
         try:
-            for cfg, flight in zip(opts.configs, flights, strict=True):
+            for flight in as_completed(flights):
+                k = flights[flight]
                 report = flight.result()
-                doc = run_doc(opts, cfg, report)
-                _figures(opts, cfg, doc, report)
-                runs.append(doc)
+                cfg = opts.configs[k]
+                docs[k] = (docs_pool.submit(document, opts, cfg, report)
+                           if docs_pool is not None else document(opts, cfg, report))
+            for k in range(len(opts.configs)):
+                d = docs[k]
+                runs.append(d.result() if isinstance(d, Future) else d)
         except BaseException:
             abort.set()  # the other flights stop their processes and end
             for f in flights:
                 f.cancel()
             raise
+        finally:
+            if docs_pool is not None:
+                docs_pool.shutdown(cancel_futures=True)
     full = {"scenario": opts.scenario.name, "lockstep": opts.lockstep, "model": opts.model,
             "autopilot": opts.autopilot, "sensor": opts.sensor,
             "wall_s": time.monotonic() - t0, "runs": runs}
