@@ -36,6 +36,7 @@ from mavplan.daemon.control import ChangeEffect, PlannerControl, SettingsChange,
 from mavplan.daemon.ground import GroundLink
 from mavplan.daemon.knowledge import Knowledge
 from mavplan.daemon.lifecycle import FlightLifecycle
+from mavplan.daemon.plan_slots import PlanSlots
 from mavplan.daemon.replanner import Replanner
 from mavplan.daemon.report import AgentReport, ChangeRecord, ReplanRecord
 from mavplan.daemon.scheduled import ScheduleFollower
@@ -77,6 +78,7 @@ class AgentOptions:
     seed: int = 0
     ready_timeout: float = 60.0
     ground: GroundLink | None = None
+    plan_slots: PlanSlots | None = None   # shared by the process's agents (real time)
 
 
 class Agent:
@@ -118,7 +120,8 @@ class Agent:
         self.replanner = Replanner(
             sc, self.spec, opts.run, self.vehicle, self.flight, self.knowledge, self.tracker,
             self.report, lockstep=opts.lockstep, ready_timeout=opts.ready_timeout,
-            pump=self._pump_for, stopped=self.stop_event.is_set, missions_dir=opts.missions_dir)
+            pump=self._pump_for, stopped=self.stop_event.is_set, missions_dir=opts.missions_dir,
+            slots=opts.plan_slots)
         self.started_at = time.monotonic()
         self.control = PlannerControl(
             self.agent_id, self.uav_id, planner_of(opts.run),
@@ -224,8 +227,11 @@ class Agent:
 
     def _pump_for(self, seconds: float) -> None:
         end = time.monotonic() + seconds
-        while time.monotonic() < end and not self.stop_event.is_set():
-            self._pump(0.05)
+        while not self.stop_event.is_set():
+            left = end - time.monotonic()
+            if left <= 0.0:
+                break
+            self._pump(min(0.05, left))
 
     def _follow_schedule(self) -> None:
         """At a new cell centre: the scheduled planner changes due there, replanned with

@@ -18,6 +18,7 @@ from mavlink_bridge import lockstep as ls
 from mavlink_bridge.mission_client import MissionError, compare_plans
 from mavplan.daemon.knowledge import Knowledge
 from mavplan.daemon.lifecycle import FlightLifecycle
+from mavplan.daemon.plan_slots import PlanSlots
 from mavplan.daemon.report import AgentReport, ReplanRecord
 from mavplan.daemon.tracker import PlanTracker, waypoint_ahead
 from mavplan.daemon.vehicle import VehicleLink
@@ -33,6 +34,7 @@ log = logging.getLogger(__name__)
 
 UPLOAD_ATTEMPTS = 3
 STORAGE_RETRY_S = 1.0      # mission storage not ready (NO_SPACE after boot): retry after this
+SLOT_POLL_S = 0.005        # link handling between two looks at the planning slot queue
 
 
 class Replanner:
@@ -60,13 +62,17 @@ class Replanner:
         The agent's link handling (seconds) and its stop request.
     missions_dir : Path, optional
         Every uploaded mission is saved there as a QGC .plan.
+    slots : PlanSlots, optional
+        Shared by the agents of a process in real time: a replan waits for a slot (reading
+        its links meanwhile), then plans with everything learned by then.
     """
 
     def __init__(self, scenario: Scenario, spec: UavSpec, config: RunConfig,
                  vehicle: VehicleLink, flight: FlightLifecycle, knowledge: Knowledge,
                  tracker: PlanTracker, report: AgentReport, *, lockstep: bool,
                  ready_timeout: float, pump: Callable[[float], None],
-                 stopped: Callable[[], bool], missions_dir: Path | None = None) -> None:
+                 stopped: Callable[[], bool], missions_dir: Path | None = None,
+                 slots: PlanSlots | None = None) -> None:
         self.scenario = scenario
         self.spec = spec
         self.vehicle = vehicle
@@ -79,6 +85,7 @@ class Replanner:
         self.pump = pump
         self.stopped = stopped
         self.missions_dir = missions_dir
+        self.slots = slots
         self.trip_l_min = l_min(spec.start, spec.goal)
         self.planner = MissionPlanner(scenario, config)
         self.mission: MissionBuild | None = None
@@ -151,9 +158,18 @@ class Replanner:
             return False
         t0 = time.monotonic()
         since = self.knowledge.dirty_since or t0   # the triggering observation
-        origin, flown_at, head = self._origin()
-        req = self.planner.request(origin, self.spec.goal, self.trip_l_min, flown_at)
-        choice = self.planner.plan(self.knowledge.belief.danger(), [req])[0]
+        slots = self.slots
+        if slots is not None:
+            if not slots.acquire(lambda: self.pump(SLOT_POLL_S), self.stopped):
+                return False
+            self.knowledge.dirty = False   # what was learned while waiting is planned now
+        try:
+            origin, flown_at, head = self._origin()
+            req = self.planner.request(origin, self.spec.goal, self.trip_l_min, flown_at)
+            choice = self.planner.plan(self.knowledge.belief.danger(), [req])[0]
+        finally:
+            if slots is not None:
+                slots.release()
         self.last_choice = choice
         path = choice.chosen.path
         t1 = time.monotonic()

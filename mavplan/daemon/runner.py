@@ -22,6 +22,7 @@ from mavlink_bridge.signing import SigningConfig
 from mavplan.daemon.agent import Agent, AgentOptions
 from mavplan.daemon.comms_link import LockstepComms
 from mavplan.daemon.ground import GroundLink
+from mavplan.daemon.plan_slots import PlanSlots, default_slots
 from mission_planner.errors import InputError
 from mission_planner.scenario import Scenario
 from mission_planner.simulate import RunConfig
@@ -137,6 +138,9 @@ class FleetDaemon:
                                  "every position)")
             else:
                 self.comms = LockstepComms(opts.scenario, opts.seed)
+        # real time: at most one planner per core (lockstep results do not depend on
+        # timing, and its small steps gain nothing from queueing)
+        slots = None if opts.lockstep else PlanSlots(default_slots())
         for i, bind in plan.binds.items():
             self.agents.append(Agent(AgentOptions(
                 scenario=opts.scenario, index=i, run=opts.run,
@@ -147,7 +151,8 @@ class FleetDaemon:
                 lockstep=opts.lockstep, signing=opts.signing, swarm_link=opts.swarm_link,
                 state_dir=opts.state_dir, missions_dir=opts.missions_dir,
                 tlog_dir=opts.tlog_dir, autopilot=opts.autopilot, sensor=opts.sensor,
-                seed=opts.seed, ready_timeout=opts.ready_timeout, ground=self.ground)))
+                seed=opts.seed, ready_timeout=opts.ready_timeout, ground=self.ground,
+                plan_slots=slots)))
         if self.comms is not None:
             for a in self.agents:
                 a.swarm.attach_comms(self.comms)

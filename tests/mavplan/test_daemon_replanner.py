@@ -13,6 +13,7 @@ from mavplan.daemon.autopilots.ardupilot import ArduPilotAdapter
 from mavplan.daemon.autopilots.px4 import Px4Adapter
 from mavplan.daemon.knowledge import Knowledge
 from mavplan.daemon.lifecycle import FlightLifecycle
+from mavplan.daemon.plan_slots import PlanSlots
 from mavplan.daemon.replanner import Replanner
 from mavplan.daemon.report import AgentReport
 from mavplan.daemon.sensors import make_sensor
@@ -169,3 +170,26 @@ def test_lockstep_asks_for_positions_and_status_once_a_second() -> None:
     real_time = _asked_for(lockstep=False)
     assert real_time[mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT] == 200_000
     assert mavlink.MAVLINK_MSG_ID_SYS_STATUS not in real_time   # PX4's own rate
+
+
+def test_a_replan_waiting_for_a_planning_slot_plans_with_what_arrived_meanwhile() -> None:
+    p = Parts(Px4Adapter(), RunConfig(PlannerConfig(w=1.0)), lockstep=False)
+    p.flight.started = True
+    assert p.replanner.first_mission()
+    hostile = p.tracker.plan[len(p.tracker.plan) // 2]   # on the way: an agent there
+    slots = PlanSlots(1)
+    assert slots.acquire(lambda: None)        # another agent is planning
+    p.replanner.slots = slots
+
+    def pump(seconds: float) -> None:         # the agent reads its links while it waits
+        p.pumped += 1
+        if p.pumped == 3:
+            p.knowledge.learn(Observation(1, 0, 0, ((hostile, True),)), "shared")
+            slots.release()                   # the other agent is done
+
+    p.replanner.pump = pump
+    assert p.replanner.replan("obs")
+    assert p.pumped == 3
+    assert not p.knowledge.dirty              # what arrived while waiting is planned for
+    assert p.report.replans[-1].uploaded and hostile not in p.tracker.plan
+    assert slots.acquire(lambda: None)        # and the slot was given back
