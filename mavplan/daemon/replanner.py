@@ -152,7 +152,8 @@ class Replanner:
         -------
         bool
             True if the vehicle holds a valid mission for the current belief afterwards.
-            False, and nothing planned, once the state log could not be written.
+            False, and nothing planned, once the state log could not be written or when
+            the agent was stopped while it waited for a planning slot.
         """
         if self.knowledge.log_error:
             return False
@@ -163,6 +164,7 @@ class Replanner:
             if not slots.acquire(lambda: self.pump(SLOT_POLL_S), self.stopped):
                 return False
             self.knowledge.dirty = False   # what was learned while waiting is planned now
+        t_plan = time.monotonic()   # the origin leads the vehicle by plan + upload only
         try:
             origin, flown_at, head = self._origin()
             req = self.planner.request(origin, self.spec.goal, self.trip_l_min, flown_at)
@@ -186,7 +188,7 @@ class Replanner:
         rec = ReplanRecord(trigger, t0, (t1 - t0) * 1e3, (t2 - t1) * 1e3,
                            (t2 - since) * 1e3, choice.chosen.w, choice.budget, uploaded)
         if uploaded and not first:
-            self._latencies.append(t2 - t0)
+            self._latencies.append(t2 - t_plan)
         if not first:
             self.report.replans.append(rec)
             self.report.flight.replans += 1
