@@ -20,7 +20,9 @@ import os
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -110,6 +112,43 @@ def bench_quality() -> None:
           f" (never negative: {min(bound_gaps) >= -1e-9})", flush=True)
 
 
+def _split(case_belief: Belief, truth: np.ndarray, req: PlanRequest, psi: float, search: str,
+           rng: np.random.Generator) -> dict[str, float]:
+    """One replan timed by part: observation, danger map, plan; within the plan the
+    searches (`tree_walks`, path walks included) and the budget ellipses."""
+    import mission_planner.larac as larac_mod
+    import mission_planner.sweep as sweep_mod
+
+    spent = {"searches": 0.0, "ellipse": 0.0}
+
+    def timing(fn: Callable[..., Any], key: str) -> Callable[..., Any]:
+        def wrapped(*a: Any, **k: Any) -> Any:
+            t0 = time.perf_counter()
+            try:
+                return fn(*a, **k)
+            finally:
+                spent[key] += time.perf_counter() - t0
+        return wrapped
+
+    saved = [(m, name, getattr(m, name)) for m in (larac_mod, sweep_mod)
+             for name in ("tree_walks", "budget_region")]
+    for m, name, fn in saved:
+        setattr(m, name, timing(fn, "searches" if name == "tree_walks" else "ellipse"))
+    try:
+        x, y = rng.integers(0, case_belief.grid.nx, 2)
+        t0 = time.perf_counter()
+        case_belief.observe(sense_block((int(x), int(y)), truth))
+        t1 = time.perf_counter()
+        danger = case_belief.danger()
+        t2 = time.perf_counter()
+        Planner(psi, workers=1).choose(danger, [req], search=search)
+        t3 = time.perf_counter()
+    finally:
+        for m, name, fn in saved:
+            setattr(m, name, fn)
+    return {"observe": t1 - t0, "danger": t2 - t1, "plan": t3 - t2, **spent}
+
+
 def bench_single() -> None:
     """What an agent does on a new observation: the belief's danger map, then one plan."""
     case = make_case(1024)
@@ -125,9 +164,14 @@ def bench_single() -> None:
                 Planner(case.psi, workers=1).choose(case.belief.danger(), [req],
                                                     search=search)
             t = _timed(one, 3)
+            parts = [_split(case.belief, truth, req, case.psi, search, rng) for _ in range(3)]
+            best = {k: min(p[k] for p in parts) for k in parts[0]}
             print(f"single UAV {case.name} from {req.start} (budget {req.budget:.0f}), one"
                   f" thread, {search:>5}: {t * 1e3:7.1f} ms (observation, danger map, plan;"
-                  f" target < 100 ms)", flush=True)
+                  f" target < 100 ms); by part (best of 3): observation"
+                  f" {best['observe'] * 1e3:.1f}, danger map {best['danger'] * 1e3:.1f}, plan"
+                  f" {best['plan'] * 1e3:.1f} ms, of which searches {best['searches'] * 1e3:.1f}"
+                  f" and ellipses {best['ellipse'] * 1e3:.1f} ms", flush=True)
 
 
 def _heap_sweep(danger: np.ndarray, psi: float, reqs: list[PlanRequest]) -> list[PathPlan]:
