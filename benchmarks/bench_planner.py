@@ -149,6 +149,17 @@ def _split(case_belief: Belief, truth: np.ndarray, req: PlanRequest, psi: float,
     return {"observe": t1 - t0, "danger": t2 - t1, "plan": t3 - t2, **spent}
 
 
+def _cpu_timed(fn: Callable[[], None], repeats: int) -> float:
+    """Least CPU time of `repeats` runs: on a shared machine, closer to what one free
+    core takes than the wall time (the search is single-threaded here)."""
+    times = []
+    for _ in range(repeats):
+        t0 = time.process_time()
+        fn()
+        times.append(time.process_time() - t0)
+    return min(times)
+
+
 def bench_single() -> None:
     """What an agent does on a new observation: the belief's danger map, then one plan."""
     case = make_case(1024)
@@ -164,13 +175,15 @@ def bench_single() -> None:
                 Planner(case.psi, workers=1).choose(case.belief.danger(), [req],
                                                     search=search)
             t = _timed(one, 3)
+            cpu = _cpu_timed(one, 3)
             parts = [_split(case.belief, truth, req, case.psi, search, rng) for _ in range(3)]
             best = {k: min(p[k] for p in parts) for k in parts[0]}
             print(f"single UAV {case.name} from {req.start} (budget {req.budget:.0f}), one"
                   f" thread, {search:>5}: {t * 1e3:7.1f} ms (observation, danger map, plan;"
-                  f" target < 100 ms); by part (best of 3): observation"
-                  f" {best['observe'] * 1e3:.1f}, danger map {best['danger'] * 1e3:.1f}, plan"
-                  f" {best['plan'] * 1e3:.1f} ms, of which searches {best['searches'] * 1e3:.1f}"
+                  f" target < 100 ms; CPU time {cpu * 1e3:.1f} ms); by part (best of 3):"
+                  f" observation {best['observe'] * 1e3:.1f}, danger map"
+                  f" {best['danger'] * 1e3:.1f}, plan {best['plan'] * 1e3:.1f} ms, of which"
+                  f" searches {best['searches'] * 1e3:.1f}"
                   f" and ellipses {best['ellipse'] * 1e3:.1f} ms", flush=True)
 
 
