@@ -492,3 +492,17 @@ def test_tree_walks_reject_a_start_outside_the_region() -> None:
     region = budget_region((10, 10), (9, 9), [((5, 5), 6.0)])
     with pytest.raises(ValueError, match="outside"):
         tree_walks(np.zeros((10, 10)), 0.5, 0.5, (9, 9), [(0, 0)], region)
+
+
+def test_tree_walks_rerun_with_more_room_when_the_queue_overflows(monkeypatch) -> None:
+    from mission_planner import search
+
+    rng = np.random.default_rng(9)
+    danger = rng.random((40, 40))
+    tiny = search._Workspace(42 * 42)
+    tiny.room(9, 16)   # far too few chunks and heap entries: the kernel reports overflow
+    monkeypatch.setattr(search, "_POOL", [tiny])
+    ((xy, cost, length),) = tree_walks(danger, 0.5, 0.05, (0, 0), [(39, 39)])
+    assert len(tiny.cnext) > 9   # it grew
+    want = GoalTree(node_costs(danger, 0.5), 0.05, (0, 0), [(39, 39)]).walk((39, 39))
+    assert np.array_equal(xy, want[0]) and (cost, length) == want[1:]
