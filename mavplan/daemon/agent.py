@@ -15,8 +15,10 @@ and swarm sync (sync.py over swarm.py's link).
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
+import select
 import threading
 import time
 from collections import deque
@@ -34,6 +36,7 @@ from mavplan.daemon.control import ChangeEffect, PlannerControl, SettingsChange,
 from mavplan.daemon.ground import GroundLink
 from mavplan.daemon.knowledge import Knowledge
 from mavplan.daemon.lifecycle import FlightLifecycle
+from mavplan.daemon.plan_slots import PlanSlots
 from mavplan.daemon.replanner import Replanner
 from mavplan.daemon.report import AgentReport, ChangeRecord, ReplanRecord
 from mavplan.daemon.scheduled import ScheduleFollower
@@ -75,6 +78,7 @@ class AgentOptions:
     seed: int = 0
     ready_timeout: float = 60.0
     ground: GroundLink | None = None
+    plan_slots: PlanSlots | None = None   # shared by the process's agents (real time)
 
 
 class Agent:
@@ -107,6 +111,7 @@ class Agent:
         self.swarm.conn.add_listener(self._on_swarm)
         self.sync = SwarmSync(self.agent_id, self.store)
         self.swarm_rx = ObservationReceiver(grid_size=(sc.grid.nx, sc.grid.ny))
+        self._swarm_drained = True
 
         self.flight = FlightLifecycle(
             sc, self.spec, self.vehicle, self.report, self.knowledge, self.tracker,
@@ -115,7 +120,8 @@ class Agent:
         self.replanner = Replanner(
             sc, self.spec, opts.run, self.vehicle, self.flight, self.knowledge, self.tracker,
             self.report, lockstep=opts.lockstep, ready_timeout=opts.ready_timeout,
-            pump=self._pump_for, stopped=self.stop_event.is_set, missions_dir=opts.missions_dir)
+            pump=self._pump_for, stopped=self.stop_event.is_set, missions_dir=opts.missions_dir,
+            slots=opts.plan_slots)
         self.started_at = time.monotonic()
         self.control = PlannerControl(
             self.agent_id, self.uav_id, planner_of(opts.run),
@@ -190,19 +196,42 @@ class Agent:
     # ------------------------------------------------------------------ main loop
 
     def _pump(self, timeout: float) -> None:
+        if self._wait_either(timeout):
+            timeout = 0.0
         self.vehicle.pump(timeout, PUMP_BATCH)
+        self._swarm_drained = False
         for _ in range(PUMP_BATCH):
             if self.swarm.conn.recv(0.0) is None:
+                self._swarm_drained = True
                 break
         self._pump_control()
         if self.sync.digest_due(time.monotonic()):
             self._send_digest()
             self.vehicle.heartbeat()
 
+    def _wait_either(self, timeout: float) -> bool:
+        """Wait up to `timeout` for a datagram from the vehicle or the swarm, whichever
+        comes first (waiting on the vehicle alone would leave a peer's report in the swarm
+        socket for the whole timeout: in lockstep, every step). False if it cannot (then
+        the vehicle link waits on its own)."""
+        vfd = self.vehicle.fileno()
+        if vfd is None:
+            return False
+        if timeout > 0.0 and self.vehicle.drained and self._swarm_drained:
+            due = self.swarm.transport.next_due()
+            if due is not None:
+                timeout = min(timeout, max(0.0, due - time.monotonic()))
+            with contextlib.suppress(OSError, ValueError):
+                select.select([vfd, self.swarm.transport.fileno()], [], [], timeout)
+        return True
+
     def _pump_for(self, seconds: float) -> None:
         end = time.monotonic() + seconds
-        while time.monotonic() < end and not self.stop_event.is_set():
-            self._pump(0.05)
+        while not self.stop_event.is_set():
+            left = end - time.monotonic()
+            if left <= 0.0:
+                break
+            self._pump(min(0.05, left))
 
     def _follow_schedule(self) -> None:
         """At a new cell centre: the scheduled planner changes due there, replanned with
@@ -381,6 +410,10 @@ class Agent:
             if self.sync.digest_due(now, LOCKSTEP_DIGEST_S):
                 self._send_digest()
             if self.sync.converged(since=start, now=now):
+                # a last digest: a peer that started its final sync after the one this
+                # agent sent last sees at once that it holds the same (else it would wait
+                # until this agent has been silent for PEER_SILENT_S)
+                self._send_digest()
                 return
         if not self.stop_event.is_set():
             self.log.warning("leaving the swarm after %g s without matching digests from "
