@@ -8,12 +8,20 @@ flying to, when between two centres), within what is left of its time budget.
 Events at one instant are handled in increasing UAV id; the replans they cause are made
 once, after the last of them. This gives the same flights as replanning after each
 event, since a plan is only acted on at the UAV's next cell centre, which comes later.
+
+The next instant's replan is often known before this one's is made: when the UAVs that
+reach a centre next are all in flight to cells already chosen, what they will sense and
+whom it replans follows from the plans in force. Its search then runs ahead on a second
+core (`_Ahead`), and is used only if the instant, when it comes, asks for exactly that
+search (same planner, requests and danger map): the same flights as searching then.
 """
 
 from __future__ import annotations
 
 import logging
+import os
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -25,6 +33,7 @@ from mission_planner.habitat import (
     Belief,
     FloatMap,
     path_danger,
+    sense_block,
     truth_danger,
     uniform_psi,
 )
@@ -41,6 +50,7 @@ log = logging.getLogger(__name__)
 # durations, and sums of the same steps in another order can differ in the last bits.
 SAME_INSTANT_S = 1e-9
 MAX_HELD_MAPS = 3  # danger maps kept alive by deferred searches (memory on big grids)
+AHEAD_MAX_CELLS = 1 << 22  # searching ahead holds a second danger map and goal tree
 
 
 @dataclass(frozen=True)
@@ -101,6 +111,7 @@ class RunResult:
         default_factory=dict)
     searches: int = 0  # goal-tree searches made by all the replans of the run
     changes: list[ChangeRecord] = field(default_factory=list)  # the schedule, as adopted
+    searched_ahead: int = 0  # replans answered by a search made ahead (not in the JSON)
 
     def mean(self) -> dict[str, float]:
         return fleet_mean(self.uavs)
@@ -186,6 +197,60 @@ class MissionPlanner:
                                    criterion=p.criterion, search=p.search)
 
 
+def _plan_pairs(danger: FloatMap,
+                pairs: list[tuple[MissionPlanner, PlanRequest]]) -> list[PlanChoice]:
+    """Plans of (planner, request) pairs, one call per planner (their order kept)."""
+    out: list[PlanChoice | None] = [None] * len(pairs)
+    groups: dict[int, list[int]] = {}
+    for k, (mp, _) in enumerate(pairs):
+        groups.setdefault(id(mp), []).append(k)
+    for ks in groups.values():
+        choices = pairs[ks[0]][0].plan(danger, [pairs[k][1] for k in ks])
+        for k, c in zip(ks, choices, strict=True):
+            out[k] = c
+    return [c for c in out if c is not None]
+
+
+class _Ahead:
+    """A replan searched ahead on a worker thread, from a copy of the belief it will see.
+
+    `take` hands its plans over only to the replan that asks for exactly that search: the
+    same planners and requests, and a danger map equal to the one it was made on.
+    """
+
+    def __init__(self) -> None:
+        self._pool: ThreadPoolExecutor | None = None
+        self._key: list[tuple[int, PlanRequest]] = []
+        self._job: Future[tuple[FloatMap, list[PlanChoice]]] | None = None
+        self.used = 0
+
+    def start(self, belief: Belief, pairs: list[tuple[MissionPlanner, PlanRequest]]) -> None:
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="simulate-ahead")
+
+        def run() -> tuple[FloatMap, list[PlanChoice]]:
+            danger = belief.danger()
+            return danger, _plan_pairs(danger, pairs)
+
+        self._key = [(id(mp), r) for mp, r in pairs]
+        self._job = self._pool.submit(run)
+
+    def take(self, danger: FloatMap,
+             pairs: list[tuple[MissionPlanner, PlanRequest]]) -> list[PlanChoice] | None:
+        job, self._job = self._job, None
+        if job is None or self._key != [(id(mp), r) for mp, r in pairs]:
+            return None
+        made_on, choices = job.result()
+        if not np.array_equal(made_on, danger):
+            return None
+        self.used += 1
+        return choices
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+
+
 def block_sensors(scenario: Scenario, seed: int) -> dict[int, BlockSensor]:
     """Each UAV's 3 x 3 sensor, with the scenario's `[sensor]` noise seeded as the SITL's
     (run seed, system id = position in the fleet + 1): perfect when no rate is set."""
@@ -195,8 +260,14 @@ def block_sensors(scenario: Scenario, seed: int) -> dict[int, BlockSensor]:
 
 def simulate(scenario: Scenario, config: RunConfig,
              progress: Callable[[float, int, int], None] | None = None,
-             max_events: int | None = None) -> RunResult:
-    """Fly the whole fleet in process; returns the Table 2 metrics per UAV."""
+             max_events: int | None = None, ahead: bool | None = None) -> RunResult:
+    """Fly the whole fleet in process; returns the Table 2 metrics per UAV.
+
+    `ahead` searches the next instant's replan on a second core while this one's is made,
+    whenever the plans in force already decide it (module docstring); the flights are the
+    same either way. None: when the machine has two cores and the grid at most
+    AHEAD_MAX_CELLS cells (it holds a second danger map and goal tree).
+    """
     if scenario.comms is not None:  # a limited swarm link: docs/scenario.md, [comms]
         from mission_planner.comms_mission import simulate_with_comms
 
@@ -240,15 +311,43 @@ def simulate(scenario: Scenario, config: RunConfig,
 
     def plan_all(danger: FloatMap, items: list[tuple[_Uav, PlanRequest]]) -> list[PlanChoice]:
         """Plans of (UAV, request) pairs, one call per planner (their order kept)."""
-        out: list[PlanChoice | None] = [None] * len(items)
-        groups: dict[int, list[int]] = {}
-        for k, (u, _) in enumerate(items):
-            groups.setdefault(id(mps[u.spec.id]), []).append(k)
-        for ks in groups.values():
-            choices = mps[items[ks[0]][0].spec.id].plan(danger, [items[k][1] for k in ks])
-            for k, c in zip(ks, choices, strict=True):
-                out[k] = c
-        return [c for c in out if c is not None]
+        return _plan_pairs(danger, [(mps[u.spec.id], r) for u, r in items])
+
+    if ahead is None:
+        ahead = grid.n_cells <= AHEAD_MAX_CELLS and (os.cpu_count() or 1) > 1
+    # a forecast reads the truth as the sensors do: only when they have no noise
+    truth = next(iter(sensors.values())).truth if sensors else None
+    exact_read = all(s.fp <= 0.0 and s.fn <= 0.0 for s in sensors.values())
+    early = _Ahead() if ahead and exact_read else None
+
+    def search_ahead(now: float) -> None:
+        """Start the next instant's replan if the plans in force decide it: the UAVs that
+        reach a centre next are all in flight now (none of those at a centre now can be
+        there as soon), so the cells they sense and the requests are known."""
+        assert early is not None and truth is not None
+        flying = [u for u in uavs
+                  if u.active and len(u.plan) > 1 and u.t_next - now > SAME_INSTANT_S]
+        if not flying:
+            return
+        t1 = min(u.t_next for u in flying)
+        ids = {u.spec.id for u in flying}
+        if any(t1 + 2 * SAME_INSTANT_S >= u.t_next + cell_m / u.spec.speed_mps
+               for u in uavs if u.active and u.spec.id not in ids):
+            return
+        seen = belief.copy()
+        learned = False
+        pairs: list[tuple[MissionPlanner, PlanRequest]] = []
+        for u in flying:
+            if u.t_next - t1 > SAME_INSTANT_S:
+                continue
+            cell = u.plan[1]
+            learned |= bool(seen.observe(sense_block(cell, truth)))
+            if cell != u.spec.goal:
+                flown = u.flown + step_length(u.plan[0], cell)
+                mpu = mps[u.spec.id]
+                pairs.append((mpu, mpu.request(cell, u.spec.goal, u.l_min, flown)))
+        if learned and pairs:
+            early.start(seen, pairs)
 
     def replan(group: list[_Uav], now: float, count: bool = True) -> None:
         # A UAV between two centres acts on its new plan only at the next centre, and any
@@ -271,7 +370,13 @@ def simulate(scenario: Scenario, config: RunConfig,
         if len(held) > MAX_HELD_MAPS:
             settle([u for u in group if u.pending is not None and u.pending[0] is not danger])
         if due:
-            for (u, _), choice in zip(due, plan_all(danger, due), strict=True):
+            pairs = [(mps[u.spec.id], r) for u, r in due]
+            choices = early.take(danger, pairs) if early is not None else None
+            if choices is None:
+                if early is not None:
+                    search_ahead(now)  # on the second core while this one is searched
+                choices = _plan_pairs(danger, pairs)
+            for (u, _), choice in zip(due, choices, strict=True):
                 u.plan = choice.chosen.path
                 u.searches += choice.searches
 
@@ -293,64 +398,70 @@ def simulate(scenario: Scenario, config: RunConfig,
                 u.searches += choice.searches
                 u.pending = None
 
-    for u in uavs:
-        adopt(u, 0.0, take_off=True)
-    replan(uavs, 0.0, count=False)
-    initial = {u.spec.id: list(u.plan) for u in uavs}
+    try:
+        for u in uavs:
+            adopt(u, 0.0, take_off=True)
+        replan(uavs, 0.0, count=False)
+        initial = {u.spec.id: list(u.plan) for u in uavs}
 
-    # take-off: every UAV senses its start block at t = 0
-    learned = False
-    for u in uavs:
-        block = sensors[u.spec.id].read(u.spec.start)
-        u.sensed.append(tuple(block))
-        learned |= bool(belief.observe(block))
-    if learned:
-        replan(uavs, 0.0)
-    for u in uavs:
-        u.t_next = step_length(u.plan[0], u.plan[1]) * cell_m / u.spec.speed_mps
-
-    events = 0
-    limit = max_events or 200 * grid.n_cells * len(uavs)
-    now = 0.0
-    while True:
-        active = [u for u in uavs if u.active]
-        if not active:
-            break
-        now = min(u.t_next for u in active)
+        # take-off: every UAV senses its start block at t = 0
         learned = False
-        arriving = [u for u in active if u.t_next - now <= SAME_INSTANT_S]
-        for u in active:
-            if u.t_next - now > SAME_INSTANT_S:
-                continue
-            events += 1
-            cell = u.enter_next()
-            u.prior.append(belief.danger_at(cell))
-            if config.lethal and u.shot_down(rng, p_truth, now):
-                continue
-            block = sensors[u.spec.id].read(cell)
+        for u in uavs:
+            block = sensors[u.spec.id].read(u.spec.start)
             u.sensed.append(tuple(block))
             learned |= bool(belief.observe(block))
-            if cell == u.spec.goal:
-                u.arrived = True
-        changed = {u.spec.id for u in active if u.active and u.arrived_now and adopt(u, u.t_next)}
-        if events > limit:
-            raise RuntimeError(f"simulation did not finish within {limit} cell steps")
-        if learned or changed:
-            group = [u for u in uavs if u.active and (learned or u.spec.id in changed)]
-            if group:
-                replan(group, now)  # replaces the deferred searches of those arriving
-        # the deferred searches still wanted: arrivals with nothing learned now (a search
-        # replaced by this instant's replan, or of a UAV shot down, is never made)
-        for u in arriving:
-            if not u.active:
-                u.pending = None
-        settle([u for u in arriving if u.active])
+        if learned:
+            replan(uavs, 0.0)
         for u in uavs:
-            if u.active and u.arrived_now:
-                u.t_next = u.t_next + step_length(u.plan[0], u.plan[1]) * cell_m / u.spec.speed_mps
-            u.arrived_now = False
-        if progress is not None:
-            progress(now, sum(not u.active for u in uavs), len(uavs))
+            u.t_next = step_length(u.plan[0], u.plan[1]) * cell_m / u.spec.speed_mps
+
+        events = 0
+        limit = max_events or 200 * grid.n_cells * len(uavs)
+        now = 0.0
+        while True:
+            active = [u for u in uavs if u.active]
+            if not active:
+                break
+            now = min(u.t_next for u in active)
+            learned = False
+            arriving = [u for u in active if u.t_next - now <= SAME_INSTANT_S]
+            for u in active:
+                if u.t_next - now > SAME_INSTANT_S:
+                    continue
+                events += 1
+                cell = u.enter_next()
+                u.prior.append(belief.danger_at(cell))
+                if config.lethal and u.shot_down(rng, p_truth, now):
+                    continue
+                block = sensors[u.spec.id].read(cell)
+                u.sensed.append(tuple(block))
+                learned |= bool(belief.observe(block))
+                if cell == u.spec.goal:
+                    u.arrived = True
+            changed = {u.spec.id for u in active
+                       if u.active and u.arrived_now and adopt(u, u.t_next)}
+            if events > limit:
+                raise RuntimeError(f"simulation did not finish within {limit} cell steps")
+            if learned or changed:
+                group = [u for u in uavs if u.active and (learned or u.spec.id in changed)]
+                if group:
+                    replan(group, now)  # replaces the deferred searches of those arriving
+            # the deferred searches still wanted: arrivals with nothing learned now (a search
+            # replaced by this instant's replan, or of a UAV shot down, is never made)
+            for u in arriving:
+                if not u.active:
+                    u.pending = None
+            settle([u for u in arriving if u.active])
+            for u in uavs:
+                if u.active and u.arrived_now:
+                    u.t_next = (u.t_next + step_length(u.plan[0], u.plan[1]) * cell_m
+                                / u.spec.speed_mps)
+                u.arrived_now = False
+            if progress is not None:
+                progress(now, sum(not u.active for u in uavs), len(uavs))
+    finally:
+        if early is not None:
+            early.close()
 
     final = belief.danger()
     results = [flight_result(scenario, u.spec.id, u.entered, float(sum(u.prior)), final,
@@ -361,7 +472,8 @@ def simulate(scenario: Scenario, config: RunConfig,
                      initial_paths=initial, duration_s=time.perf_counter() - t_wall,
                      events=events, visits=visits, searches=sum(u.searches for u in uavs),
                      changes=sorted((r for sch in schedules.values() for r in sch.records),
-                                    key=lambda r: (r.applied_s, r.uav)))
+                                    key=lambda r: (r.applied_s, r.uav)),
+                     searched_ahead=early.used if early is not None else 0)
 
 
 def flight_result(scenario: Scenario, uav_id: int, cells: list[Cell], prior_sum: float,
