@@ -41,7 +41,7 @@ from mission_planner.planner_change import remaining_budget
 from mission_planner.scenario import Cell, PlannerConfig, Scenario, UavSpec
 from mission_planner.schedule import ChangeRecord, UavSchedule, planner_of, run_with
 from mission_planner.search import SQRT2
-from mission_planner.sensing import BlockSensor, noise_rng
+from mission_planner.sensing import BlockSensor, ObservedCell, noise_rng
 from mission_planner.sweep import PlanChoice, Planner, PlanRequest, l_min
 
 log = logging.getLogger(__name__)
@@ -212,24 +212,47 @@ def _plan_pairs(danger: FloatMap,
 
 
 class _Ahead:
-    """A replan searched ahead on a worker thread, from a copy of the belief it will see.
+    """A replan searched ahead on a worker thread, on the belief it will see.
 
-    `take` hands its plans over only to the replan that asks for exactly that search: the
-    same planners and requests, and a danger map equal to the one it was made on.
+    The worker keeps its own belief (`_shadow`): the run's observations (`record`) and
+    those forecast, so that its danger map is updated around the new cells instead of
+    computed afresh; when a forecast did not come true its counts differ from the run's,
+    and it starts again from the copy handed over. `take` hands the plans over only to the
+    replan that asks for exactly that search: the same planners and requests, and a danger
+    map equal to the one it was made on.
     """
 
     def __init__(self) -> None:
         self._pool: ThreadPoolExecutor | None = None
         self._key: list[tuple[int, PlanRequest]] = []
         self._job: Future[tuple[FloatMap, list[PlanChoice]]] | None = None
+        self._shadow: Belief | None = None  # touched by the worker only
+        self._unsent: list[list[ObservedCell]] = []
         self.used = 0
 
-    def start(self, belief: Belief, pairs: list[tuple[MissionPlanner, PlanRequest]]) -> None:
+    def record(self, block: list[ObservedCell]) -> None:
+        """An observation applied to the run's belief."""
+        self._unsent.append(block)
+
+    def start(self, seen: Belief, counts: tuple[int, int], forecast: list[list[ObservedCell]],
+              pairs: list[tuple[MissionPlanner, PlanRequest]]) -> None:
+        """Search `pairs` on the run's belief (whose observed and occupied counts are
+        `counts`) plus the `forecast` observations; `seen` is a copy of it with them."""
         if self._pool is None:
             self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="simulate-ahead")
+        new, self._unsent = self._unsent, []
 
         def run() -> tuple[FloatMap, list[PlanChoice]]:
-            danger = belief.danger()
+            shadow = self._shadow
+            if shadow is not None:
+                for block in new:
+                    shadow.observe(block)
+            if shadow is None or (shadow.n_observed, shadow.n_occupied) != counts:
+                shadow = seen  # it holds a forecast cell the run never saw (or a first run)
+            for block in forecast:
+                shadow.observe(block)
+            self._shadow = shadow
+            danger = shadow.danger()
             return danger, _plan_pairs(danger, pairs)
 
         self._key = [(id(mp), r) for mp, r in pairs]
@@ -337,17 +360,19 @@ def simulate(scenario: Scenario, config: RunConfig,
         seen = belief.copy()
         learned = False
         pairs: list[tuple[MissionPlanner, PlanRequest]] = []
+        forecast: list[list[ObservedCell]] = []
         for u in flying:
             if u.t_next - t1 > SAME_INSTANT_S:
                 continue
             cell = u.plan[1]
-            learned |= bool(seen.observe(sense_block(cell, truth)))
+            forecast.append(sense_block(cell, truth))
+            learned |= bool(seen.observe(forecast[-1]))
             if cell != u.spec.goal:
                 flown = u.flown + step_length(u.plan[0], cell)
                 mpu = mps[u.spec.id]
                 pairs.append((mpu, mpu.request(cell, u.spec.goal, u.l_min, flown)))
         if learned and pairs:
-            early.start(seen, pairs)
+            early.start(seen, (belief.n_observed, belief.n_occupied), forecast, pairs)
 
     def replan(group: list[_Uav], now: float, count: bool = True) -> None:
         # A UAV between two centres acts on its new plan only at the next centre, and any
@@ -410,6 +435,8 @@ def simulate(scenario: Scenario, config: RunConfig,
             block = sensors[u.spec.id].read(u.spec.start)
             u.sensed.append(tuple(block))
             learned |= bool(belief.observe(block))
+            if early is not None:
+                early.record(block)
         if learned:
             replan(uavs, 0.0)
         for u in uavs:
@@ -436,6 +463,8 @@ def simulate(scenario: Scenario, config: RunConfig,
                 block = sensors[u.spec.id].read(cell)
                 u.sensed.append(tuple(block))
                 learned |= bool(belief.observe(block))
+                if early is not None:
+                    early.record(block)
                 if cell == u.spec.goal:
                     u.arrived = True
             changed = {u.spec.id for u in active
