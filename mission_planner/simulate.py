@@ -50,6 +50,7 @@ log = logging.getLogger(__name__)
 # durations, and sums of the same steps in another order can differ in the last bits.
 SAME_INSTANT_S = 1e-9
 MAX_HELD_MAPS = 3  # danger maps kept alive by deferred searches (memory on big grids)
+AHEAD_MIN_CELLS = 1 << 16  # below this a search costs less than handing it to a thread
 AHEAD_MAX_CELLS = 1 << 22  # searching ahead holds a second danger map and goal tree
 
 
@@ -288,8 +289,10 @@ def simulate(scenario: Scenario, config: RunConfig,
 
     `ahead` searches the next instant's replan on a second core while this one's is made,
     whenever the plans in force already decide it (module docstring); the flights are the
-    same either way. None: when the machine has two cores and the grid at most
-    AHEAD_MAX_CELLS cells (it holds a second danger map and goal tree).
+    same either way. None: when the machine has two cores and the grid has between
+    AHEAD_MIN_CELLS (smaller searches are cheaper than the hand-over; a campaign runs one
+    simulation per core) and AHEAD_MAX_CELLS cells (it holds a second danger map and
+    goal tree).
     """
     if scenario.comms is not None:  # a limited swarm link: docs/scenario.md, [comms]
         from mission_planner.comms_mission import simulate_with_comms
@@ -337,7 +340,8 @@ def simulate(scenario: Scenario, config: RunConfig,
         return _plan_pairs(danger, [(mps[u.spec.id], r) for u, r in items])
 
     if ahead is None:
-        ahead = grid.n_cells <= AHEAD_MAX_CELLS and (os.cpu_count() or 1) > 1
+        ahead = (AHEAD_MIN_CELLS <= grid.n_cells <= AHEAD_MAX_CELLS
+                 and (os.cpu_count() or 1) > 1)
     # a forecast reads the truth as the sensors do: only when they have no noise
     truth = next(iter(sensors.values())).truth if sensors else None
     exact_read = all(s.fp <= 0.0 and s.fn <= 0.0 for s in sensors.values())
