@@ -27,7 +27,8 @@ class _Reached(Exception):
     """The run got to the bound: it is stopped there."""
 
 
-def _to(bound_s: float, ahead: bool) -> float:
+def _to(bound_s: float, ahead: bool) -> tuple[float, float]:
+    """(wall, CPU seconds of this process) to `bound_s` of simulated time."""
     sc = load_scenario("large")
     base = RunConfig.from_scenario(sc)
     cfg = replace(base, planner=replace(base.planner, w=0.5, bound=None))
@@ -36,19 +37,21 @@ def _to(bound_s: float, ahead: bool) -> float:
         if now > bound_s:
             raise _Reached
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     with contextlib.suppress(_Reached):
         simulate(sc, cfg, progress=stop, ahead=ahead)
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.process_time() - c0
 
 
 def run() -> None:
     bound_s = float(os.environ.get("BENCH_SIMULATE_T", "120"))
     warm_up()
-    plain = _to(bound_s, ahead=False)
-    early = _to(bound_s, ahead=True)
+    plain, plain_cpu = _to(bound_s, ahead=False)
+    early, early_cpu = _to(bound_s, ahead=True)
     print(f"simulate large --w 0.5 to t = {bound_s:g} s: {plain:.1f} s without searching "
-          f"ahead, {early:.1f} s with it ({plain / early:.2f}x)")
+          f"ahead, {early:.1f} s with it ({plain / early:.2f}x); CPU {plain_cpu:.1f} s and "
+          f"{early_cpu:.1f} s (CPU / wall: {plain_cpu / plain:.2f} and "
+          f"{early_cpu / early:.2f}; 2 would be both cores busy)")
 
 
 if __name__ == "__main__":
