@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from mission_planner.ellipse import budget_region
 from mission_planner.habitat import FloatMap
 from mission_planner.plans import BUDGET_EPS, PathPlan, PlanChoice, PlanRequest, make_plan
-from mission_planner.search import GoalTree, Region, node_costs, octile
+from mission_planner.search import Region, octile, tree_walks
 
 __all__ = ["MAX_SEARCHES", "larac"]
 
@@ -46,16 +46,9 @@ class _Searcher:
         self.count += 1
         r = self.request
         region = region or self.region
-        win = self.danger
-        if region is not None:  # node costs of the window only
-            h, wd = region.shape
-            win = self.danger[region.y0:region.y0 + h, region.x0:region.x0 + wd]
-        ncost = node_costs(win, w, self.cost_mode)
-        sec = node_costs(win, 1.0, self.cost_mode) if tie_to_risk else None
         step = (1.0 - w) * self.psi
-        tree = GoalTree(ncost, step, r.goal, [r.start], region=region, sec=sec,
-                        windowed=True)
-        xy, cost, length = tree.walk(r.start)
+        ((xy, cost, length),) = tree_walks(self.danger, w, step, r.goal, [r.start], region,
+                                           self.cost_mode, tie_to_risk)
         return make_plan(self.danger, self.cost_mode, w, xy, cost, length)
 
 
@@ -64,7 +57,8 @@ def _fits(p: PathPlan, budget: float) -> bool:
 
 
 def larac(danger: FloatMap, request: PlanRequest, psi: float, cost_mode: str = "linear",
-          criterion: str = "risk", prune: bool = True) -> PlanChoice:
+          criterion: str = "risk", prune: bool = True, *,
+          least_risk: PathPlan | None = None) -> PlanChoice:
     """The LARAC path of one bounded request.
 
     Parameters
@@ -75,6 +69,10 @@ def larac(danger: FloatMap, request: PlanRequest, psi: float, cost_mode: str = "
     criterion : "risk" (least risk within the budget) or "distance" (the shortest path,
         ties to the least risk: one search).
     prune : search only the budget ellipse.
+    least_risk : the w = 1 path from the start found by a search over a superset of this
+        request's search region (a fleet's shared goal tree). Used in place of this
+        request's own w = 1 search when it fits the budget: it then lies inside the
+        ellipse and is the path that search would find (`Planner.choose`).
 
     Returns
     -------
@@ -105,7 +103,11 @@ def larac(danger: FloatMap, request: PlanRequest, psi: float, cost_mode: str = "
         lb = shortest.risk if _fits(shortest, budget) and criterion == "risk" else None
         return PlanChoice(shortest, budget, [shortest] if _fits(shortest, budget) else [],
                           "larac", s.count, lb)
-    pc = s.at(1.0)
+    if least_risk is not None and _fits(least_risk, budget):
+        s.count += 1   # the shared search, made (in part) for this request
+        pc = least_risk
+    else:
+        pc = s.at(1.0)
     found = [shortest]
     if _fits(pc, budget):
         # least risk overall and it fits: optimal, the bound is its own risk

@@ -296,6 +296,10 @@ class Fleet:
         self.stats.wall_started, self.stats.sim_started = self._wall0, self.t
         next_sample = self._wall0
         last_flush = self._wall0
+        # the first whole physics step at or after max_sim_s (a limit below one step
+        # still runs one step, and the loop ends)
+        limit = None if max_sim_s is None else self._sim0 + max(
+            1, math.ceil(max_sim_s / dt - 1e-9)) * dt
         try:
             while not self._stop.is_set():
                 now = time.perf_counter()
@@ -303,7 +307,7 @@ class Fleet:
                     self.stats.samples.append((now, self.t))
                     next_sample = now + 0.5
                 if opts.lockstep:
-                    target = math.inf if not lockstep.waiting else self.t
+                    target = lockstep.target(now, self.t)
                     boot = opts.boot_s(len(self.vehicles)) if lockstep.step < 0 else 0.0
                     if boot > 0.0 and self.t <= boot:
                         target = boot + dt  # boot first: no agent can start before
@@ -312,8 +316,8 @@ class Fleet:
                         target = self.t
                 else:
                     target = self._sim0 + (now - self._wall0) * opts.speedup
-                if max_sim_s is not None:
-                    target = min(target, self._sim0 + max_sim_s)
+                if limit is not None:
+                    target = min(target, limit)
                 n = 0
                 behind = False
                 while self.t + dt <= target + 1e-9:
@@ -338,12 +342,13 @@ class Fleet:
                 self._deliver_delayed(time.perf_counter())
                 if until is not None and until(self):
                     break
-                if max_sim_s is not None and self.t >= self._sim0 + max_sim_s - 1e-9:
+                if limit is not None and self.t >= limit - 1e-9:
                     break
                 if max_wall_s is not None and now - self._wall0 >= max_wall_s:
                     break
                 if opts.lockstep:
-                    wait = 0.05 if lockstep.waiting else 0.0
+                    wait = 0.05 if lockstep.waiting else (
+                        max(0.0, self.t + dt - target) if lockstep.all_finished else 0.0)
                 else:
                     wait = 0.0 if behind else max(
                         0.0, (self.t + dt - target) / opts.speedup)
@@ -361,6 +366,7 @@ class Fleet:
         t, dt = self.t, self.opts.dt
         alive = [v for v in self.vehicles if v.alive]
         if self.opts.lockstep:
+            dt = self.lockstep.tick_s(t, dt)
             before = self.lockstep.before_tick(alive)
         for v in alive:
             v.step(t, dt, proto)

@@ -104,23 +104,55 @@ class FleetLockstep:
         self._hb = 0.0
         self._t = 0.0              # the fleet's simulated time after the last tick
         self._wake = math.inf      # an agent asked for a step at this simulated time
+        self._idle: tuple[float, float] | None = None  # (wall, sim) when all left the loop
 
     def attach(self, i: int, v: Vehicle) -> None:
         """Vehicle i (new, or rebooted) is in the loop and its acks come here."""
         v.lockstep.on_ack = self._ack_handler(i)
         self._finished.discard(i)
 
+    @property
+    def all_finished(self) -> bool:
+        """Every vehicle is out of the loop (done or lost, and told)."""
+        return len(self._finished) >= len(self.vehicles)
+
+    def target(self, now: float, t: float) -> float:
+        """How far simulated time may run now: held while an agent has a step to
+        acknowledge; free up to the next event otherwise; in real time once every vehicle
+        is out of the loop (nothing is waited for any more: running free would only burn
+        a core until the agents and the SITL are stopped)."""
+        if self.waiting:
+            self._idle = None
+            return t
+        if not self.all_finished:
+            self._idle = None
+            return math.inf
+        if self._idle is None:
+            self._idle = (now, t)
+        return self._idle[1] + (now - self._idle[0])
+
     def _ack_handler(self, i: int) -> Callable[[int], None]:
         def on_ack(step: int) -> None:
             if step == self.step and i in self.waiting:
                 self.waiting.discard(i)
                 v = self.vehicles[i]
-                if v.lockstep.wake_s > self._t:
-                    self._wake = min(self._wake, v.lockstep.wake_s)
+                # a wake-up that this physics step has passed already (asked at a centre
+                # reached within it): the next physics step is a step of its own
+                if math.isfinite(v.lockstep.wake_s):
+                    self._wake = min(self._wake, max(v.lockstep.wake_s, self._t))
                 state = v.lockstep.state(False)[0]
                 if state in (ls.STATE_DONE, ls.STATE_LOST):  # acknowledged: out of the loop
                     self._finished.add(i)
         return on_ack
+
+    def tick_s(self, t: float, dt: float) -> float:
+        """The length of the physics step from `t`: `dt`, or shorter so that it ends at
+        the wake-up time an agent's ACK asked for, and that instant is a step of its own
+        (two reports arriving within one 20 ms step are acted on apart, as in the
+        simulation)."""
+        if t + 1e-6 < self._wake < t + dt - 1e-9:
+            return self._wake - t
+        return dt
 
     def before_tick(self, alive: Sequence[Vehicle]) -> list[tuple[int, bool, bool]]:
         return [(v.sensing.obs_seq, v.nav.goal_reached, v.nav.complete) for v in alive]
