@@ -73,8 +73,9 @@ class RunConfig:
                       **overrides: Any) -> RunConfig:
         """The scenario's [planner] with `overrides` (PlannerConfig fields; None: keep)."""
         p = scenario.planner
-        fields_ = {k: v for k, v in overrides.items() if v is not None}
-        planner = replace(p, w=None if p.bound is not None else p.fixed_w, **fields_)
+        fields_ = {"w": None if p.bound is not None else p.fixed_w,
+                   **{k: v for k, v in overrides.items() if v is not None}}
+        planner = replace(p, **fields_)
         return cls(planner=planner, lethal=bool(lethal), seed=seed)
 
 

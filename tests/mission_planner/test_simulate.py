@@ -180,6 +180,15 @@ def test_run_config_from_scenario_keeps_what_is_not_overridden(tmp_path) -> None
     assert (line.planner.w, line.planner.bound, line.lethal, line.seed) == (0.0, None, False, 0)
 
 
+def test_run_config_from_scenario_takes_a_w_override(tmp_path) -> None:
+    """`w` is a PlannerConfig field like the others: given, it replaces the scenario's."""
+    line = RunConfig.from_scenario(_line(tmp_path), w=0.5)  # [planner] w = 0.0
+    assert (line.planner.w, line.planner.bound) == (0.5, None)
+    small = RunConfig.from_scenario(load_scenario("small"), w=0.25, w_step=0.2)
+    assert (small.planner.w, small.planner.bound, small.planner.w_step) == (0.25, 1.3, 0.2)
+    assert RunConfig.from_scenario(_line(tmp_path), w=None).planner.w == 0.0
+
+
 def test_a_uav_shot_down_stops_where_it_was_hit(tmp_path, caplog) -> None:
     """Lethal mode on the line scenario: the cells next to the agent are dangerous, so
     some seed loses the UAV; it senses nothing where it was hit and flies no further."""
