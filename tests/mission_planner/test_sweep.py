@@ -204,3 +204,50 @@ def test_requests_to_several_goals_get_the_paths_they_get_alone() -> None:
         assert ch.chosen == alone.chosen
         assert [p.path for p in ch.candidates] == [p.path for p in alone.candidates]
         assert ch.chosen.path[0] == req.start and ch.chosen.path[-1] == req.goal
+
+
+def test_pruned_sweep_searches_again_exactly_the_weights_it_cannot_prove() -> None:
+    """The count of whole-grid re-searches, derived from the rule (docs/model.md): at each
+    w < 1 the path found in the budget ellipse is searched again over the whole grid when
+    it fits and its cost exceeds step * budget + w * R1, R1 the whole grid's w = 1 cost."""
+    from mission_planner.ellipse import budget_region
+    from mission_planner.search import tree_walks
+
+    psi, r = 0.05, ODD_REQUEST
+    region = budget_region(ODD_DANGER.shape, r.goal, [(r.start, r.budget)])
+    ((_, r1, _),) = tree_walks(ODD_DANGER, 1.0, 0.0, r.goal, [r.start])
+    again = 0
+    for w in sweep_weights(0.1)[1:]:
+        step = (1.0 - w) * psi
+        ((_, cost, length),) = tree_walks(ODD_DANGER, w, step, r.goal, [r.start], region)
+        again += length <= r.budget + BUDGET_EPS and cost > step * r.budget + w * r1
+    assert again >= 2  # the map was chosen for it: several weights are searched again
+    (ch,) = Planner(psi, prune=True, workers=1).choose(ODD_DANGER, [r])
+    assert ch.searches == 11 + again
+
+
+@pytest.mark.parametrize(("kw", "message"), [
+    ({"search": "dijkstra"}, "unknown search 'dijkstra'"),
+    ({"criterion": "time"}, "unknown criterion 'time'"),
+])
+def test_choose_names_an_unknown_search_or_criterion(kw, message: str) -> None:
+    with pytest.raises(ValueError, match=f"^{message}$"):
+        Planner(0.05, workers=1).choose(ODD_DANGER, [ODD_REQUEST], **kw)
+
+
+def test_larac_requests_sharing_a_goal_get_what_they_get_alone() -> None:
+    """LARAC's w = 1 searches of requests to one goal are shared (one goal tree over
+    their ellipses); each request still gets its own answer: path, candidates, bound."""
+    rng = np.random.default_rng(8)
+    danger = rng.random((12, 12)) ** 2
+    goal = (11, 6)
+    reqs = [PlanRequest(s, goal, f * l_min(s, goal))
+            for s, f in [((0, 0), 1.6), ((0, 11), 1.3), ((2, 5), 1.05), ((5, 0), 2.0)]]
+    planner = Planner(0.05, workers=1)
+    together = planner.choose(danger, reqs, search="larac")
+    alone = [planner.choose(danger, [r], search="larac")[0] for r in reqs]
+    assert [(c.chosen, c.candidates, c.lower_bound, c.searches) for c in together] == [
+        (c.chosen, c.candidates, c.lower_bound, c.searches) for c in alone]
+    # the shared w = 1 path was used: it fits the generous budgets and is the least risk
+    fits = [c for c in together if c.chosen.w == 1.0]
+    assert len(fits) >= 2
