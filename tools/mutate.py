@@ -46,6 +46,7 @@ TESTS: dict[str, list[str]] = {
                                         "a_run_that_does_not_end_is_stopped",
                                         "run_labels",
                                         "run_config_from_scenario_keeps_what_is_not_overridden",
+                                        "run_config_from_scenario_takes_a_w_override",
                                         "a_uav_shot_down_stops_where_it_was_hit"))],
     # the budget ellipse's pruning and the threads are sweep.py's; test_ellipse.py checks
     # that neither changes a result
