@@ -426,3 +426,71 @@ def test_a_two_second_blackout_mid_download_does_not_start_it_over() -> None:
     assert got == [20]
     assert r.client.stats.download_restarts == 0
     assert r.client.stats.waited_s >= 2.0
+
+
+def _answering(r, *answers: tuple[int, int]):
+    """A vehicle that answers each DO_SET_MISSION_CURRENT with `answers`, in order: a
+    (command, result) pair is a COMMAND_ACK, (-1, seq) a MISSION_CURRENT(seq)."""
+
+    def answer(msg) -> None:
+        to = (msg.get_srcSystem(), msg.get_srcComponent())
+        for command, value in answers:
+            if command < 0:
+                r.vehicle.conn.mav.mission_current_send(value, 6, 2, 2, 0, 0, 0)
+            else:
+                r.vehicle.conn.mav.command_ack_send(command, value, 0, 0, *to)
+
+    r.vehicle._on_command_long = answer
+
+
+@pytest.mark.parametrize("before", [
+    (-1, 0),                                                   # another item is current
+    (int(mavlink.MAV_CMD_COMPONENT_ARM_DISARM), int(mavlink.MAV_RESULT_ACCEPTED)),
+    (int(mavlink.MAV_CMD_DO_SET_MISSION_CURRENT), int(mavlink.MAV_RESULT_IN_PROGRESS)),
+    (int(mavlink.MAV_CMD_DO_SET_MISSION_CURRENT),
+     int(mavlink.MAV_RESULT_TEMPORARILY_REJECTED)),
+], ids=["other-item-current", "other-command-ack", "in-progress", "temporarily-rejected"])
+def test_set_current_waits_past_answers_that_do_not_settle_it(before) -> None:
+    """Neither another item's MISSION_CURRENT, nor an ACK of another command, nor "in
+    progress" / "temporarily rejected" ends set_current: the refusal that follows does."""
+    r = sim_rig()
+    r.client.upload(make_mission(6))
+    _answering(r, before, (int(mavlink.MAV_CMD_DO_SET_MISSION_CURRENT),
+                           int(mavlink.MAV_RESULT_DENIED)))
+    with pytest.raises(MissionTransferError) as exc:
+        r.client.set_current(3)
+    assert str(exc.value) == "set current item 3: vehicle answered MAV_RESULT_DENIED"
+
+
+def test_set_current_acknowledged_gives_a_round_trip_sample() -> None:
+    r = sim_rig()
+    r.client.upload(make_mission(6))
+    before = r.client.rtt.samples
+    r.client.set_current(2)
+    assert r.client.rtt.samples == before + 1
+
+
+def test_set_current_resends_the_legacy_message_once_the_command_is_unsupported() -> None:
+    """After MAV_RESULT_UNSUPPORTED every resend is MISSION_SET_CURRENT, not the command."""
+    r = sim_rig()
+    r.client.upload(make_mission(6))
+    cmds: list = []
+
+    def unsupported(msg) -> None:
+        cmds.append(msg)
+        r.vehicle.conn.mav.command_ack_send(int(msg.command), mavlink.MAV_RESULT_UNSUPPORTED,
+                                            0, 0, msg.get_srcSystem(), msg.get_srcComponent())
+
+    r.vehicle._on_command_long = unsupported
+    legacy: list = []
+    answer = r.vehicle._on_mission_set_current
+
+    def second_heard(msg, *args) -> None:  # the first MISSION_SET_CURRENT is lost
+        legacy.append(msg)
+        if len(legacy) > 1:
+            answer(msg, *args)
+
+    r.vehicle._on_mission_set_current = second_heard
+    r.client.set_current(4)
+    assert len(cmds) == 1
+    assert [m.seq for m in legacy] == [4, 4]
