@@ -495,3 +495,69 @@ def test_set_current_resends_the_legacy_message_once_the_command_is_unsupported(
     r.client.set_current(4)
     assert len(cmds) == 1
     assert [m.seq for m in legacy] == [4, 4]
+
+
+def _clear_answers(r, *answers: tuple[int, int]) -> None:
+    """The vehicle answers MISSION_CLEAR_ALL with these MISSION_ACKs (type, result)."""
+
+    def answer(msg, sender, mtype) -> None:
+        for t, result in answers:
+            r.vehicle._ack(sender, t, result)
+
+    r.vehicle._on_mission_clear_all = answer
+
+
+def test_a_refused_clear_names_the_operation_and_the_result() -> None:
+    r = sim_rig()
+    _clear_answers(r, (1, int(mavlink.MAV_MISSION_DENIED)))
+    with pytest.raises(MissionTransferError) as exc:
+        r.client.clear(1)
+    assert str(exc.value) == "fence clear: vehicle answered MAV_MISSION_DENIED"
+    assert (exc.value.operation, exc.value.result) == ("fence clear",
+                                                       int(mavlink.MAV_MISSION_DENIED))
+
+
+def test_clear_ignores_the_ack_of_another_plan_type() -> None:
+    """A fence clear answered first by an ACK of the mission (type 0) goes on to its own."""
+    r = sim_rig()
+    _clear_answers(r, (0, int(mavlink.MAV_MISSION_ACCEPTED)),
+                   (1, int(mavlink.MAV_MISSION_DENIED)))
+    with pytest.raises(MissionTransferError, match="^fence clear: vehicle answered"):
+        r.client.clear(1)
+
+
+def test_clear_all_takes_an_ack_of_the_mission_type() -> None:
+    """Some autopilots answer a clear of all types (255) with an ACK of type 0."""
+    r = sim_rig()
+    _clear_answers(r, (0, int(mavlink.MAV_MISSION_ACCEPTED)))
+    r.client.clear(255)
+    _clear_answers(r, (1, int(mavlink.MAV_MISSION_ACCEPTED)),
+                   (0, int(mavlink.MAV_MISSION_DENIED)))
+    with pytest.raises(MissionTransferError, match="^all clear: vehicle answered"):
+        r.client.clear(255)
+
+
+def test_clear_answered_gives_a_round_trip_sample() -> None:
+    r = sim_rig()
+    before = r.client.rtt.samples
+    r.client.clear()
+    assert r.client.rtt.samples == before + 1
+
+
+def test_each_upload_recovered_by_download_is_counted_and_reported(caplog) -> None:
+    """Two uploads whose final ACK is lost: both recovered, counted, progress at n of n,
+    the result that of the type uploaded, with no opaque id (none was acknowledged)."""
+    import logging
+
+    r = sim_rig(flavour="ardupilot", drop_final_acks=2)
+    calls: list[tuple[int, int]] = []
+    with caplog.at_level(logging.INFO, logger="mavlink_bridge.mission_client"):
+        first = r.client.upload(make_mission(10))
+        second = r.client.upload(make_mission(7), progress=lambda d, t: calls.append((d, t)))
+    assert (first.count, first.mission_type, first.opaque_id, first.recovered) == (
+        10, 0, 0, True)
+    assert (second.count, second.mission_type, second.opaque_id, second.recovered) == (
+        7, 0, 0, True)
+    assert calls[-1] == (7, 7)
+    assert r.client.stats.recovered_by_download == 2
+    assert "no final MISSION_ACK; downloading to check the upload" in caplog.messages
