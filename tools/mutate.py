@@ -35,7 +35,9 @@ TESTS: dict[str, list[str]] = {
     # simulate.py: the hand-computed and reference-model checks, and test_simulate.py's
     # tests on the small scenario; its paper-scenario fixture (three paper runs, minutes on
     # a loaded machine) would be paid again by every surviving mutant
+    # (and test_simulate_ahead.py: the replans searched ahead, `_Ahead`)
     "mission_planner/simulate.py": ["tests/mission_planner/test_model_reference.py",
+                                    "tests/mission_planner/test_simulate_ahead.py",
                                     *(f"tests/mission_planner/test_simulate.py::test_{t}" for t in (
                                         "bound_mode_whole_trip_fits",
                                         "same_seed_same_output_lethal",
