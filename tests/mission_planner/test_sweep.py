@@ -251,3 +251,30 @@ def test_larac_requests_sharing_a_goal_get_what_they_get_alone() -> None:
     # the shared w = 1 path was used: it fits the generous budgets and is the least risk
     fits = [c for c in together if c.chosen.w == 1.0]
     assert len(fits) >= 2
+
+
+@pytest.mark.parametrize("cost_mode", ["linear", "survival"])
+def test_choose_hands_bounded_requests_to_the_search_asked_for(cost_mode: str) -> None:
+    """`search="exact"` is `exact_path` (risk) or LARAC (distance), `search="larac"` is
+    LARAC, each with the planner's psi and cost mode; a fixed request with no w is the
+    w = 1 path."""
+    from mission_planner.exact import exact_path
+    from mission_planner.larac import larac
+
+    rng = np.random.default_rng(12)
+    danger = rng.random((9, 9)) ** 2
+    reqs = [PlanRequest((0, 0), (8, 7), 1.2 * l_min((0, 0), (8, 7))),
+            PlanRequest((1, 8), (7, 0), 1.1 * l_min((1, 8), (7, 0)))]
+    fixed = PlanRequest((0, 4), (8, 4), None)
+    psi = 0.07
+    planner = Planner(psi, cost_mode=cost_mode, workers=1)
+    got = planner.choose(danger, [*reqs, fixed], search="exact")
+    assert got[:2] == [exact_path(danger, r, psi, cost_mode) for r in reqs]
+    assert got[2].chosen == planner.paths_at(danger, 1.0, [fixed])[0]
+    assert got[2].chosen != planner.paths_at(danger, 0.0, [fixed])[0]
+    assert planner.choose(danger, reqs, search="exact", criterion="distance") == [
+        larac(danger, r, psi, cost_mode, "distance") for r in reqs]
+    assert planner.choose(danger, reqs, search="larac", criterion="distance") == [
+        larac(danger, r, psi, cost_mode, "distance", True) for r in reqs]
+    assert planner.choose(danger, reqs, search="larac") == [
+        larac(danger, r, psi, cost_mode, "risk", True) for r in reqs]
