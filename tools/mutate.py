@@ -35,9 +35,12 @@ TESTS: dict[str, list[str]] = {
     # simulate.py: the hand-computed and reference-model checks, and test_simulate.py's
     # tests on the small scenario; its paper-scenario fixture (three paper runs, minutes on
     # a loaded machine) would be paid again by every surviving mutant
-    # (and test_simulate_ahead.py: the replans searched ahead, `_Ahead`)
+    # (and test_simulate_ahead.py / _schedule.py / test_comms.py: the replans searched
+    # ahead, the planner changes in flight, the runs with a [comms] link)
     "mission_planner/simulate.py": ["tests/mission_planner/test_model_reference.py",
                                     "tests/mission_planner/test_simulate_ahead.py",
+                                    "tests/mission_planner/test_simulate_schedule.py",
+                                    "tests/mission_planner/test_comms.py",
                                     *(f"tests/mission_planner/test_simulate.py::test_{t}" for t in (
                                         "bound_mode_whole_trip_fits",
                                         "same_seed_same_output_lethal",
@@ -49,7 +52,8 @@ TESTS: dict[str, list[str]] = {
                                         "run_labels",
                                         "run_config_from_scenario_keeps_what_is_not_overridden",
                                         "run_config_from_scenario_takes_a_w_override",
-                                        "a_uav_shot_down_stops_where_it_was_hit"))],
+                                        "a_uav_shot_down_stops_where_it_was_hit",
+                                        "mission_planner_plans_with_every_setting_of_the_run"))],
     # the budget ellipse's pruning and the threads are sweep.py's; test_ellipse.py checks
     # that neither changes a result
     "mission_planner/sweep.py": ["tests/mission_planner/test_sweep.py",

@@ -209,3 +209,33 @@ def test_a_uav_shot_down_stops_where_it_was_hit(tmp_path, caplog) -> None:
     shots = [m.getMessage() for m in caplog.records if "shot down" in m.getMessage()]
     assert shots == [f"t={5.0 * (len(r.uavs[0].path) - 1):.1f} s: UAV 1 shot down over "
                      f"{r.uavs[0].path[-1]}" for r in lost]
+
+
+@pytest.mark.parametrize("planner", [
+    PlannerConfig(bound=1.3, w_step=0.25, criterion="distance", search="sweep",
+                  cost="survival", psi=0.04),
+    PlannerConfig(bound=1.2, criterion="risk", search="exact"),
+])
+def test_mission_planner_plans_with_every_setting_of_the_run(planner: PlannerConfig) -> None:
+    """MissionPlanner.plan is the planner of the run's [planner] settings: its psi (or the
+    scenario's uniform psi), cost, w step, criterion and search."""
+    import numpy as np
+
+    from mission_planner.habitat import uniform_psi
+    from mission_planner.simulate import MissionPlanner
+    from mission_planner.sweep import Planner, PlanRequest, l_min
+
+    small = load_scenario("small")
+    mp = MissionPlanner(small, RunConfig(planner))
+    assert mp.scenario is small
+    psi = planner.psi if planner.psi is not None else uniform_psi(small.grid, small.threat)
+    assert mp.psi == psi
+    danger = np.random.default_rng(4).random((small.grid.ny, small.grid.nx)) ** 2
+    s, g = (0, 0), (small.grid.nx - 1, small.grid.ny - 2)
+    reqs = [PlanRequest(s, g, planner.bound * l_min(s, g))]
+    want = Planner(psi, planner.cost).choose(danger, reqs, w=planner.w, w_step=planner.w_step,
+                                             criterion=planner.criterion,
+                                             search=planner.search)
+    assert mp.plan(danger, reqs) == want
+    default = Planner(psi).choose(danger, reqs)
+    assert want != default  # the settings matter on this map
