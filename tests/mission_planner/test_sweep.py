@@ -134,6 +134,8 @@ def test_start_at_goal_is_a_one_cell_plan() -> None:
     planner = Planner(0.1)
     (plan,) = planner.paths_at(np.zeros((4, 4)), 0.5, [PlanRequest((2, 2), (2, 2))])
     assert plan.path == [(2, 2)] and plan.length == 0.0 and plan.safety == 1.0
+    assert [plan.w, plan.length, plan.danger_sum, plan.cost, plan.safety, plan.risk] == [
+        0.5, 0.0, 0.0, 0.0, 1.0, 0.0]
 
 
 def _plan(w: float, length: float, dsum: float) -> PathPlan:
@@ -152,8 +154,21 @@ def test_select_criteria_and_fallback() -> None:
 
 
 def test_planner_rejects_bad_psi() -> None:
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="^psi must be positive$"):
         Planner(0.0)
+    with pytest.raises(ValueError, match="^unknown criterion 'fastest'$"):
+        select([_plan(1.0, 9.0, 0.1)], 8.0, "fastest")
+
+
+def test_survival_cost_paths_are_the_least_cost_paths_of_that_mode() -> None:
+    danger, goal, starts = ODD_DANGER, (9, 5), [(0, 4), (0, 0), (3, 9)]
+    reqs = [PlanRequest(s, goal) for s in starts]
+    planner = Planner(0.05, cost_mode="survival")
+    for w in (1.0, 0.5):
+        ncost, step = node_costs(danger, w, "survival"), (1.0 - w) * 0.05
+        for req, plan in zip(reqs, planner.paths_at(danger, w, reqs), strict=True):
+            assert math.isclose(plan.cost, astar(ncost, step, req.start, goal).cost,
+                                rel_tol=1e-9, abs_tol=1e-12)
 
 
 # a 10 x 10 map on which the budget ellipse alone does not prove most swept paths
@@ -206,7 +221,12 @@ def test_requests_to_several_goals_get_the_paths_they_get_alone() -> None:
         assert ch.chosen.path[0] == req.start and ch.chosen.path[-1] == req.goal
 
 
-def test_pruned_sweep_searches_again_exactly_the_weights_it_cannot_prove() -> None:
+# a map of low, even danger: there the proof holds at most w thanks to w * R1 alone
+EVEN_DANGER = 0.05 + 0.1 * np.random.default_rng(3).random((10, 10)) ** 3
+
+
+@pytest.mark.parametrize("danger", [ODD_DANGER, EVEN_DANGER], ids=["odd", "even"])
+def test_pruned_sweep_searches_again_exactly_the_weights_it_cannot_prove(danger) -> None:
     """The count of whole-grid re-searches, derived from the rule (docs/model.md): at each
     w < 1 the path found in the budget ellipse is searched again over the whole grid when
     it fits and its cost exceeds step * budget + w * R1, R1 the whole grid's w = 1 cost."""
@@ -214,15 +234,18 @@ def test_pruned_sweep_searches_again_exactly_the_weights_it_cannot_prove() -> No
     from mission_planner.search import tree_walks
 
     psi, r = 0.05, ODD_REQUEST
-    region = budget_region(ODD_DANGER.shape, r.goal, [(r.start, r.budget)])
-    ((_, r1, _),) = tree_walks(ODD_DANGER, 1.0, 0.0, r.goal, [r.start])
-    again = 0
+    region = budget_region(danger.shape, r.goal, [(r.start, r.budget)])
+    ((_, r1, _),) = tree_walks(danger, 1.0, 0.0, r.goal, [r.start])
+    again = without_r1 = 0
     for w in sweep_weights(0.1)[1:]:
         step = (1.0 - w) * psi
-        ((_, cost, length),) = tree_walks(ODD_DANGER, w, step, r.goal, [r.start], region)
-        again += length <= r.budget + BUDGET_EPS and cost > step * r.budget + w * r1
-    assert again >= 2  # the map was chosen for it: several weights are searched again
-    (ch,) = Planner(psi, prune=True, workers=1).choose(ODD_DANGER, [r])
+        ((_, cost, length),) = tree_walks(danger, w, step, r.goal, [r.start], region)
+        fits = length <= r.budget + BUDGET_EPS
+        again += fits and cost > step * r.budget + w * r1
+        without_r1 += fits and cost > step * r.budget
+    assert again >= 2  # the maps were chosen for it: several weights are searched again
+    assert without_r1 > again or danger is ODD_DANGER  # and R1 matters on the even one
+    (ch,) = Planner(psi, prune=True, workers=1).choose(danger, [r])
     assert ch.searches == 11 + again
 
 
