@@ -388,6 +388,8 @@ def test_set_current_goes_legacy_at_once_when_the_command_is_unsupported() -> No
     (lambda c: c.clear(1), "fence clear"),
     (lambda c: c.clear(255), "all clear"),
     (lambda c: c.clear(7), "7 clear"),  # a type without a name: its number
+    (lambda c: c.download(), "mission download"),
+    (lambda c: c.download(7), "7 download"),
     (lambda c: c.set_current(3), "set current item 3"),
 ])
 def test_a_silent_vehicle_times_out_naming_the_operation(call, what: str) -> None:
