@@ -44,6 +44,7 @@ from mavplan.experiments.spec import load_spec
 from mavplan.experiments.tasks import Task, configure, expand, run_batch
 from mission_planner.search import warm_up
 from mission_planner.simulate import simulate
+from mission_planner.sweep import THREADS_ENV
 
 
 def _tasks(seeds: int) -> list[Task]:
@@ -52,13 +53,21 @@ def _tasks(seeds: int) -> list[Task]:
 
 def _plain_loop(tasks: list[Task]) -> tuple[float, float]:
     """(wall seconds, CPU seconds) of the same simulate calls in this process (its main
-    thread's, from /proc as for the workers)."""
+    thread's, from /proc as for the workers), planning on one thread as a worker does."""
     warm_up()
-    t0, c0 = time.perf_counter(), _schedstat(os.getpid())[0]
-    for t in tasks:
-        sc, cfg = configure(t)
-        simulate(sc, cfg)
-    return time.perf_counter() - t0, _schedstat(os.getpid())[0] - c0
+    saved = os.environ.get(THREADS_ENV)
+    os.environ[THREADS_ENV] = "1"
+    try:
+        t0, c0 = time.perf_counter(), _schedstat(os.getpid())[0]
+        for t in tasks:
+            sc, cfg = configure(t)
+            simulate(sc, cfg)
+        return time.perf_counter() - t0, _schedstat(os.getpid())[0] - c0
+    finally:
+        if saved is None:
+            os.environ.pop(THREADS_ENV, None)
+        else:
+            os.environ[THREADS_ENV] = saved
 
 
 def _parent_cpu() -> float:

@@ -55,8 +55,15 @@ def budget_for(bound: float, l_min: float, flown: float) -> float:
     return bound * l_min - flown
 
 
+THREADS_ENV = "MAVPLAN_PLANNER_THREADS"
+
+
 def default_workers() -> int:
-    """Threads for independent searches: the cores, at most 4."""
+    """Threads for independent searches: `MAVPLAN_PLANNER_THREADS` if set (a campaign's
+    worker processes set 1: their parallelism is the processes), else the cores, at most 4."""
+    raw = os.environ.get(THREADS_ENV, "").strip()
+    if raw.isdigit() and int(raw) > 0:
+        return int(raw)
     return max(1, min(4, os.cpu_count() or 1))
 
 

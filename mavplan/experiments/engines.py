@@ -52,8 +52,13 @@ class Engine(Protocol):
 
 
 def _init_worker() -> None:
-    """Ctrl-C is the parent's to handle; load the search kernels once."""
+    """Ctrl-C is the parent's to handle; plan on one thread (the campaign's parallelism is
+    its worker processes: `--workers N` uses N cores, and threads on top of them would
+    only contend); load the search kernels once."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    from mission_planner.sweep import THREADS_ENV
+
+    os.environ[THREADS_ENV] = "1"
     from mission_planner.search import warm_up
 
     warm_up()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -301,3 +302,15 @@ def test_choose_hands_bounded_requests_to_the_search_asked_for(cost_mode: str) -
         larac(danger, r, psi, cost_mode, "distance", True) for r in reqs]
     assert planner.choose(danger, reqs, search="larac") == [
         larac(danger, r, psi, cost_mode, "risk", True) for r in reqs]
+
+
+def test_planner_threads_follow_the_environment(monkeypatch: pytest.MonkeyPatch) -> None:
+    from mission_planner.sweep import THREADS_ENV, default_workers
+
+    monkeypatch.setenv(THREADS_ENV, "1")
+    assert default_workers() == 1
+    assert Planner(0.01).workers == 1
+    monkeypatch.setenv(THREADS_ENV, "3")
+    assert default_workers() == 3
+    monkeypatch.setenv(THREADS_ENV, "zero")
+    assert default_workers() == max(1, min(4, os.cpu_count() or 1))
