@@ -13,6 +13,10 @@ Measures, on the same tasks (the first `BENCH_EXPERIMENT_SEEDS` habitats of the 
   CPU seconds per task (the same for 1 and 2 workers: no work added per worker), their
   busy fraction (inside batches over the wall time) and their share of those seconds
   spent waiting for a core (from /proc/PID/schedstat: the machine's other load);
+- the machine's own ceiling: the same calls split in two halves (alternate tasks) and run
+  by two bare processes at once, no engine, no pipes, no Parquet: the speed-up of that pair
+  over the plain loop is the most any engine could get from two cores on this machine,
+  and the engine's speed-up is reported as a fraction of it;
 - a Dask scheduler and two workers started here as processes on 127.0.0.1, on the first
   `BENCH_EXPERIMENT_DASK_SEEDS` habitats (default 6 -> 24 tasks): wall time, and whether
   its Parquet content (sorted) is identical to the local engine's for those tasks.
@@ -25,6 +29,7 @@ docs/benchmarks.md).
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import resource
 import shutil
@@ -68,6 +73,24 @@ def _plain_loop(tasks: list[Task]) -> tuple[float, float]:
             os.environ.pop(THREADS_ENV, None)
         else:
             os.environ[THREADS_ENV] = saved
+
+
+def _bare_half(tasks: list[Task]) -> tuple[float, float]:
+    """In a bare child process: (wall, CPU) seconds of a plain loop over `tasks`."""
+    return _plain_loop(tasks)
+
+
+def _bare_pair(tasks: list[Task]) -> tuple[float, float]:
+    """(wall seconds until both halves are done, their CPU seconds) of two bare processes
+    running alternate tasks at once; the processes are started and warmed first, outside
+    the time."""
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(2) as pool:
+        pool.map(_bare_half, [[], []])      # spawn, import, load the kernels
+        t0 = time.perf_counter()
+        halves = pool.map(_bare_half, [tasks[0::2], tasks[1::2]], chunksize=1)
+        wall = time.perf_counter() - t0
+    return wall, sum(cpu for _, cpu in halves)
 
 
 def _parent_cpu() -> float:
@@ -213,6 +236,11 @@ def run() -> None:
     loop_s, loop_cpu = _plain_loop(tasks)
     print(f"plain loop of simulate: {loop_s:.1f} s ({n / loop_s:.2f} tasks/s), CPU "
           f"{loop_cpu:.1f} s", flush=True)
+    bare_s, bare_cpu = _bare_pair(tasks)
+    print(f"two bare processes, alternate tasks, no engine: {bare_s:.1f} s "
+          f"({n / bare_s:.2f} tasks/s), CPU {bare_cpu:.1f} s ({1000 * bare_cpu / n:.0f} ms per "
+          f"task, {bare_cpu / loop_cpu:.3f} of the loop's): the machine's ceiling for two "
+          f"cores is {loop_s / bare_s:.2f}x", flush=True)
     work = Path(tempfile.mkdtemp(prefix="bench-experiment-"))
     try:
         res: dict[int, Run] = {}
@@ -225,6 +253,9 @@ def run() -> None:
         one, two = res[1], res[2]
         print(f"speed-up 2 workers / 1 worker: {one.wall_s / two.wall_s:.2f}x (target >= 1.8x;"
               f" with start-up {(one.wall_s + one.startup_s) / (two.wall_s + two.startup_s):.2f}x)")
+        print(f"two bare processes over the plain loop, same run: {loop_s / bare_s:.2f}x; "
+              f"2 workers over the loop {loop_s / two.wall_s:.2f}x = "
+              f"{100 * bare_s / two.wall_s:.0f}% of that ceiling")
         print(f"overhead per task, 1 worker vs plain loop: "
               f"{100 * (one.wall_s - loop_s) / loop_s:+.1f}% "
               f"({(one.wall_s - loop_s) / n * 1000:+.0f} ms per task; target < 5%)")
