@@ -179,6 +179,8 @@ class _Retry:
 
     `sent(fresh=True)` marks a new message whose answer may be timed; `heard(sample=True)`
     is that answer (sampled unless the message had to be re-sent: Karn's rule).
+    `sent(fresh=False)` is the same message again (e.g. an item answering the vehicle's
+    re-request): its answer is ambiguous as well, so it gives no sample.
     """
 
     client: MissionClient
@@ -204,6 +206,8 @@ class _Retry:
         if fresh:
             self.first_send = now
             self.resent = False
+        else:
+            self.resent = True
 
     def heard(self, sample: bool = False) -> None:
         now = self.client.conn.now()

@@ -563,3 +563,34 @@ def test_each_upload_recovered_by_download_is_counted_and_reported(caplog) -> No
     assert calls[-1] == (7, 7)
     assert r.client.stats.recovered_by_download == 2
     assert "no final MISSION_ACK; downloading to check the upload" in caplog.messages
+
+
+def test_an_item_sent_again_for_a_vehicle_re_request_gives_no_round_trip_sample() -> None:
+    """Karn's rule for the vehicle's own re-requests: item 2 reaches the vehicle, which
+    asks for it once more before asking for item 3 (as when its timer beat ours); the
+    round trip from the first copy of item 2 to request 3 is two exchanges, not one, and
+    must stay out of the estimate."""
+    r = sim_rig(LinkConfig(latency_ms=5.0))
+    samples: list[float] = []
+    sample = r.client.rtt.sample
+
+    def record(rtt: float) -> None:
+        samples.append(rtt)
+        sample(rtt)
+
+    r.client.rtt.sample = record  # type: ignore[method-assign]
+    receive = r.vehicle._on_mission_item_int
+    asked_again = []
+
+    def re_request_item_2(msg, sender, mtype) -> None:
+        if int(msg.seq) == 2 and not asked_again:
+            asked_again.append(True)
+            r.vehicle._request()  # "lost" item 2: ask for it again at once
+            return
+        receive(msg, sender, mtype)
+
+    r.vehicle._on_mission_item_int = re_request_item_2
+    items = make_mission(6)
+    r.client.upload(items)
+    assert asked_again and r.vehicle.plans[0] == items
+    assert samples and max(samples) < 0.015  # one round trip is 10 ms on this link
