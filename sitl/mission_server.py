@@ -11,6 +11,9 @@ PX4 (docs/protocol.md#px4-vehicle-side, docs/missions.md#frames, docs/missions.m
   fixed period); the transfer is abandoned after `timeout_s` (5 s) without any message
   from the partner;
 - out-of-order items are dropped silently (the retry re-requests the expected seq);
+- a GCS's MISSION_ACK ends a download only if it is of the download's plan type, and an
+  upload only if it is OPERATION_CANCELLED (UNSUPPORTED toggles INT mode, anything else
+  is ignored); a download request of another plan type is ignored;
 - exactly one final ACK, carrying opaque_id = PX4's running CRC32 of the items; a
   duplicate last item after completion is re-ACKed with the same opaque_id;
 - the active plan is swapped only when the upload is complete; an upload whose CRC equals
@@ -398,15 +401,27 @@ class MissionServer:
         if x is None or x.partner != partner:
             self.stats.stray += 1
             return
-        x.last_recv = now
+        mtype = int(getattr(msg, "mission_type", 0) or 0)
         if x.kind == "download":
+            # PX4 ends a download only on an ACK of its own plan type: a late copy of the
+            # previous download's final ACK must not end the next one
+            if mtype != x.mission_type:
+                self.stats.stray += 1
+                return
+            x.last_recv = now
             self._xfer = None
             return
+        x.last_recv = now
         if msg.type == UNSUPPORTED:  # the GCS does not do INT: toggle, as PX4 does
             self._int_mode = not self._int_mode
             self._request(x, now)
             return
-        self._xfer = None  # cancelled or failed by the GCS: the stored plan is unchanged
+        if msg.type == OPERATION_CANCELLED:  # the stored plan is unchanged
+            self._xfer = None
+            return
+        # PX4 only logs any other ACK during an upload (e.g. a late copy of a download's
+        # final ACCEPTED): the upload goes on
+        self.stats.stray += 1
 
     # ------------------------------------------------------------------ download
     def _on_request_list(self, msg: Any, now: float) -> None:
@@ -438,11 +453,15 @@ class MissionServer:
         if x is None or x.kind != "download" or x.partner != partner:
             self.stats.stray += 1
             return
-        x.last_recv = now
         mtype = int(getattr(msg, "mission_type", 0) or 0)
+        if mtype != x.mission_type:
+            # PX4 ignores a request of another plan type (a late copy from the previous
+            # download) without ending this one
+            self.stats.stray += 1
+            return
+        x.last_recv = now
         seq = int(msg.seq)
-        if mtype != x.mission_type or not (seq == x.next_seq or seq == x.next_seq - 1) \
-                or seq >= x.count:
+        if not (seq == x.next_seq or seq == x.next_seq - 1) or seq >= x.count:
             self._ack(partner, ERROR, x.mission_type)
             self._xfer = None
             return

@@ -279,3 +279,50 @@ def test_count_zero_clears_and_set_current_checks_range(h: Harness,
     assert h.current == 2 and "Not in list" in h.texts[-1]
     out = h.rx(M.MAVLink_mission_count_message(1, 1, 0, 0, 0))
     assert out[0].type == ACCEPTED and h.srv.plans[MISSION].count == 0
+
+
+def _fence(n: int = 4) -> list[MissionItem]:
+    return [MissionItem(seq=k, frame=0, command=5001, current=0, autocontinue=0, param1=n,
+                        param2=0.0, param3=0.0, param4=0.0, x=473980000 + (k % 2) * 1000,
+                        y=85460000 + (k // 2) * 1000, z=0.0, mission_type=FENCE)
+            for k in range(n)]
+
+
+def test_a_late_ack_of_the_mission_download_does_not_end_the_fence_download(
+        h: Harness, mission: list[MissionItem]) -> None:
+    """PX4 ends a download only on an ACK of its plan type: the mission download's final
+    ACK arriving late (reordered) leaves the fence download running."""
+    h.upload(mission)
+    h.upload(_fence(), FENCE)
+    h.rx(M.MAVLink_mission_request_list_message(1, 1, FENCE))
+    assert h.rx(M.MAVLink_mission_request_int_message(1, 1, 0, FENCE))[0].seq == 0
+    assert h.rx(M.MAVLink_mission_ack_message(1, 1, ACCEPTED, MISSION, 0)) == []
+    out = h.rx(M.MAVLink_mission_request_int_message(1, 1, 1, FENCE))
+    assert [(m.get_type(), m.seq, m.mission_type) for m in out] == [
+        ("MISSION_ITEM_INT", 1, FENCE)]
+    h.rx(M.MAVLink_mission_ack_message(1, 1, ACCEPTED, FENCE, 0))
+    assert not h.srv.busy
+
+
+def test_a_late_request_of_another_plan_type_is_ignored_in_a_download(
+        h: Harness, mission: list[MissionItem]) -> None:
+    h.upload(mission)
+    h.upload(_fence(), FENCE)
+    h.rx(M.MAVLink_mission_request_list_message(1, 1, FENCE))
+    stale = M.MAVLink_mission_request_int_message(1, 1, len(mission) - 1, MISSION)
+    assert h.rx(stale) == [] and h.srv.busy
+    assert h.rx(M.MAVLink_mission_request_int_message(1, 1, 0, FENCE))[0].seq == 0
+
+
+@pytest.mark.parametrize("result", [ACCEPTED, ERROR])
+def test_an_upload_goes_on_after_an_ack_that_does_not_cancel_it(
+        h: Harness, mission: list[MissionItem], result: int) -> None:
+    """PX4 only logs an ACK other than CANCELLED / UNSUPPORTED during an upload (e.g. a late
+    copy of a download's final ACCEPTED); CANCELLED ends it."""
+    h.rx(M.MAVLink_mission_count_message(1, 1, len(mission), MISSION, 0))
+    h.rx(item_msg(mission[0]))
+    assert h.rx(M.MAVLink_mission_ack_message(1, 1, result, FENCE, 0)) == [] and h.srv.busy
+    out = h.rx(item_msg(mission[1]))
+    assert [(m.get_type(), m.seq) for m in out] == [("MISSION_REQUEST_INT", 2)]
+    h.rx(M.MAVLink_mission_ack_message(1, 1, M.MAV_MISSION_OPERATION_CANCELLED, MISSION, 0))
+    assert not h.srv.busy and h.srv.plans[MISSION].count == 0
