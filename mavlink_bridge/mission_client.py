@@ -23,9 +23,9 @@ there. The rules that make it so:
 * An error ack is final only if the vehicle does not go on requesting items within a
   settling time (PX4 answers a duplicated MISSION_COUNT with ERROR without resetting the
   transfer, docs/protocol.md#px4-vehicle-side; ArduPilot keeps going after an error ack, 1.6).
-  Before the
-  first request an error usually means the vehicle is still in a download whose final ACK
-  was lost: we send it an ACK to end that, then MISSION_COUNT again.
+  An error before the first request that the re-sent MISSION_COUNT gets again means the
+  vehicle is still in a download whose final ACK was lost: we send it an ACK to end that,
+  then MISSION_COUNT again once a delayed copy of that ACK can no longer overtake it.
 * Final ACK lost: re-sending the last item makes PX4 re-send its ACK; if the vehicle does
   not answer a few re-sends, we download the plan and compare (asking the vehicle, not
   failing).
@@ -195,6 +195,8 @@ class _Retry:
     heard_any: bool = False
     heard_at: float = 0.0
     """When the vehicle last answered (or the step started)."""
+    not_before: float = 0.0
+    """No re-send before this time (MissionClient._upload_once: after a cancel)."""
 
     def __post_init__(self) -> None:
         now = self.client.conn.now()
@@ -222,7 +224,7 @@ class _Retry:
 
     @property
     def due(self) -> float:
-        return self.last_send + self.client.rtt.rto
+        return max(self.last_send + self.client.rtt.rto, self.not_before)
 
     def silent_for(self) -> float:
         return self.client.conn.now() - self.heard_at
@@ -369,6 +371,7 @@ class MissionClient:
         sent_ahead = [-1]
         sent_last = n == 0
         pending_error: tuple[int, float] | None = None
+        first_error_at: float | None = None
         confirms = 0
         if progress:
             progress(0, n)
@@ -413,9 +416,13 @@ class MissionClient:
             other = int(getattr(msg, "mission_type", 0))
             if other != mtype:
                 self.stats.stale += 1
-                if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
-                    # a phantom upload from one of our stale MISSION_COUNTs: cancel it
+                if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST") and requested < 0:
+                    # a phantom upload from one of our stale MISSION_COUNTs: cancel it.
+                    # Once the vehicle asks for our items it is in our upload, and such a
+                    # request is a late copy: a cancel would end our upload (PX4 takes a
+                    # CANCELLED of any plan type during an upload)
                     self._ack(other, mavlink.MAV_MISSION_OPERATION_CANCELLED)
+                    retry.not_before = now + self._hold()
                 continue
             if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
                 seq = int(msg.seq)
@@ -448,13 +455,22 @@ class MissionClient:
                 retry.heard()
                 if pending_error is None:
                     pending_error = (result, now + self._settle_time())
-                if requested < 0:
-                    # probably a download whose final ACK got lost: end it (the vehicle
-                    # only takes an ACK of that download's plan type), then re-count
+                if requested < 0 and first_error_at is None:
+                    # a late copy of the previous upload's last item, refused by a vehicle
+                    # already in this upload, or a download whose final ACK got lost: the
+                    # re-sent MISSION_COUNT tells which
+                    first_error_at = now
+                elif first_error_at is not None and requested < 0 \
+                        and retry.last_send > first_error_at:
+                    # refused again: a download whose final ACK got lost. End it (the
+                    # vehicle only takes an ACK of that download's plan type), then re-count
                     for t in dict.fromkeys((mtype, self._last_download_type)):
                         if t is not None:
                             self._ack(t, mavlink.MAV_MISSION_OPERATION_CANCELLED)
                     state["last"] = send_count
+                    # a delayed copy of a cancel reaching the vehicle after the next
+                    # MISSION_COUNT would end that upload: let the copies arrive first
+                    retry.not_before = now + self._hold()
                 self.stats.error_acks_ignored += 1
             # a MISSION_COUNT from the vehicle during an upload is a stale duplicate
 

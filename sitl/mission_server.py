@@ -13,7 +13,8 @@ PX4 (docs/protocol.md#px4-vehicle-side, docs/missions.md#frames, docs/missions.m
 - out-of-order items are dropped silently (the retry re-requests the expected seq);
 - a GCS's MISSION_ACK ends a download only if it is of the download's plan type, and an
   upload only if it is OPERATION_CANCELLED (UNSUPPORTED toggles INT mode, anything else
-  is ignored); a download request of another plan type is ignored;
+  is ignored); a download request of another plan type is ignored, an uploaded item of
+  another plan type is answered ERROR and the upload goes on;
 - exactly one final ACK, carrying opaque_id = PX4's running CRC32 of the items; a
   duplicate last item after completion is re-ACKed with the same opaque_id;
 - the active plan is swapped only when the upload is complete; an upload whose CRC equals
@@ -315,7 +316,10 @@ class MissionServer:
             return
         x.last_recv = now
         if mtype != x.mission_type:
-            self._fail(x, ERROR)
+            # PX4 answers ERROR and goes on with the transfer: typically a late copy of the
+            # previous upload's last item
+            self.stats.stray += 1
+            self._ack(partner, ERROR, x.mission_type)
             return
         if msg.seq != x.next_seq:
             self.stats.out_of_order_items += 1

@@ -594,3 +594,94 @@ def test_an_item_sent_again_for_a_vehicle_re_request_gives_no_round_trip_sample(
     r.client.upload(items)
     assert asked_again and r.vehicle.plans[0] == items
     assert samples and max(samples) < 0.015  # one round trip is 10 ms on this link
+
+
+def _cancels_seen(r) -> list:
+    """MISSION_ACK(OPERATION_CANCELLED)s the vehicle receives, with their arrival times."""
+    seen: list = []
+    handle = r.vehicle.handle
+
+    def spy(msg) -> None:
+        if (msg.get_type() == "MISSION_ACK"
+                and int(msg.type) == mavlink.MAV_MISSION_OPERATION_CANCELLED):
+            seen.append((r.sched.now(), int(msg.mission_type)))
+        handle(msg)
+
+    r.vehicle.handle = spy  # type: ignore[method-assign]
+    return seen
+
+
+def test_an_error_before_the_first_request_does_not_cancel_an_upload_the_vehicle_is_in(
+        ) -> None:
+    """The vehicle started the upload (its request lost) and refused a late item of the
+    previous upload with ERROR: the re-sent MISSION_COUNT brings the request, and no
+    cancel is sent (PX4 ends an upload on a CANCELLED of any plan type)."""
+    r = sim_rig()
+    r.client.upload(make_mission(4))
+    cancels = _cancels_seen(r)
+    count = r.vehicle._on_mission_count
+    first = []
+
+    def start_silently_then_refuse(msg, sender, mtype) -> None:
+        if first:
+            count(msg, sender, mtype)
+            return
+        first.append(True)
+        request = r.vehicle._request
+        r.vehicle._request = lambda: None  # type: ignore[method-assign]
+        count(msg, sender, mtype)  # in the upload; its request is lost
+        r.vehicle._request = request  # type: ignore[method-assign]
+        r.vehicle._ack(sender, mtype, mavlink.MAV_MISSION_ERROR)
+
+    r.vehicle._on_mission_count = start_silently_then_refuse
+    items = make_mission(7, salt=1)
+    r.client.upload(items)
+    assert first and r.vehicle.plans[0] == items
+    assert cancels == [] and r.client.stats.upload_restarts == 0
+
+
+def test_a_vehicle_stuck_in_a_download_is_cancelled_and_the_count_waits_for_late_copies(
+        ) -> None:
+    """Refused twice before any request: the client cancels the download, and the next
+    MISSION_COUNT leaves the link's reordering delay (reorder_hold) for a delayed copy of
+    the cancel to arrive first."""
+    r = sim_rig(LinkConfig(latency_ms=5.0))
+    r.client.upload(make_mission(4))
+    r.vehicle.state, r.vehicle.partner, r.vehicle.mtype = "sending", (245, 190), 0
+    cancels = _cancels_seen(r)
+    counts: list[float] = []
+    count = r.vehicle._on_mission_count
+
+    def record(msg, sender, mtype) -> None:
+        counts.append(r.sched.now())
+        count(msg, sender, mtype)
+
+    r.vehicle._on_mission_count = record
+    items = make_mission(7, salt=1)
+    r.client.upload(items)
+    assert r.vehicle.plans[0] == items
+    assert cancels and len(counts) >= 3
+    after = [t for t in counts if t > cancels[0][0]]
+    assert after and after[0] - cancels[0][0] >= r.client.timing.reorder_hold - 1e-9
+
+
+def test_a_late_request_of_another_plan_type_mid_upload_is_not_cancelled() -> None:
+    """Once the vehicle asks for our items, a request of another plan type is a late copy
+    (of the mission's last request during a fence upload): cancelling it would end ours."""
+    r = sim_rig()
+    r.client.upload(make_mission(5))
+    cancels = _cancels_seen(r)
+    request = r.vehicle._request
+    late = []
+
+    def with_a_late_copy() -> None:
+        request()
+        if r.vehicle.mtype == 1 and r.vehicle.expected == 1 and not late:
+            late.append(True)
+            r.vehicle.conn.mav.mission_request_int_send(245, 190, 4, 0)
+
+    r.vehicle._request = with_a_late_copy  # type: ignore[method-assign]
+    fence = [MissionItem(**{**it.__dict__, "command": 5001, "param1": 4.0, "frame": 0,
+                            "mission_type": 1}) for it in make_mission(4, mission_type=1)]
+    r.client.upload(fence)
+    assert late and r.vehicle.plans[1] == fence and cancels == []

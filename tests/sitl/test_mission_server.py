@@ -326,3 +326,20 @@ def test_an_upload_goes_on_after_an_ack_that_does_not_cancel_it(
     assert [(m.get_type(), m.seq) for m in out] == [("MISSION_REQUEST_INT", 2)]
     h.rx(M.MAVLink_mission_ack_message(1, 1, M.MAV_MISSION_OPERATION_CANCELLED, MISSION, 0))
     assert not h.srv.busy and h.srv.plans[MISSION].count == 0
+
+
+def test_a_late_item_of_the_mission_is_refused_and_the_fence_upload_goes_on(
+        h: Harness, mission: list[MissionItem]) -> None:
+    """PX4 answers an item of another plan type with ERROR without ending the transfer
+    (a late copy of the mission's last item reaching the vehicle in the fence upload)."""
+    h.upload(mission)
+    fence = _fence()
+    h.rx(M.MAVLink_mission_count_message(1, 1, len(fence), FENCE, 0))
+    out = h.rx(item_msg(mission[-1]))
+    assert [(m.get_type(), m.type, m.mission_type) for m in out] == [
+        ("MISSION_ACK", ERROR, FENCE)]
+    assert h.srv.busy
+    for it in fence[:-1]:
+        assert h.rx(item_msg(it))[-1].seq == it.seq + 1
+    assert h.rx(item_msg(fence[-1]))[0].type == ACCEPTED
+    assert h.srv.plans[FENCE].count == len(fence)
