@@ -68,7 +68,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="clock of the mission protocol timers (default wall)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="stop after S simulated seconds, at the first physics step that "
-                        "reaches S (default: run until interrupted)")
+                        "reaches S; with --lockstep also after S wall-clock seconds, "
+                        "whichever comes first (simulated time waits for the agents there, "
+                        "and with none connected never advances) (default: run until "
+                        "interrupted)")
     p.add_argument("--status-every", type=float, default=5.0, metavar="S",
                    help="seconds between status lines when stdout is not a terminal")
     p.add_argument("--autopilot", default="px4", metavar="LIST",
@@ -209,7 +212,10 @@ def run(args: argparse.Namespace) -> int:
                     print(line, file=out, flush=True)
             return False
 
-        fleet.run(until=_status, max_sim_s=args.duration)
+        # lockstep holds simulated time until every agent acknowledges: the wall clock
+        # bounds the run too, or it would never end without agents
+        fleet.run(until=_status, max_sim_s=args.duration,
+                  max_wall_s=args.duration if opts.lockstep else None)
     finally:
         for s, h in old.items():
             signal.signal(s, h)

@@ -77,3 +77,16 @@ def test_bad_flags_and_busy_ports_are_one_line_errors() -> None:
         blocker.close()
     assert res.returncode == 2 and "--base-port" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
+
+
+
+def test_lockstep_with_no_agent_stops_after_the_duration_in_wall_seconds() -> None:
+    """Lockstep holds simulated time at step 0 until an agent acknowledges; with none
+    connected --duration stops the run after that many wall-clock seconds (it used to
+    run until killed: the timeout below)."""
+    base = free_udp_block(3)
+    res = subprocess.run([sys.executable, "-m", "mavplan", "sitl", "small", "--lockstep",
+                          "--duration", "0.3", "--base-port", str(base)],
+                         cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=30)
+    assert res.returncode == 0, res.stderr
+    assert "lockstep" in res.stdout and "stopped: t=     0.0s" in res.stdout
