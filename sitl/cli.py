@@ -33,6 +33,10 @@ from sitl.flight_models import MODELS
 from sitl.personality import AUTOPILOT_NAMES
 
 
+RETRY_TIMERS = {"adaptive": True, "px4": False}
+"""--retry: name -> FleetOptions.adaptive_retry."""
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", metavar="SCENARIO", help="bundled name or path to a .toml file")
     p.add_argument("--speedup", type=float, default=1.0, metavar="X",
@@ -66,6 +70,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="physics step in simulated seconds (default 0.02)")
     p.add_argument("--protocol-clock", choices=("wall", "sim"), default="wall",
                    help="clock of the mission protocol timers (default wall)")
+    p.add_argument("--retry", default="adaptive", metavar="adaptive|px4",
+                   help="re-request timer of the PX4 vehicles' mission server in an upload: "
+                        "adaptive (default: after SRTT + 4 RTTVAR of the measured round "
+                        "trip, 20 ms to 250 ms, docs/protocol.md \"Transfer timing\") or px4 "
+                        "(PX4's fixed 250 ms); ArduPilot vehicles keep ArduPilot's timer")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="stop after S simulated seconds, at the first physics step that "
                         "reaches S; with --lockstep also after S wall-clock seconds, "
@@ -136,6 +145,8 @@ def options_from_args(args: argparse.Namespace, n: int = 1) -> FleetOptions:
         raise InputError(f"--duration {args.duration}: must be > 0 s")
     if not (math.isfinite(args.status_every) and args.status_every > 0):
         raise InputError(f"--status-every {args.status_every}: must be > 0 s")
+    if args.retry not in RETRY_TIMERS:
+        raise InputError(f"--retry {args.retry}: choose from {', '.join(RETRY_TIMERS)}")
     link = link_config_from_args(args)
     if link.range_m is not None:
         raise InputError("--link-range: a range limit applies between vehicles (the swarm "
@@ -146,6 +157,7 @@ def options_from_args(args: argparse.Namespace, n: int = 1) -> FleetOptions:
                         lethal=args.lethal, telemetry=not args.no_telemetry,
                         telemetry_cap_hz=args.telemetry_cap, dt=args.dt,
                         protocol_clock=args.protocol_clock, lockstep=args.lockstep,
+                        adaptive_retry=RETRY_TIMERS[args.retry],
                         gcs_base_port=args.gcs_base_port if args.gcs_link else None,
                         gcs_remote=(HOST, args.gcs_port),
                         link=None if link.perfect else link,

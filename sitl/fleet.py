@@ -80,6 +80,7 @@ class FleetOptions:
     protocol_clock: str = "wall"
     retry_s: float = 0.25
     timeout_s: float = 5.0
+    adaptive_retry: bool = True  # PX4 vehicles: re-request after an RTO <= retry_s (False: PX4)
     link: LinkConfig | None = None
     model_params: ModelParams | None = None
     max_steps_per_batch: int = 200
@@ -167,7 +168,8 @@ class Fleet:
         vopts = VehicleOptions(model=opts.model, seed=opts.seed, lethal=opts.lethal,
                                telemetry=opts.telemetry, telemetry_cap_hz=opts.telemetry_cap_hz,
                                heartbeat_interval_s=hb, retry_s=opts.retry_s,
-                               timeout_s=opts.timeout_s, model_params=opts.model_params,
+                               timeout_s=opts.timeout_s, adaptive_retry=opts.adaptive_retry,
+                               model_params=opts.model_params,
                                signing_key=opts.signing_key,
                                signing_link_id=opts.signing_link_id, sensor=opts.sensor)
         nv = len(scenario.fleet.uavs)

@@ -90,3 +90,39 @@ def test_lockstep_with_no_agent_stops_after_the_duration_in_wall_seconds() -> No
                          cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=30)
     assert res.returncode == 0, res.stderr
     assert "lockstep" in res.stdout and "stopped: t=     0.0s" in res.stdout
+
+
+@pytest.mark.parametrize(("flag", "adaptive"), [([], True), (["--retry", "px4"], False),
+                                                (["--retry", "adaptive"], True)])
+def test_retry_flag_reaches_every_vehicles_mission_server(flag: list[str],
+                                                          adaptive: bool) -> None:
+    """--retry px4 gives every PX4 vehicle PX4's fixed 250 ms re-request timer, through
+    the FleetOptions the SITL builds from its flags."""
+    from dataclasses import replace
+
+    from mission_planner.scenario import load_scenario
+    from sitl.cli import build_parser, options_from_args
+    from sitl.fleet import Fleet
+
+    args = build_parser().parse_args(["small", *flag])
+    scenario = load_scenario(args.scenario)
+    opts = options_from_args(args, len(scenario.fleet.uavs))
+    assert opts.adaptive_retry is adaptive
+    fleet = Fleet(scenario, replace(opts, local_ports=(0,) * len(scenario.fleet.uavs)))
+    try:
+        servers = [v.server for v in fleet.vehicles]
+        assert len(servers) == 3
+        assert all(s.adaptive_retry is adaptive for s in servers)
+        for s in servers:  # one quick round trip measured: only the adaptive timer uses it
+            s.rtt.sample(0.01)
+        assert all((s.retry_period < 0.25) is adaptive for s in servers)
+    finally:
+        fleet.close()
+
+
+def test_bad_retry_timer_is_a_one_line_error(capsys) -> None:
+    from sitl.cli import main
+
+    assert main(["small", "--retry", "fast"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["sitl: error: --retry fast: choose from adaptive, px4"]
