@@ -32,7 +32,6 @@ from sitl.fleet import (
 from sitl.flight_models import MODELS
 from sitl.personality import AUTOPILOT_NAMES
 
-
 RETRY_TIMERS = {"adaptive": True, "px4": False}
 """--retry: name -> FleetOptions.adaptive_retry."""
 
