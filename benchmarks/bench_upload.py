@@ -22,7 +22,8 @@
    client against that timer, and the shipped client against the SITL's adaptive timer:
    free of the machine's load, with the exchanges, timeouts and restarts counted.
 
-BENCH_UPLOAD_PARTS=loss-free,virtual,lossy (default: all three) picks the parts.
+BENCH_UPLOAD_PARTS=loss-free,virtual,lossy (default: all three) picks the parts;
+BENCH_UPLOAD_DETAIL=1 prints where each 6 + 4 trial's time went, as for the 500 items.
 """
 
 from __future__ import annotations
@@ -150,8 +151,8 @@ class _Sitl:
 def _split(stats: Any, before: Any) -> str:
     """What one trial's transfers cost, from the client's TransferStats (after - before)."""
     d = {k: getattr(stats, k) - getattr(before, k) for k in vars(stats)}
-    return (f"{d['resends']} timeouts waiting {d['waited_s']:.1f} s, {d['holds']} holds "
-            f"{d['hold_s']:.1f} s, restarts {d['upload_restarts']} up / "
+    return (f"{d['resends']} timeouts waiting {d['waited_s']:.2f} s, {d['holds']} holds "
+            f"{d['hold_s']:.2f} s, restarts {d['upload_restarts']} up / "
             f"{d['download_restarts']} down")
 
 
@@ -185,12 +186,12 @@ def _ours(gport: int, link: Callable[[int], Any], seeds: range, mission: list,
                     t_up = time.perf_counter() - t0
                     at_up = replace(client.stats)
                     diffs = compare_plans(mission, client.download(0))
-                    if detail:
-                        print(f"    seed {k}: upload {t_up:.1f} s ({_split(at_up, at_start)}); "
-                              f"download {time.perf_counter() - t0 - t_up:.1f} s "
-                              f"({_split(client.stats, at_up)})", flush=True)
                     if fence:
                         diffs += compare_plans(fence, client.download(1))
+                    if detail:
+                        print(f"    seed {k}: upload {t_up:.2f} s ({_split(at_up, at_start)}); "
+                              f"download {time.perf_counter() - t0 - t_up:.2f} s "
+                              f"({_split(client.stats, at_up)})", flush=True)
                     ok = not diffs
                     why = "; ".join(diffs[:2])
                 except MissionError as exc:
@@ -290,7 +291,8 @@ def _lossy() -> None:
         label = "20 % loss + 10 % dup + 10 % reorder each way"
         mission, fence = _mission(6), _fence()
         if trials:
-            rs = _ours(gport, link, range(trials), mission, fence)
+            rs = _ours(gport, link, range(trials), mission, fence,
+                       detail=os.environ.get("BENCH_UPLOAD_DETAIL", "") == "1")
             _report("ours", f"uploads + verify of 6 mission + 4 fence items at {label} "
                             f"(target: all, median < 2 s)", rs)
         if big:

@@ -229,6 +229,15 @@ class _Retry:
     def silent_for(self) -> float:
         return self.client.conn.now() - self.heard_at
 
+    def give_up_at(self, silence: float, armed: bool = True) -> float:
+        """When the transfer counts as abandoned by the vehicle: `_RESTART_AFTER` unanswered
+        re-sends and `silence` seconds without an answer (inf while not `armed`). Waited
+        for as a deadline of its own: a backed-off RTO would otherwise overshoot it by
+        up to a whole second."""
+        if not armed or self.unanswered < _RESTART_AFTER:
+            return math.inf
+        return self.heard_at + silence
+
     def tick(self) -> None:
         """Call when `due` has passed: maybe give up, else back off and re-send."""
         t = self.client.timing
@@ -377,7 +386,8 @@ class MissionClient:
             progress(0, n)
         while True:
             deadline = retry.due if pending_error is None else min(retry.due, pending_error[1])
-            msg = self._next(deadline, types)
+            give_up = retry.give_up_at(_GIVEN_UP_S, not sent_last and retry.heard_any)
+            msg = self._next(min(deadline, give_up), types)
             now = self.conn.now()
             if msg is None:
                 if pending_error is not None and now >= pending_error[1]:
@@ -390,6 +400,9 @@ class MissionClient:
                         raise _Restart(f"vehicle answered {mission_result_name(result)}",
                                        result)
                     raise MissionTransferError(what, result, mission_result_name(result))
+                if now >= give_up:
+                    # e.g. a stale item of another plan type made it abort this one
+                    raise _Restart("the vehicle stopped requesting items")
                 if now >= retry.due:
                     if (sent_last and n and pending_error is None
                             and retry.unanswered >= _CONFIRM_AFTER):
@@ -404,11 +417,6 @@ class MissionClient:
                             raise MissionTimeout(f"{what}: no final MISSION_ACK and the plan "
                                                  "could not be downloaded to check it")
                         retry.heard()
-                    elif (not sent_last and retry.heard_any
-                          and retry.unanswered >= _RESTART_AFTER
-                          and retry.silent_for() >= _GIVEN_UP_S):
-                        # e.g. a stale item of another plan type made it abort this one
-                        raise _Restart("the vehicle stopped requesting items")
                     retry.tick()
                 sent_last = sent_last or sent_ahead[0] == n - 1
                 continue
@@ -550,15 +558,16 @@ class MissionClient:
         count: int | None = None
         items: list[MissionItem] = []
         while True:
-            msg = self._next(retry.due, types)
+            give_up = retry.give_up_at(_DOWNLOAD_GIVEN_UP * self.timing.ack_timeout,
+                                       count is not None)
+            msg = self._next(min(retry.due, give_up), types)
             if msg is None:
-                if (count is not None and retry.unanswered >= _RESTART_AFTER
-                        and retry.silent_for()
-                        >= _DOWNLOAD_GIVEN_UP * self.timing.ack_timeout):
+                if self.conn.now() >= give_up:
                     # e.g. a duplicated ACK ended the vehicle's side: ask again from 0
                     raise _Restart(f"the vehicle stopped answering requests at item "
                                    f"{len(items)} of {count}")
-                retry.tick()
+                if self.conn.now() >= retry.due:
+                    retry.tick()
                 continue
             kind = msg.get_type()
             if getattr(msg, "mission_type", 0) != mtype:

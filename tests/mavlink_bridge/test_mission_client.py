@@ -685,3 +685,66 @@ def test_a_late_request_of_another_plan_type_mid_upload_is_not_cancelled() -> No
                             "mission_type": 1}) for it in make_mission(4, mission_type=1)]
     r.client.upload(fence)
     assert late and r.vehicle.plans[1] == fence and cancels == []
+
+
+def test_an_abandoned_upload_starts_over_once_the_vehicle_was_silent_for_a_second() -> None:
+    """The vehicle drops out of the upload after item 1 (a delayed cancel reached it): the
+    client starts over when 4 re-sends went unanswered and 1 s passed since the last
+    request, not at the next backed-off re-send, up to a second later."""
+    from mavlink_bridge.mission_client import _GIVEN_UP_S
+
+    r = sim_rig(LinkConfig(latency_ms=5.0))
+    r.client.upload(make_mission(3))
+    item = r.vehicle._on_mission_item_int
+    dropped: list[float] = []
+    counts: list[float] = []
+    count = r.vehicle._on_mission_count
+
+    def drop_out_after_item_1(msg, sender, mtype) -> None:
+        if int(msg.seq) == 1 and not dropped:
+            dropped.append(r.sched.now())
+            r.vehicle.state = "idle"
+            return
+        item(msg, sender, mtype)
+
+    def record(msg, sender, mtype) -> None:
+        counts.append(r.sched.now())
+        count(msg, sender, mtype)
+
+    r.vehicle._on_mission_item_int = drop_out_after_item_1
+    r.vehicle._on_mission_count = record
+    items = make_mission(6, salt=2)
+    r.client.upload(items)
+    assert r.vehicle.plans[0] == items and r.client.stats.upload_restarts == 1
+    last_request = dropped[0] - 0.005   # the request for item 1 reached the client then
+    assert len(counts) == 2
+    assert _GIVEN_UP_S <= counts[1] - 0.005 - last_request < _GIVEN_UP_S + 0.01
+
+
+def test_an_abandoned_download_starts_over_after_its_silence_not_a_re_send_later() -> None:
+    """The vehicle leaves the download after item 1 (a late ACK ended it): the client asks
+    again from MISSION_REQUEST_LIST 3 s (2 ack timeouts) after the last item it got."""
+    r = sim_rig(LinkConfig(latency_ms=5.0))
+    r.client.upload(make_mission(5))
+    request = r.vehicle._on_mission_request_int
+    left: list[float] = []
+    lists: list[float] = []
+    listing = r.vehicle._on_mission_request_list
+
+    def leave_after_item_1(msg, sender, mtype) -> None:
+        request(msg, sender, mtype)
+        if int(msg.seq) == 1 and not left:
+            left.append(r.sched.now())
+            r.vehicle.state = "idle"
+
+    def record(msg, sender, mtype) -> None:
+        lists.append(r.sched.now())
+        listing(msg, sender, mtype)
+
+    r.vehicle._on_mission_request_int = leave_after_item_1
+    r.vehicle._on_mission_request_list = record
+    assert len(r.client.download()) == 5 and r.client.stats.download_restarts == 1
+    silence = 2.0 * r.client.timing.ack_timeout
+    heard = left[0] + 0.005   # item 1 reached the client
+    assert len(lists) == 2
+    assert silence <= lists[1] - 0.005 - heard < silence + 0.01
