@@ -22,7 +22,11 @@
    client against that timer, and the shipped client against the SITL's adaptive timer:
    free of the machine's load, with the exchanges, timeouts and restarts counted.
 
-BENCH_UPLOAD_PARTS=loss-free,virtual,lossy (default: all three) picks the parts;
+4. The lossy part's shape in virtual time (`virtual-run`): 6 + 4 items upload + verify,
+   one client across BENCH_UPLOAD_VIRTUAL_RUN_SEEDS seeds (default 100), so that late
+   copies of one trial's packets reach the next, as through the real proxy.
+
+BENCH_UPLOAD_PARTS=loss-free,virtual,virtual-run,lossy (default: all four) picks the parts;
 BENCH_UPLOAD_DETAIL=1 prints where each 6 + 4 trial's time went, as for the 500 items.
 """
 
@@ -381,14 +385,60 @@ def _virtual() -> None:
             print(f"    ratio {name} / before: {means[name] / means[first]:.2f}")
 
 
+def _virtual_run() -> None:
+    """The real-time part's shape in virtual time: 6 + 4 items uploaded and verified per
+    seed by one client kept across BENCH_UPLOAD_VIRTUAL_RUN_SEEDS seeds (default 100), the
+    SITL's adaptive server, the link reseeded per trial. Late copies of one trial's
+    packets reach the next one, as through the real proxy."""
+    from mavlink_bridge.connection import MavConnection
+    from mavlink_bridge.link import LinkConfig, LinkModel, sim_pair
+    from mavlink_bridge.mission_client import (
+        MissionClient,
+        MissionError,
+        MissionTiming,
+        compare_plans,
+    )
+    from sitl.mission_server import MissionServer
+
+    n = int(os.environ.get("BENCH_UPLOAD_VIRTUAL_RUN_SEEDS", "100"))
+    sched, a, b = sim_pair(LinkConfig(seed=10_000, **LOSSY))
+    vconn = MavConnection(b, 1, 1)
+    server = MissionServer(1, 1, vconn.send, adaptive_retry=True)
+    b.on_receive = lambda d: [server.handle(m, sched.now()) for m in vconn.feed(d)]
+    sched.every(0.02, lambda: server.tick(sched.now()))
+    client = MissionClient(MavConnection(a, 245, 190), 1, 1, MissionTiming())
+    mission, fence = _mission(6), _fence()
+    times, failed = [], 0
+    for seed in range(n):
+        cfg = LinkConfig(seed=seed, **LOSSY)
+        a.model, b.model = LinkModel(cfg, 0), LinkModel(cfg, 1)
+        t0 = sched.now()
+        try:
+            client.upload(mission)
+            client.upload(fence)
+            failed += bool(compare_plans(mission, client.download(0))
+                           + compare_plans(fence, client.download(1)))
+        except MissionError:
+            failed += 1
+        times.append(sched.now() - t0)
+    ts = sorted(times)
+    st = client.stats
+    print(f"virtual time, 6 + 4 items upload + verify, one client for {n} seeds: "
+          f"{n - failed}/{n} succeeded; median {statistics.median(ts):.2f} s, mean "
+          f"{statistics.mean(ts):.2f} s, p90 {ts[int(0.9 * (n - 1))]:.2f} s, max {ts[-1]:.2f} s;"
+          f" restarts {st.upload_restarts} up / {st.download_restarts} down", flush=True)
+
+
 def _parts() -> list[str]:
-    return [p for p in os.environ.get("BENCH_UPLOAD_PARTS", "loss-free,virtual,lossy")
+    return [p for p in os.environ.get("BENCH_UPLOAD_PARTS",
+                                      "loss-free,virtual,virtual-run,lossy")
             .split(",") if p]
 
 
 def run() -> None:
     parts = _parts()
-    for name, fn in (("loss-free", _loss_free), ("virtual", _virtual), ("lossy", _lossy)):
+    for name, fn in (("loss-free", _loss_free), ("virtual", _virtual),
+                     ("virtual-run", _virtual_run), ("lossy", _lossy)):
         if name in parts:
             fn()
 
