@@ -22,7 +22,12 @@
    client against that timer, and the shipped client against the SITL's adaptive timer:
    free of the machine's load, with the exchanges, timeouts and restarts counted.
 
-BENCH_UPLOAD_PARTS=loss-free,virtual,lossy (default: all three) picks the parts.
+4. The lossy part's shape in virtual time (`virtual-run`): 6 + 4 items upload + verify,
+   one client across BENCH_UPLOAD_VIRTUAL_RUN_SEEDS seeds (default 100), so that late
+   copies of one trial's packets reach the next, as through the real proxy.
+
+BENCH_UPLOAD_PARTS=loss-free,virtual,virtual-run,lossy (default: all four) picks the parts;
+BENCH_UPLOAD_DETAIL=1 prints where each 6 + 4 trial's time went, as for the 500 items.
 """
 
 from __future__ import annotations
@@ -150,8 +155,8 @@ class _Sitl:
 def _split(stats: Any, before: Any) -> str:
     """What one trial's transfers cost, from the client's TransferStats (after - before)."""
     d = {k: getattr(stats, k) - getattr(before, k) for k in vars(stats)}
-    return (f"{d['resends']} timeouts waiting {d['waited_s']:.1f} s, {d['holds']} holds "
-            f"{d['hold_s']:.1f} s, restarts {d['upload_restarts']} up / "
+    return (f"{d['resends']} timeouts waiting {d['waited_s']:.2f} s, {d['holds']} holds "
+            f"{d['hold_s']:.2f} s, restarts {d['upload_restarts']} up / "
             f"{d['download_restarts']} down")
 
 
@@ -185,12 +190,12 @@ def _ours(gport: int, link: Callable[[int], Any], seeds: range, mission: list,
                     t_up = time.perf_counter() - t0
                     at_up = replace(client.stats)
                     diffs = compare_plans(mission, client.download(0))
-                    if detail:
-                        print(f"    seed {k}: upload {t_up:.1f} s ({_split(at_up, at_start)}); "
-                              f"download {time.perf_counter() - t0 - t_up:.1f} s "
-                              f"({_split(client.stats, at_up)})", flush=True)
                     if fence:
                         diffs += compare_plans(fence, client.download(1))
+                    if detail:
+                        print(f"    seed {k}: upload {t_up:.2f} s ({_split(at_up, at_start)}); "
+                              f"download {time.perf_counter() - t0 - t_up:.2f} s "
+                              f"({_split(client.stats, at_up)})", flush=True)
                     ok = not diffs
                     why = "; ".join(diffs[:2])
                 except MissionError as exc:
@@ -290,7 +295,8 @@ def _lossy() -> None:
         label = "20 % loss + 10 % dup + 10 % reorder each way"
         mission, fence = _mission(6), _fence()
         if trials:
-            rs = _ours(gport, link, range(trials), mission, fence)
+            rs = _ours(gport, link, range(trials), mission, fence,
+                       detail=os.environ.get("BENCH_UPLOAD_DETAIL", "") == "1")
             _report("ours", f"uploads + verify of 6 mission + 4 fence items at {label} "
                             f"(target: all, median < 2 s)", rs)
         if big:
@@ -379,14 +385,60 @@ def _virtual() -> None:
             print(f"    ratio {name} / before: {means[name] / means[first]:.2f}")
 
 
+def _virtual_run() -> None:
+    """The real-time part's shape in virtual time: 6 + 4 items uploaded and verified per
+    seed by one client kept across BENCH_UPLOAD_VIRTUAL_RUN_SEEDS seeds (default 100), the
+    SITL's adaptive server, the link reseeded per trial. Late copies of one trial's
+    packets reach the next one, as through the real proxy."""
+    from mavlink_bridge.connection import MavConnection
+    from mavlink_bridge.link import LinkConfig, LinkModel, sim_pair
+    from mavlink_bridge.mission_client import (
+        MissionClient,
+        MissionError,
+        MissionTiming,
+        compare_plans,
+    )
+    from sitl.mission_server import MissionServer
+
+    n = int(os.environ.get("BENCH_UPLOAD_VIRTUAL_RUN_SEEDS", "100"))
+    sched, a, b = sim_pair(LinkConfig(seed=10_000, **LOSSY))
+    vconn = MavConnection(b, 1, 1)
+    server = MissionServer(1, 1, vconn.send, adaptive_retry=True)
+    b.on_receive = lambda d: [server.handle(m, sched.now()) for m in vconn.feed(d)]
+    sched.every(0.02, lambda: server.tick(sched.now()))
+    client = MissionClient(MavConnection(a, 245, 190), 1, 1, MissionTiming())
+    mission, fence = _mission(6), _fence()
+    times, failed = [], 0
+    for seed in range(n):
+        cfg = LinkConfig(seed=seed, **LOSSY)
+        a.model, b.model = LinkModel(cfg, 0), LinkModel(cfg, 1)
+        t0 = sched.now()
+        try:
+            client.upload(mission)
+            client.upload(fence)
+            failed += bool(compare_plans(mission, client.download(0))
+                           + compare_plans(fence, client.download(1)))
+        except MissionError:
+            failed += 1
+        times.append(sched.now() - t0)
+    ts = sorted(times)
+    st = client.stats
+    print(f"virtual time, 6 + 4 items upload + verify, one client for {n} seeds: "
+          f"{n - failed}/{n} succeeded; median {statistics.median(ts):.2f} s, mean "
+          f"{statistics.mean(ts):.2f} s, p90 {ts[int(0.9 * (n - 1))]:.2f} s, max {ts[-1]:.2f} s;"
+          f" restarts {st.upload_restarts} up / {st.download_restarts} down", flush=True)
+
+
 def _parts() -> list[str]:
-    return [p for p in os.environ.get("BENCH_UPLOAD_PARTS", "loss-free,virtual,lossy")
+    return [p for p in os.environ.get("BENCH_UPLOAD_PARTS",
+                                      "loss-free,virtual,virtual-run,lossy")
             .split(",") if p]
 
 
 def run() -> None:
     parts = _parts()
-    for name, fn in (("loss-free", _loss_free), ("virtual", _virtual), ("lossy", _lossy)):
+    for name, fn in (("loss-free", _loss_free), ("virtual", _virtual),
+                     ("virtual-run", _virtual_run), ("lossy", _lossy)):
         if name in parts:
             fn()
 

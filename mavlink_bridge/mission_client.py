@@ -23,9 +23,9 @@ there. The rules that make it so:
 * An error ack is final only if the vehicle does not go on requesting items within a
   settling time (PX4 answers a duplicated MISSION_COUNT with ERROR without resetting the
   transfer, docs/protocol.md#px4-vehicle-side; ArduPilot keeps going after an error ack, 1.6).
-  Before the
-  first request an error usually means the vehicle is still in a download whose final ACK
-  was lost: we send it an ACK to end that, then MISSION_COUNT again.
+  An error before the first request that the re-sent MISSION_COUNT gets again means the
+  vehicle is still in a download whose final ACK was lost: we send it an ACK to end that,
+  then MISSION_COUNT again once a delayed copy of that ACK can no longer overtake it.
 * Final ACK lost: re-sending the last item makes PX4 re-send its ACK; if the vehicle does
   not answer a few re-sends, we download the plan and compare (asking the vehicle, not
   failing).
@@ -179,6 +179,8 @@ class _Retry:
 
     `sent(fresh=True)` marks a new message whose answer may be timed; `heard(sample=True)`
     is that answer (sampled unless the message had to be re-sent: Karn's rule).
+    `sent(fresh=False)` is the same message again (e.g. an item answering the vehicle's
+    re-request): its answer is ambiguous as well, so it gives no sample.
     """
 
     client: MissionClient
@@ -193,6 +195,8 @@ class _Retry:
     heard_any: bool = False
     heard_at: float = 0.0
     """When the vehicle last answered (or the step started)."""
+    not_before: float = 0.0
+    """No re-send before this time (MissionClient._upload_once: after a cancel)."""
 
     def __post_init__(self) -> None:
         now = self.client.conn.now()
@@ -204,6 +208,8 @@ class _Retry:
         if fresh:
             self.first_send = now
             self.resent = False
+        else:
+            self.resent = True
 
     def heard(self, sample: bool = False) -> None:
         now = self.client.conn.now()
@@ -218,10 +224,19 @@ class _Retry:
 
     @property
     def due(self) -> float:
-        return self.last_send + self.client.rtt.rto
+        return max(self.last_send + self.client.rtt.rto, self.not_before)
 
     def silent_for(self) -> float:
         return self.client.conn.now() - self.heard_at
+
+    def give_up_at(self, silence: float, armed: bool = True) -> float:
+        """When the transfer counts as abandoned by the vehicle: `_RESTART_AFTER` unanswered
+        re-sends and `silence` seconds without an answer (inf while not `armed`). Waited
+        for as a deadline of its own: a backed-off RTO would otherwise overshoot it by
+        up to a whole second."""
+        if not armed or self.unanswered < _RESTART_AFTER:
+            return math.inf
+        return self.heard_at + silence
 
     def tick(self) -> None:
         """Call when `due` has passed: maybe give up, else back off and re-send."""
@@ -365,12 +380,14 @@ class MissionClient:
         sent_ahead = [-1]
         sent_last = n == 0
         pending_error: tuple[int, float] | None = None
+        first_error_at: float | None = None
         confirms = 0
         if progress:
             progress(0, n)
         while True:
             deadline = retry.due if pending_error is None else min(retry.due, pending_error[1])
-            msg = self._next(deadline, types)
+            give_up = retry.give_up_at(_GIVEN_UP_S, not sent_last and retry.heard_any)
+            msg = self._next(min(deadline, give_up), types)
             now = self.conn.now()
             if msg is None:
                 if pending_error is not None and now >= pending_error[1]:
@@ -383,6 +400,9 @@ class MissionClient:
                         raise _Restart(f"vehicle answered {mission_result_name(result)}",
                                        result)
                     raise MissionTransferError(what, result, mission_result_name(result))
+                if now >= give_up:
+                    # e.g. a stale item of another plan type made it abort this one
+                    raise _Restart("the vehicle stopped requesting items")
                 if now >= retry.due:
                     if (sent_last and n and pending_error is None
                             and retry.unanswered >= _CONFIRM_AFTER):
@@ -397,11 +417,6 @@ class MissionClient:
                             raise MissionTimeout(f"{what}: no final MISSION_ACK and the plan "
                                                  "could not be downloaded to check it")
                         retry.heard()
-                    elif (not sent_last and retry.heard_any
-                          and retry.unanswered >= _RESTART_AFTER
-                          and retry.silent_for() >= _GIVEN_UP_S):
-                        # e.g. a stale item of another plan type made it abort this one
-                        raise _Restart("the vehicle stopped requesting items")
                     retry.tick()
                 sent_last = sent_last or sent_ahead[0] == n - 1
                 continue
@@ -409,9 +424,13 @@ class MissionClient:
             other = int(getattr(msg, "mission_type", 0))
             if other != mtype:
                 self.stats.stale += 1
-                if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
-                    # a phantom upload from one of our stale MISSION_COUNTs: cancel it
+                if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST") and requested < 0:
+                    # a phantom upload from one of our stale MISSION_COUNTs: cancel it.
+                    # Once the vehicle asks for our items it is in our upload, and such a
+                    # request is a late copy: a cancel would end our upload (PX4 takes a
+                    # CANCELLED of any plan type during an upload)
                     self._ack(other, mavlink.MAV_MISSION_OPERATION_CANCELLED)
+                    retry.not_before = now + self._hold()
                 continue
             if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
                 seq = int(msg.seq)
@@ -444,13 +463,22 @@ class MissionClient:
                 retry.heard()
                 if pending_error is None:
                     pending_error = (result, now + self._settle_time())
-                if requested < 0:
-                    # probably a download whose final ACK got lost: end it (the vehicle
-                    # only takes an ACK of that download's plan type), then re-count
+                if requested < 0 and first_error_at is None:
+                    # a late copy of the previous upload's last item, refused by a vehicle
+                    # already in this upload, or a download whose final ACK got lost: the
+                    # re-sent MISSION_COUNT tells which
+                    first_error_at = now
+                elif first_error_at is not None and requested < 0 \
+                        and retry.last_send > first_error_at:
+                    # refused again: a download whose final ACK got lost. End it (the
+                    # vehicle only takes an ACK of that download's plan type), then re-count
                     for t in dict.fromkeys((mtype, self._last_download_type)):
                         if t is not None:
                             self._ack(t, mavlink.MAV_MISSION_OPERATION_CANCELLED)
                     state["last"] = send_count
+                    # a delayed copy of a cancel reaching the vehicle after the next
+                    # MISSION_COUNT would end that upload: let the copies arrive first
+                    retry.not_before = now + self._hold()
                 self.stats.error_acks_ignored += 1
             # a MISSION_COUNT from the vehicle during an upload is a stale duplicate
 
@@ -530,15 +558,16 @@ class MissionClient:
         count: int | None = None
         items: list[MissionItem] = []
         while True:
-            msg = self._next(retry.due, types)
+            give_up = retry.give_up_at(_DOWNLOAD_GIVEN_UP * self.timing.ack_timeout,
+                                       count is not None)
+            msg = self._next(min(retry.due, give_up), types)
             if msg is None:
-                if (count is not None and retry.unanswered >= _RESTART_AFTER
-                        and retry.silent_for()
-                        >= _DOWNLOAD_GIVEN_UP * self.timing.ack_timeout):
+                if self.conn.now() >= give_up:
                     # e.g. a duplicated ACK ended the vehicle's side: ask again from 0
                     raise _Restart(f"the vehicle stopped answering requests at item "
                                    f"{len(items)} of {count}")
-                retry.tick()
+                if self.conn.now() >= retry.due:
+                    retry.tick()
                 continue
             kind = msg.get_type()
             if getattr(msg, "mission_type", 0) != mtype:

@@ -563,3 +563,188 @@ def test_each_upload_recovered_by_download_is_counted_and_reported(caplog) -> No
     assert calls[-1] == (7, 7)
     assert r.client.stats.recovered_by_download == 2
     assert "no final MISSION_ACK; downloading to check the upload" in caplog.messages
+
+
+def test_an_item_sent_again_for_a_vehicle_re_request_gives_no_round_trip_sample() -> None:
+    """Karn's rule for the vehicle's own re-requests: item 2 reaches the vehicle, which
+    asks for it once more before asking for item 3 (as when its timer beat ours); the
+    round trip from the first copy of item 2 to request 3 is two exchanges, not one, and
+    must stay out of the estimate."""
+    r = sim_rig(LinkConfig(latency_ms=5.0))
+    samples: list[float] = []
+    sample = r.client.rtt.sample
+
+    def record(rtt: float) -> None:
+        samples.append(rtt)
+        sample(rtt)
+
+    r.client.rtt.sample = record  # type: ignore[method-assign]
+    receive = r.vehicle._on_mission_item_int
+    asked_again = []
+
+    def re_request_item_2(msg, sender, mtype) -> None:
+        if int(msg.seq) == 2 and not asked_again:
+            asked_again.append(True)
+            r.vehicle._request()  # "lost" item 2: ask for it again at once
+            return
+        receive(msg, sender, mtype)
+
+    r.vehicle._on_mission_item_int = re_request_item_2
+    items = make_mission(6)
+    r.client.upload(items)
+    assert asked_again and r.vehicle.plans[0] == items
+    assert samples and max(samples) < 0.015  # one round trip is 10 ms on this link
+
+
+def _cancels_seen(r) -> list:
+    """MISSION_ACK(OPERATION_CANCELLED)s the vehicle receives, with their arrival times."""
+    seen: list = []
+    handle = r.vehicle.handle
+
+    def spy(msg) -> None:
+        if (msg.get_type() == "MISSION_ACK"
+                and int(msg.type) == mavlink.MAV_MISSION_OPERATION_CANCELLED):
+            seen.append((r.sched.now(), int(msg.mission_type)))
+        handle(msg)
+
+    r.vehicle.handle = spy  # type: ignore[method-assign]
+    return seen
+
+
+def test_an_error_before_the_first_request_does_not_cancel_an_upload_the_vehicle_is_in(
+        ) -> None:
+    """The vehicle started the upload (its request lost) and refused a late item of the
+    previous upload with ERROR: the re-sent MISSION_COUNT brings the request, and no
+    cancel is sent (PX4 ends an upload on a CANCELLED of any plan type)."""
+    r = sim_rig()
+    r.client.upload(make_mission(4))
+    cancels = _cancels_seen(r)
+    count = r.vehicle._on_mission_count
+    first = []
+
+    def start_silently_then_refuse(msg, sender, mtype) -> None:
+        if first:
+            count(msg, sender, mtype)
+            return
+        first.append(True)
+        request = r.vehicle._request
+        r.vehicle._request = lambda: None  # type: ignore[method-assign]
+        count(msg, sender, mtype)  # in the upload; its request is lost
+        r.vehicle._request = request  # type: ignore[method-assign]
+        r.vehicle._ack(sender, mtype, mavlink.MAV_MISSION_ERROR)
+
+    r.vehicle._on_mission_count = start_silently_then_refuse
+    items = make_mission(7, salt=1)
+    r.client.upload(items)
+    assert first and r.vehicle.plans[0] == items
+    assert cancels == [] and r.client.stats.upload_restarts == 0
+
+
+def test_a_vehicle_stuck_in_a_download_is_cancelled_and_the_count_waits_for_late_copies(
+        ) -> None:
+    """Refused twice before any request: the client cancels the download, and the next
+    MISSION_COUNT leaves the link's reordering delay (reorder_hold) for a delayed copy of
+    the cancel to arrive first."""
+    r = sim_rig(LinkConfig(latency_ms=5.0))
+    r.client.upload(make_mission(4))
+    r.vehicle.state, r.vehicle.partner, r.vehicle.mtype = "sending", (245, 190), 0
+    cancels = _cancels_seen(r)
+    counts: list[float] = []
+    count = r.vehicle._on_mission_count
+
+    def record(msg, sender, mtype) -> None:
+        counts.append(r.sched.now())
+        count(msg, sender, mtype)
+
+    r.vehicle._on_mission_count = record
+    items = make_mission(7, salt=1)
+    r.client.upload(items)
+    assert r.vehicle.plans[0] == items
+    assert cancels and len(counts) >= 3
+    after = [t for t in counts if t > cancels[0][0]]
+    assert after and after[0] - cancels[0][0] >= r.client.timing.reorder_hold - 1e-9
+
+
+def test_a_late_request_of_another_plan_type_mid_upload_is_not_cancelled() -> None:
+    """Once the vehicle asks for our items, a request of another plan type is a late copy
+    (of the mission's last request during a fence upload): cancelling it would end ours."""
+    r = sim_rig()
+    r.client.upload(make_mission(5))
+    cancels = _cancels_seen(r)
+    request = r.vehicle._request
+    late = []
+
+    def with_a_late_copy() -> None:
+        request()
+        if r.vehicle.mtype == 1 and r.vehicle.expected == 1 and not late:
+            late.append(True)
+            r.vehicle.conn.mav.mission_request_int_send(245, 190, 4, 0)
+
+    r.vehicle._request = with_a_late_copy  # type: ignore[method-assign]
+    fence = [MissionItem(**{**it.__dict__, "command": 5001, "param1": 4.0, "frame": 0,
+                            "mission_type": 1}) for it in make_mission(4, mission_type=1)]
+    r.client.upload(fence)
+    assert late and r.vehicle.plans[1] == fence and cancels == []
+
+
+def test_an_abandoned_upload_starts_over_once_the_vehicle_was_silent_for_a_second() -> None:
+    """The vehicle drops out of the upload after item 1 (a delayed cancel reached it): the
+    client starts over when 4 re-sends went unanswered and 1 s passed since the last
+    request, not at the next backed-off re-send, up to a second later."""
+    from mavlink_bridge.mission_client import _GIVEN_UP_S
+
+    r = sim_rig(LinkConfig(latency_ms=5.0))
+    r.client.upload(make_mission(3))
+    item = r.vehicle._on_mission_item_int
+    dropped: list[float] = []
+    counts: list[float] = []
+    count = r.vehicle._on_mission_count
+
+    def drop_out_after_item_1(msg, sender, mtype) -> None:
+        if int(msg.seq) == 1 and not dropped:
+            dropped.append(r.sched.now())
+            r.vehicle.state = "idle"
+            return
+        item(msg, sender, mtype)
+
+    def record(msg, sender, mtype) -> None:
+        counts.append(r.sched.now())
+        count(msg, sender, mtype)
+
+    r.vehicle._on_mission_item_int = drop_out_after_item_1
+    r.vehicle._on_mission_count = record
+    items = make_mission(6, salt=2)
+    r.client.upload(items)
+    assert r.vehicle.plans[0] == items and r.client.stats.upload_restarts == 1
+    last_request = dropped[0] - 0.005   # the request for item 1 reached the client then
+    assert len(counts) == 2
+    assert _GIVEN_UP_S <= counts[1] - 0.005 - last_request < _GIVEN_UP_S + 0.01
+
+
+def test_an_abandoned_download_starts_over_after_its_silence_not_a_re_send_later() -> None:
+    """The vehicle leaves the download after item 1 (a late ACK ended it): the client asks
+    again from MISSION_REQUEST_LIST 3 s (2 ack timeouts) after the last item it got."""
+    r = sim_rig(LinkConfig(latency_ms=5.0))
+    r.client.upload(make_mission(5))
+    request = r.vehicle._on_mission_request_int
+    left: list[float] = []
+    lists: list[float] = []
+    listing = r.vehicle._on_mission_request_list
+
+    def leave_after_item_1(msg, sender, mtype) -> None:
+        request(msg, sender, mtype)
+        if int(msg.seq) == 1 and not left:
+            left.append(r.sched.now())
+            r.vehicle.state = "idle"
+
+    def record(msg, sender, mtype) -> None:
+        lists.append(r.sched.now())
+        listing(msg, sender, mtype)
+
+    r.vehicle._on_mission_request_int = leave_after_item_1
+    r.vehicle._on_mission_request_list = record
+    assert len(r.client.download()) == 5 and r.client.stats.download_restarts == 1
+    silence = 2.0 * r.client.timing.ack_timeout
+    heard = left[0] + 0.005   # item 1 reached the client
+    assert len(lists) == 2
+    assert silence <= lists[1] - 0.005 - heard < silence + 0.01
