@@ -58,7 +58,9 @@ def test_sigkill_then_resume_runs_every_task_once(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_ctrl_c_stops_and_keeps_finished_tasks(tmp_path: Path) -> None:
-    spec = write_spec(tmp_path, seeds=15)
+    # far more tasks than can finish between the first result and the signal, however
+    # loaded the machine (15 seeds could all finish first, and the campaign exit 0)
+    spec = write_spec(tmp_path, seeds=2000)
     out = tmp_path / "out"
     proc = _start(spec, out)
     try:
@@ -69,6 +71,6 @@ def test_ctrl_c_stops_and_keeps_finished_tasks(tmp_path: Path) -> None:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.communicate()
-    assert proc.returncode == 130
+    assert proc.returncode == 130, err
     assert "run again with --resume" in err and "Traceback" not in err
-    assert ResultStore(out).done_tasks()
+    assert 0 < len(ResultStore(out).done_tasks()) < 2 * 2000
