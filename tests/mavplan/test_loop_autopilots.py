@@ -48,7 +48,14 @@ def test_ardupilot_vehicles_with_emulated_sensing(loop: Loop) -> None:
 
 
 def test_mixed_px4_and_ardupilot_fleet_in_one_swarm(loop: Loop) -> None:
-    rep = _fly(loop, ["--autopilot", "px4,ardupilot,px4"], ["--sensor", "vehicle"])
+    # in lockstep: the simulation waits for the agents, so a loaded machine cannot make
+    # the vehicles outrun their daemon (real-time flights of each kind are tested above)
+    loop.start_sitl("--lockstep", "--autopilot", "px4,ardupilot,px4")
+    d = loop.start_daemon("--exit-when-done", "--lockstep", "--w", "0.5", "--sensor", "vehicle")
+    wait_daemon(d, 180, loop)
+    assert d.returncode == 0, loop.logs()
+    rep = loop.report()
+    assert all(u["done"] and not u["lost"] for u in rep["uavs"]), loop.logs()
     assert [u["autopilot"] for u in rep["uavs"]] == ["px4", "ardupilot", "px4"]
     _assert_flown_paths(rep)
     assert sum(u["uploads"] for u in rep["uavs"]) > len(rep["uavs"])
