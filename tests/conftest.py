@@ -21,6 +21,21 @@ SHARED = REPO.parent / "shared"
 REQUIRE_SHARED = "MAVPLAN_REQUIRE_SHARED"
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    """Compile the search kernels into numba's on-disk cache once, before any test runs.
+
+    In a fresh clone (CI) the cache is empty: without this, every process the first tests
+    start (daemons, campaign workers, both xdist workers) compiles the same kernels at the
+    same time, about 25 s of CPU each on a 2-core machine. Under xdist only the controller
+    does it (its workers start afterwards and load the cache)."""
+    if hasattr(config, "workerinput"):
+        return
+    from mission_planner.search import kernels_cached, warm_up
+
+    if not kernels_cached():
+        warm_up()
+
+
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """Slow (end-to-end) tests first, in collection order otherwise: under
     `-n 2 --maxschedchunk 1` (make test: each worker takes the next test when it is
