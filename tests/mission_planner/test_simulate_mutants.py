@@ -1,0 +1,204 @@
+"""simulate.py's pieces checked one by one, for what the whole runs do not pin: the plans of
+several planners in one instant, the search made ahead on its worker thread, the lethal draw.
+
+The fake planners below answer with tagged values and record the calls they get, so that
+the expected results are written out here, not computed by the code under test.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pytest
+
+from mission_planner.habitat import Belief
+from mission_planner.scenario import Scenario, UavSpec, load_scenario
+from mission_planner.simulate import _Ahead, _plan_pairs, _Uav
+from mission_planner.sweep import PlanRequest
+
+DEADLINE_S = 30.0  # generous: a loaded machine may be slow to schedule the worker
+
+
+@pytest.fixture(scope="module")
+def small() -> Scenario:
+    return load_scenario("small")
+
+
+@dataclass
+class _Tagger:
+    """Answers request r with (name, r) and records every call's requests and thread."""
+
+    name: str
+    calls: list[list[PlanRequest]] = field(default_factory=list)
+    threads: list[str] = field(default_factory=list)
+    hold: threading.Event | None = None  # when set: wait for it before answering
+    started: threading.Event = field(default_factory=threading.Event)
+    done: threading.Event = field(default_factory=threading.Event)
+    linger_s: float = 0.0  # after the hold: keeps the worker busy this long
+
+    def plan(self, danger: Any, requests: list[PlanRequest]) -> list[tuple[str, PlanRequest]]:
+        self.threads.append(threading.current_thread().name)
+        self.calls.append(list(requests))
+        self.started.set()
+        if self.hold is not None:
+            assert self.hold.wait(DEADLINE_S)
+        if self.linger_s:
+            threading.Event().wait(self.linger_s)
+        self.done.set()
+        return [(self.name, r) for r in requests]
+
+
+def _req(x: int) -> PlanRequest:
+    return PlanRequest((x, 0), (9, 9))
+
+
+def test_plan_pairs_asks_each_planner_once_for_its_requests_in_order() -> None:
+    a, b = _Tagger("a"), _Tagger("b")
+    r = [_req(i) for i in range(5)]
+    pairs = [(a, r[0]), (b, r[1]), (a, r[2]), (a, r[3]), (b, r[4])]
+    got = _plan_pairs(np.zeros((3, 3)), pairs)  # type: ignore[arg-type]
+    assert got == [("a", r[0]), ("b", r[1]), ("a", r[2]), ("a", r[3]), ("b", r[4])]
+    assert a.calls == [[r[0], r[2], r[3]]]
+    assert b.calls == [[r[1], r[4]]]
+
+
+def test_plan_pairs_of_one_planner_is_one_call() -> None:
+    a = _Tagger("a")
+    r = [_req(i) for i in range(3)]
+    assert _plan_pairs(np.zeros((3, 3)), [(a, q) for q in r]) == [  # type: ignore[misc]
+        ("a", q) for q in r]
+    assert a.calls == [r]
+
+
+def _start(ahead: _Ahead, belief: Belief, pairs: list[tuple[Any, PlanRequest]]) -> None:
+    ahead.start(belief.copy(), (belief.n_observed, belief.n_occupied), [], pairs)
+
+
+def test_nothing_is_handed_over_before_a_search_is_started(small: Scenario) -> None:
+    ahead = _Ahead()
+    danger = Belief.from_scenario(small).danger()
+    assert ahead.used == 0
+    assert ahead.take(danger, []) is None
+    assert ahead.take(danger, [(_Tagger("a"), _req(0))]) is None  # type: ignore[list-item]
+    assert ahead.used == 0
+    ahead.close()
+
+
+def test_the_search_made_ahead_is_handed_over_once(small: Scenario) -> None:
+    belief = Belief.from_scenario(small)
+    a = _Tagger("a")
+    pairs = [(a, _req(1)), (a, _req(2))]
+    ahead = _Ahead()
+    try:
+        _start(ahead, belief, pairs)
+        assert ahead.take(belief.danger(), pairs) == [("a", _req(1)), ("a", _req(2))]
+        assert ahead.used == 1
+        assert ahead.take(belief.danger(), pairs) is None  # taken already
+        assert ahead.used == 1
+        _start(ahead, belief, pairs)
+        assert ahead.take(belief.danger(), pairs) is not None
+        assert ahead.used == 2
+    finally:
+        ahead.close()
+
+
+def test_another_search_or_danger_map_gets_nothing(small: Scenario) -> None:
+    belief = Belief.from_scenario(small)
+    a, b = _Tagger("a"), _Tagger("b")
+    ahead = _Ahead()
+    try:
+        _start(ahead, belief, [(a, _req(1))])
+        assert ahead.take(belief.danger(), [(a, _req(2))]) is None  # another request
+        _start(ahead, belief, [(a, _req(1))])
+        assert ahead.take(belief.danger(), [(b, _req(1))]) is None  # another planner
+        _start(ahead, belief, [(a, _req(1))])
+        other = belief.danger().copy()
+        other[0, 0] += 0.25
+        assert ahead.take(other, [(a, _req(1))]) is None  # another danger map
+        assert ahead.used == 0
+    finally:
+        ahead.close()
+
+
+def test_the_search_is_made_on_the_forecast_belief(small: Scenario) -> None:
+    """The worker's danger map is the run's belief plus the forecast observations."""
+    belief = Belief.from_scenario(small)
+    forecast = [[((3, 3), True), ((4, 3), False)]]
+    seen = belief.copy()
+    seen.observe(forecast[0])
+    got: list[Any] = []
+
+    class _Keeper(_Tagger):
+        def plan(self, danger: Any, requests: list[PlanRequest]) -> list[tuple[str, PlanRequest]]:
+            got.append(np.array(danger))
+            return super().plan(danger, requests)
+
+    k = _Keeper("k")
+    ahead = _Ahead()
+    try:
+        ahead.start(seen, (belief.n_observed, belief.n_occupied), forecast, [(k, _req(1))])
+        assert ahead.take(seen.danger(), [(k, _req(1))]) == [("k", _req(1))]
+    finally:
+        ahead.close()
+    np.testing.assert_array_equal(got[0], seen.danger())
+    assert not np.array_equal(got[0], belief.danger())
+
+
+def test_searches_ahead_run_one_at_a_time_on_their_own_thread(small: Scenario) -> None:
+    """One worker thread: a second search waits for the first (they share the worker's
+    belief), so both run on the same, named thread."""
+    belief = Belief.from_scenario(small)
+    release = threading.Event()
+    first, second = _Tagger("first", hold=release), _Tagger("second")
+    ahead = _Ahead()
+    try:
+        _start(ahead, belief, [(first, _req(1))])
+        assert first.started.wait(DEADLINE_S)
+        _start(ahead, belief, [(second, _req(2))])  # submitted while the first is busy
+        release.set()
+        assert ahead.take(belief.danger(), [(second, _req(2))]) == [("second", _req(2))]
+    finally:
+        release.set()
+        ahead.close()
+    assert first.threads == second.threads
+    assert first.threads[0].startswith("simulate-ahead")
+
+
+def test_closing_waits_for_the_search_in_progress(small: Scenario) -> None:
+    belief = Belief.from_scenario(small)
+    release = threading.Event()
+    busy = _Tagger("busy", hold=release, linger_s=0.3)
+    ahead = _Ahead()
+    _start(ahead, belief, [(busy, _req(1))])
+    assert busy.started.wait(DEADLINE_S)
+    release.set()
+    ahead.close()
+    assert busy.done.is_set()
+    assert not any(t.name.startswith("simulate-ahead") for t in threading.enumerate())
+
+
+class _Draw:
+    """An rng whose next draw is a given number."""
+
+    def __init__(self, value: float) -> None:
+        self.value = value
+
+    def random(self) -> float:
+        return self.value
+
+
+def test_a_draw_below_the_cell_danger_shoots_the_uav_down(small: Scenario) -> None:
+    """Shot down when the draw u < P_s (the SITL's rule, sitl/sensors.py): a draw equal to
+    P_s survives, one just below it does not."""
+    spec: UavSpec = small.fleet.uavs[0]
+    p = np.zeros((small.grid.ny, small.grid.nx))
+    p[3, 2] = 0.5  # indexed [y, x]: the cell (2, 3)
+    alive = _Uav(spec=spec, plan=[(2, 3)], l_min=1.0)
+    assert not alive.shot_down(_Draw(0.5), p, 1.0)  # type: ignore[arg-type]
+    assert not alive.lost and alive.sensed == []
+    hit = _Uav(spec=spec, plan=[(2, 3)], l_min=1.0)
+    assert hit.shot_down(_Draw(np.nextafter(0.5, 0.0)), p, 1.0)  # type: ignore[arg-type]
+    assert hit.lost and hit.sensed == [()]
