@@ -37,7 +37,9 @@ TESTS: dict[str, list[str]] = {
     # a loaded machine) would be paid again by every surviving mutant
     # (and test_simulate_ahead.py / _schedule.py / test_comms.py: the replans searched
     # ahead, the planner changes in flight, the runs with a [comms] link)
+    # (test_simulate_mutants.py: _plan_pairs, the search ahead's worker, the lethal draw)
     "mission_planner/simulate.py": ["tests/mission_planner/test_model_reference.py",
+                                    "tests/mission_planner/test_simulate_mutants.py",
                                     "tests/mission_planner/test_simulate_ahead.py",
                                     "tests/mission_planner/test_simulate_schedule.py",
                                     "tests/mission_planner/test_comms.py",

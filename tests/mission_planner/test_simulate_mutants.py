@@ -202,3 +202,78 @@ def test_a_draw_below_the_cell_danger_shoots_the_uav_down(small: Scenario) -> No
     hit = _Uav(spec=spec, plan=[(2, 3)], l_min=1.0)
     assert hit.shot_down(_Draw(np.nextafter(0.5, 0.0)), p, 1.0)  # type: ignore[arg-type]
     assert hit.lost and hit.sensed == [()]
+
+
+def test_closing_drops_a_search_not_yet_begun(small: Scenario) -> None:
+    """A search queued behind the one in progress is cancelled by `close`, not made."""
+    belief = Belief.from_scenario(small)
+    release = threading.Event()
+    first, queued = _Tagger("first", hold=release), _Tagger("queued")
+    ahead = _Ahead()
+    _start(ahead, belief, [(first, _req(1))])
+    assert first.started.wait(DEADLINE_S)
+    _start(ahead, belief, [(queued, _req(2))])
+    job = ahead._job
+    assert job is not None
+    closer = threading.Thread(target=ahead.close)
+    closer.start()
+    try:
+        for _ in range(500):  # the cancel comes first in close, before its wait
+            if job.cancelled():
+                break
+            threading.Event().wait(0.01)
+    finally:
+        release.set()
+        closer.join(DEADLINE_S)
+    assert job.cancelled()
+    assert queued.calls == []
+
+
+def _counts(b: Belief) -> tuple[int, int]:
+    return b.n_observed, b.n_occupied
+
+
+def test_a_forecast_that_did_not_come_true_is_not_kept(small: Scenario) -> None:
+    """The worker's belief held a forecast cell the run never observed: the next search
+    starts again from the run's copy, so its danger map is the run's and is handed over."""
+    belief = Belief.from_scenario(small)
+    a = _Tagger("a")
+    ahead = _Ahead()
+    try:
+        f1 = [[((3, 3), True), ((3, 4), False)]]
+        seen = belief.copy()
+        seen.observe(f1[0])
+        ahead.start(seen, _counts(belief), f1, [(a, _req(1))])
+        assert ahead.take(seen.danger(), [(a, _req(1))]) == [("a", _req(1))]
+        actual = [((6, 6), False), ((6, 7), False)]  # the UAV went elsewhere
+        belief.observe(actual)
+        ahead.record(actual)
+        f2 = [[((8, 8), True)]]
+        seen = belief.copy()
+        seen.observe(f2[0])
+        ahead.start(seen, _counts(belief), f2, [(a, _req(2))])
+        assert ahead.take(seen.danger(), [(a, _req(2))]) == [("a", _req(2))]
+        assert ahead.used == 2
+    finally:
+        ahead.close()
+
+
+def test_a_forecast_that_came_true_keeps_the_worker_belief(small: Scenario) -> None:
+    belief = Belief.from_scenario(small)
+    a = _Tagger("a")
+    ahead = _Ahead()
+    try:
+        f1 = [[((3, 3), True), ((3, 4), False)]]
+        seen = belief.copy()
+        seen.observe(f1[0])
+        ahead.start(seen, _counts(belief), f1, [(a, _req(1))])
+        assert ahead.take(seen.danger(), [(a, _req(1))]) is not None
+        belief.observe(f1[0])  # it came true
+        ahead.record(f1[0])
+        f2 = [[((8, 8), True)]]
+        seen = belief.copy()
+        seen.observe(f2[0])
+        ahead.start(seen, _counts(belief), f2, [(a, _req(2))])
+        assert ahead.take(seen.danger(), [(a, _req(2))]) == [("a", _req(2))]
+    finally:
+        ahead.close()
