@@ -59,6 +59,7 @@ TESTS: dict[str, list[str]] = {
     # the budget ellipse's pruning and the threads are sweep.py's; test_ellipse.py checks
     # that neither changes a result
     "mission_planner/sweep.py": ["tests/mission_planner/test_sweep.py",
+                                 "tests/mission_planner/test_sweep_mutants.py",
                                  "tests/mission_planner/test_ellipse.py"],
     "mavlink_bridge/mission_client.py": ["tests/mavlink_bridge/test_mission_client.py"],
 }
