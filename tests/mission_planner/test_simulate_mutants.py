@@ -277,3 +277,15 @@ def test_a_forecast_that_came_true_keeps_the_worker_belief(small: Scenario) -> N
         assert ahead.take(seen.danger(), [(a, _req(2))]) == [("a", _req(2))]
     finally:
         ahead.close()
+
+
+def test_a_planner_that_answers_too_few_requests_is_an_error() -> None:
+    """No UAV is silently left without a plan: the answers must match the requests."""
+
+    class _Short(_Tagger):
+        def plan(self, danger: Any, requests: list[PlanRequest]) -> list[tuple[str, PlanRequest]]:
+            return super().plan(danger, requests)[:-1]
+
+    short = _Short("s")
+    with pytest.raises(ValueError, match="zip"):
+        _plan_pairs(np.zeros((3, 3)), [(short, _req(1)), (short, _req(2))])  # type: ignore[list-item]
