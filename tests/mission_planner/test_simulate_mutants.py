@@ -289,3 +289,52 @@ def test_a_planner_that_answers_too_few_requests_is_an_error() -> None:
     short = _Short("s")
     with pytest.raises(ValueError, match="zip"):
         _plan_pairs(np.zeros((3, 3)), [(short, _req(1)), (short, _req(2))])  # type: ignore[list-item]
+
+
+def _desynchronised() -> Scenario:
+    """18 x 14 cells, random starts (tests/mission_planner/test_simulate_ahead.py's
+    habitat 0): arrivals fall apart, and some instants are decided in advance."""
+    from mission_planner.generator import GeneratorSpec, generate
+
+    return generate(GeneratorSpec(nx=18, ny=14, n_hostile=10, n_uavs=5, layout="rows",
+                                  fleet="random"), 0)
+
+
+@pytest.mark.parametrize(("lo", "hi", "cores", "used"), [
+    (252, 252, 2, True),    # the bounds are inclusive
+    (253, 1 << 22, 2, False),  # below the smallest grid worth a thread
+    (1, 251, 2, False),     # above the largest
+    (1, 1 << 22, 1, False),  # one core: nothing to search on
+    (1, 1 << 22, None, False),  # unknown cores: counted as one
+])
+def test_searching_ahead_by_default_needs_two_cores_and_a_grid_in_range(
+        monkeypatch: pytest.MonkeyPatch, lo: int, hi: int, cores: int | None,
+        used: bool) -> None:
+    import importlib
+
+    from mission_planner.scenario import PlannerConfig
+
+    sim = importlib.import_module("mission_planner.simulate")  # the package exports simulate()
+
+    sc = _desynchronised()
+    assert sc.grid.n_cells == 252
+    monkeypatch.setattr(sim, "AHEAD_MIN_CELLS", lo)
+    monkeypatch.setattr(sim, "AHEAD_MAX_CELLS", hi)
+    monkeypatch.setattr(sim.os, "cpu_count", lambda: cores)
+    run = sim.simulate(sc, sim.RunConfig(PlannerConfig(w=0.5)))
+    assert (run.searched_ahead > 0) is used
+
+
+@pytest.mark.parametrize(("fp", "fn"), [(0.1, 0.0), (0.0, 0.1)])
+def test_noisy_sensors_search_nothing_ahead(fp: float, fn: float) -> None:
+    """A forecast reads the truth: with either noise rate it could be wrong, so none is made."""
+    import dataclasses
+
+    from mission_planner.scenario import PlannerConfig, SensorConfig
+    from mission_planner.simulate import RunConfig, simulate
+
+    sc = _desynchronised()
+    cfg = RunConfig(PlannerConfig(w=0.5))
+    assert simulate(sc, cfg, ahead=True).searched_ahead > 0
+    noisy = dataclasses.replace(sc, sensor=SensorConfig(false_positive=fp, false_negative=fn))
+    assert simulate(noisy, cfg, ahead=True).searched_ahead == 0
