@@ -338,3 +338,18 @@ def test_noisy_sensors_search_nothing_ahead(fp: float, fn: float) -> None:
     assert simulate(sc, cfg, ahead=True).searched_ahead > 0
     noisy = dataclasses.replace(sc, sensor=SensorConfig(false_positive=fp, false_negative=fn))
     assert simulate(noisy, cfg, ahead=True).searched_ahead == 0
+
+
+def test_a_run_reports_the_wall_time_it_took(tmp_path: Any) -> None:
+    """`duration_s` is the run's own wall time: positive, and within the caller's."""
+    import time
+
+    from mission_planner.scenario import PlannerConfig
+    from mission_planner.simulate import RunConfig, simulate
+    from tests.mission_planner.test_model_reference import LINE, _load
+
+    sc = _load(tmp_path, LINE, "line")
+    t0 = time.perf_counter()
+    run = simulate(sc, RunConfig(PlannerConfig(w=0.0)))
+    elapsed = time.perf_counter() - t0
+    assert 0.0 < run.duration_s <= elapsed
