@@ -353,3 +353,36 @@ def test_a_run_reports_the_wall_time_it_took(tmp_path: Any) -> None:
     run = simulate(sc, RunConfig(PlannerConfig(w=0.0)))
     elapsed = time.perf_counter() - t0
     assert 0.0 < run.duration_s <= elapsed
+
+
+def test_schedule_with_comms_is_refused_in_one_line(small: Scenario) -> None:
+    from dataclasses import replace
+
+    from mission_planner.errors import ScenarioError
+    from mission_planner.planner_change import PlannerChange
+    from mission_planner.scenario import CommsConfig, PlannerConfig
+    from mission_planner.simulate import RunConfig, simulate
+
+    sc = replace(small, comms=CommsConfig(), schedule=(PlannerChange(t_s=1.0, w=0.0),))
+    with pytest.raises(ScenarioError) as err:
+        simulate(sc, RunConfig(PlannerConfig(w=0.5)))
+    assert str(err.value) == (f"{small.source}: planner.change: not supported with [comms] "
+                              "yet (docs/scenario.md)")
+
+
+def test_a_run_with_comms_reports_progress_and_stops_at_max_events(tmp_path: Any) -> None:
+    """`simulate` hands a [comms] run over with its progress callback and event limit: the
+    line scenario's one UAV reaches a centre every 5 s (50 m cells, 10 m/s), as without."""
+    from dataclasses import replace
+
+    from mission_planner.scenario import CommsConfig, PlannerConfig
+    from mission_planner.simulate import RunConfig, simulate
+    from tests.mission_planner.test_model_reference import LINE, _load
+
+    sc = replace(_load(tmp_path, LINE, "line"), comms=CommsConfig(range_m=400.0))
+    cfg = RunConfig(PlannerConfig(w=0.0, psi=0.3))
+    seen: list[tuple[float, int, int]] = []
+    simulate(sc, cfg, progress=lambda t, done, n: seen.append((t, done, n)))
+    assert seen == [(5.0, 0, 1), (10.0, 0, 1), (15.0, 0, 1), (20.0, 1, 1)]
+    with pytest.raises(RuntimeError, match=r"^simulation did not finish within 2 cell steps$"):
+        simulate(sc, cfg, max_events=2)
