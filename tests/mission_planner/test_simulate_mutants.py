@@ -386,3 +386,49 @@ def test_a_run_with_comms_reports_progress_and_stops_at_max_events(tmp_path: Any
     assert seen == [(5.0, 0, 1), (10.0, 0, 1), (15.0, 0, 1), (20.0, 1, 1)]
     with pytest.raises(RuntimeError, match=r"^simulation did not finish within 2 cell steps$"):
         simulate(sc, cfg, max_events=2)
+
+
+def _known(sc: Scenario) -> Scenario:
+    """`sc` with every cell in its [intel], as the truth has it: nothing is ever learned."""
+    from dataclasses import replace
+
+    from mission_planner.habitat import truth_occupancy
+    from mission_planner.scenario import Intel
+
+    occ = truth_occupancy(sc.grid, sc.threat)
+    cells = [(x, y) for y in range(sc.grid.ny) for x in range(sc.grid.nx)]
+    return replace(sc, intel=Intel(occupied=tuple(c for c in cells if occ[c[1], c[0]]),
+                                   empty=tuple(c for c in cells if not occ[c[1], c[0]])))
+
+
+def test_a_planner_change_alone_replans(small: Scenario) -> None:
+    """With the whole map known nothing is learned in flight, so no UAV replans, except
+    once at the centre where it adopts a change of its settings."""
+    from dataclasses import replace
+
+    from mission_planner.planner_change import PlannerChange
+    from mission_planner.scenario import PlannerConfig
+    from mission_planner.simulate import RunConfig, simulate
+
+    sc = _known(small)
+    cfg = RunConfig(PlannerConfig(w=1.0))
+    assert [u.replans for u in simulate(sc, cfg).uavs] == [0] * len(sc.fleet.uavs)
+    got = simulate(replace(sc, schedule=(PlannerChange(t_s=6.0, w=0.0),)), cfg)
+    changed = {c.uav for c in got.changes}
+    assert changed and all(c.applied_s >= 6.0 for c in got.changes)
+    assert [u.replans for u in got.uavs] == [int(u.id in changed) for u in got.uavs]
+
+
+def test_a_change_just_after_take_off_waits_for_the_first_centre(small: Scenario) -> None:
+    """At take-off only changes at t_s = 0 apply (not those within the instant tolerance)."""
+    from dataclasses import replace
+
+    from mission_planner.planner_change import PlannerChange
+    from mission_planner.scenario import PlannerConfig
+    from mission_planner.simulate import SAME_INSTANT_S, RunConfig, simulate
+
+    sc = replace(small, schedule=(PlannerChange(t_s=SAME_INSTANT_S / 2, w=0.0),))
+    got = simulate(sc, RunConfig(PlannerConfig(w=1.0)))
+    assert got.changes and all(c.applied_s > 1.0 for c in got.changes)
+    start = {u.id: u.path[0] for u in got.uavs}
+    assert all(c.cell != start[c.uav] for c in got.changes)
