@@ -61,6 +61,8 @@ TESTS: dict[str, list[str]] = {
     "mission_planner/sweep.py": ["tests/mission_planner/test_sweep.py",
                                  "tests/mission_planner/test_sweep_mutants.py",
                                  "tests/mission_planner/test_ellipse.py"],
+    "mission_planner/plan_file.py": ["tests/mission_planner/test_plan_file.py",
+                                     "tests/mission_planner/test_plan_file_mutants.py"],
     "mavlink_bridge/mission_client.py": ["tests/mavlink_bridge/test_mission_client.py"],
 }
 LISTED = ("habitat", "sweep", "simulate", "metrics", "mission_builder", "wpl_file",
