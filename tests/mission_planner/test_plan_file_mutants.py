@@ -38,3 +38,23 @@ def test_make_plan_defaults() -> None:
         MAV_AUTOPILOT_PX4, MAV_TYPE_QUADROTOR, 15.0, 5.0)
     assert (data.mission, data.fence, data.rally) == ([], [], [])
     assert data.home == (47.0, 8.0, 400.0)
+
+
+def test_integral_numbers_are_written_as_integers_below_2_to_the_53() -> None:
+    """As QGroundControl writes them: 200.0 is `200`; from 2**53 on (where floats skip
+    integers) a value stays a float; NaN is null."""
+    from mission_planner.plan_file import _num
+
+    assert [(v, type(v)) for v in (_num(200.0), _num(-107.0), _num(2.0**53 - 1))] == [
+        (200, int), (-107, int), (2**53 - 1, int)]
+    assert [(v, type(v)) for v in (_num(2.0**53), _num(-(2.0**53)), _num(0.5))] == [
+        (2.0**53, float), (-(2.0**53), float), (0.5, float)]
+    assert _num(float("nan")) is None
+
+
+def test_whole_degrees_are_written_as_integers() -> None:
+    from mission_planner.plan_file import _deg
+
+    assert (_deg(470000000), type(_deg(470000000))) == (47, int)
+    assert (_deg(-80000000), type(_deg(-80000000))) == (-8, int)
+    assert (_deg(471234567), type(_deg(471234567))) == (47.1234567, float)
