@@ -432,3 +432,22 @@ def test_a_change_just_after_take_off_waits_for_the_first_centre(small: Scenario
     assert got.changes and all(c.applied_s > 1.0 for c in got.changes)
     start = {u.id: u.path[0] for u in got.uavs}
     assert all(c.cell != start[c.uav] for c in got.changes)
+
+
+def test_one_uav_never_searches_ahead(tmp_path: Any) -> None:
+    """A replan of a lone UAV is made at the centre it just reached: no UAV is in flight
+    then, so no later instant is decided yet and nothing is searched ahead."""
+    from dataclasses import replace
+
+    from mission_planner.generator import GeneratorSpec, generate
+    from mission_planner.scenario import PlannerConfig
+    from mission_planner.simulate import RunConfig, simulate
+    from tests.mission_planner.test_model_reference import LINE, _load
+
+    sc = generate(GeneratorSpec(nx=18, ny=14, n_hostile=10, n_uavs=5, layout="rows",
+                                fleet="random"), 0)
+    for one in (_load(tmp_path, LINE, "line"),
+                replace(sc, fleet=replace(sc.fleet, uavs=sc.fleet.uavs[:1]))):
+        run = simulate(one, RunConfig(PlannerConfig(w=0.5)), ahead=True)
+        assert run.uavs[0].replans > 0
+        assert run.searched_ahead == 0
