@@ -451,3 +451,16 @@ def test_one_uav_never_searches_ahead(tmp_path: Any) -> None:
         run = simulate(one, RunConfig(PlannerConfig(w=0.5)), ahead=True)
         assert run.uavs[0].replans > 0
         assert run.searched_ahead == 0
+
+
+def test_searches_are_counted_one_per_fixed_w_plan(tmp_path: Any) -> None:
+    """The line scenario (test_model_reference.py): its UAV plans before take-off, then
+    replans after sensing its start block and at each of the 3 centres before its goal
+    (each shows a new column); at a fixed w each plan is one goal-tree search."""
+    from mission_planner.scenario import PlannerConfig
+    from mission_planner.simulate import RunConfig, simulate
+    from tests.mission_planner.test_model_reference import LINE, _load
+
+    run = simulate(_load(tmp_path, LINE, "line"), RunConfig(PlannerConfig(w=0.5)))
+    assert [u.replans for u in run.uavs] == [4]
+    assert run.searches == 1 + 4
