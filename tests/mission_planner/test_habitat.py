@@ -275,6 +275,20 @@ def test_belief_danger_equals_danger_map_to_the_bit_as_observations_come() -> No
         assert point == [float(ref[c[1], c[0]]) for c in probe]
 
 
+def test_belief_danger_at_reads_the_cached_map_once_it_is_computed() -> None:
+    from mission_planner.habitat import Belief, danger_map
+    from mission_planner.scenario import Grid, Threat
+
+    belief = Belief(Grid(7, 5, 10.0, 47.0, 8.0), Threat(n_hostile=2, firing_strength=0.6))
+    belief.observe([((3, 2), True), ((4, 2), False)])
+    ref = danger_map(belief.occupancy() * 0.6, belief.kernel)
+    cached = belief.danger()          # the map is cached from here on
+    assert np.array_equal(cached, ref)
+    cells = [(x, y) for y in range(5) for x in range(7)]
+    assert [belief.danger_at(c) for c in cells] == [float(ref[y, x]) for x, y in cells]
+    assert belief.danger_at((3, 3)) > belief.danger_at((0, 0)) > 0.0   # next to the agent
+
+
 @pytest.mark.parametrize("seed", range(6))
 def test_belief_danger_stays_bit_equal_to_danger_map_with_any_kernel_and_upgrades(
         seed: int) -> None:
