@@ -83,14 +83,19 @@ def test_arrival_and_loss_come_from_the_flight() -> None:
     assert got[3].lost and not got[3].arrived
 
 
+def _row_flights(w: ref.World, times: list[float]) -> list[Flight]:
+    """The ROWS flights, visit i at times[i], each visit with its sensed block."""
+    return [Flight(uid, [Visit(times[i], c, _block(w, c)) for i, c in enumerate(path)])
+            for uid, path in ROWS.items()]
+
+
 def test_heard_tolerance_bounds_are_inclusive() -> None:
     """Visits one second apart and a tolerance of 0.5 s: reports exactly 0.5 s from a
     visit, or 0.5 s late, are of that instant (all values exact in binary)."""
     sc = load_scenario("small")
     w = ref.world_from_toml(SMALL_TOML)
     times = [float(i) for i in range(16)]
-    flights = [Flight(uid, [Visit(times[i], c, _block(w, c)) for i, c in enumerate(path)])
-               for uid, path in ROWS.items()]
+    flights = _row_flights(w, times)
     p1 = ROWS[1]
     reports = [(2.5, 2.5, 1, p1[2]),   # half a second after visit 2, at once: before it
                (4.5, 0.0, 1, p1[0]),   # half a second before visit 5, late: after it
@@ -153,8 +158,7 @@ def test_heard_reports_give_each_uav_its_own_prior() -> None:
     w = ref.world_from_toml(SMALL_TOML)
     dt = w.cell_size_m / w.uavs[1][2]
     times = [i * dt for i in range(16)]
-    flights = [Flight(uid, [Visit(times[i], c, _block(w, c)) for i, c in enumerate(path)])
-               for uid, path in ROWS.items()]
+    flights = _row_flights(w, times)
     p1, p2 = ROWS[1], ROWS[2]
     reports = {
         # to UAV 2: UAV 1's take-off block, arriving (late) just as UAV 2 reaches its
@@ -198,8 +202,7 @@ def test_heard_reports_within_the_tolerance_are_that_instant() -> None:
     w = ref.world_from_toml(SMALL_TOML)
     dt = w.cell_size_m / w.uavs[1][2]
     times = [i * dt for i in range(16)]
-    flights = [Flight(uid, [Visit(times[i], c, _block(w, c)) for i, c in enumerate(path)])
-               for uid, path in ROWS.items()]
+    flights = _row_flights(w, times)
     # UAV 1's block at visit 2, heard by UAV 2 at once but stamped 1 ms late
     late = {2: [Heard(times[2] + 1e-3, times[2], 1, _block(w, ROWS[1][2]))]}
     exact = _own_prior(w, 2, ROWS[2], times, [(times[2], times[2], 1, ROWS[1][2])])

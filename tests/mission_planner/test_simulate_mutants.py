@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from mission_planner.habitat import Belief
-from mission_planner.scenario import Scenario, UavSpec, load_scenario
+from mission_planner.scenario import Cell, Scenario, UavSpec, load_scenario
 from mission_planner.simulate import _Ahead, _plan_pairs, _Uav
 from mission_planner.sweep import PlanRequest
 
@@ -233,6 +233,15 @@ def _counts(b: Belief) -> tuple[int, int]:
     return b.n_observed, b.n_occupied
 
 
+def _forecast(ahead: _Ahead, belief: Belief, blocks: list[list[tuple[Cell, bool]]],
+              pairs: list[Any]) -> Belief:
+    """Start a search ahead on `belief` plus the forecast `blocks`; the forecast belief."""
+    seen = belief.copy()
+    seen.observe(blocks[0])
+    ahead.start(seen, _counts(belief), blocks, pairs)
+    return seen
+
+
 def test_a_forecast_that_did_not_come_true_is_not_kept(small: Scenario) -> None:
     """The worker's belief held a forecast cell the run never observed: the next search
     starts again from the run's copy, so its danger map is the run's and is handed over."""
@@ -241,17 +250,13 @@ def test_a_forecast_that_did_not_come_true_is_not_kept(small: Scenario) -> None:
     ahead = _Ahead()
     try:
         f1 = [[((3, 3), True), ((3, 4), False)]]
-        seen = belief.copy()
-        seen.observe(f1[0])
-        ahead.start(seen, _counts(belief), f1, [(a, _req(1))])
+        seen = _forecast(ahead, belief, f1, [(a, _req(1))])
         assert ahead.take(seen.danger(), [(a, _req(1))]) == [("a", _req(1))]
         actual = [((6, 6), False), ((6, 7), False)]  # the UAV went elsewhere
         belief.observe(actual)
         ahead.record(actual)
         f2 = [[((8, 8), True)]]
-        seen = belief.copy()
-        seen.observe(f2[0])
-        ahead.start(seen, _counts(belief), f2, [(a, _req(2))])
+        seen = _forecast(ahead, belief, f2, [(a, _req(2))])
         assert ahead.take(seen.danger(), [(a, _req(2))]) == [("a", _req(2))]
         assert ahead.used == 2
     finally:
@@ -264,16 +269,12 @@ def test_a_forecast_that_came_true_keeps_the_worker_belief(small: Scenario) -> N
     ahead = _Ahead()
     try:
         f1 = [[((3, 3), True), ((3, 4), False)]]
-        seen = belief.copy()
-        seen.observe(f1[0])
-        ahead.start(seen, _counts(belief), f1, [(a, _req(1))])
+        seen = _forecast(ahead, belief, f1, [(a, _req(1))])
         assert ahead.take(seen.danger(), [(a, _req(1))]) is not None
         belief.observe(f1[0])  # it came true
         ahead.record(f1[0])
         f2 = [[((8, 8), True)]]
-        seen = belief.copy()
-        seen.observe(f2[0])
-        ahead.start(seen, _counts(belief), f2, [(a, _req(2))])
+        seen = _forecast(ahead, belief, f2, [(a, _req(2))])
         assert ahead.take(seen.danger(), [(a, _req(2))]) == [("a", _req(2))]
     finally:
         ahead.close()
