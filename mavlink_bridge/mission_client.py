@@ -226,9 +226,6 @@ class _Retry:
     def due(self) -> float:
         return max(self.last_send + self.client.rtt.rto, self.not_before)
 
-    def silent_for(self) -> float:
-        return self.client.conn.now() - self.heard_at
-
     def give_up_at(self, silence: float, armed: bool = True) -> float:
         """When the transfer counts as abandoned by the vehicle: `_RESTART_AFTER` unanswered
         re-sends and `silence` seconds without an answer (inf while not `armed`). Waited
