@@ -1,21 +1,22 @@
 """Transfers through the lossy UDP proxy (20 % loss, 10 % dup, 10 % reorder each way)
 against vehicle sides we did not write for the client: MAVSDK 4.1's mission_raw_server
-and mavplan's SITL (a separate process)."""
+and mavplan's SITL, each in a process of its own."""
 
 from __future__ import annotations
 
-import asyncio
 import subprocess
 import sys
+import warnings
+from pathlib import Path
 
 import pytest
 
 from mavlink_bridge.connection import open_connection
 from mavlink_bridge.link import LinkConfig, LinkModel, UdpLinkProxy
-from mavlink_bridge.mission_client import MissionClient, compare_plans
+from mavlink_bridge.mission_client import MissionClient, MissionError, compare_plans
 from mission_planner.mission_items import MissionItem
 from tests.conftest import free_udp_port
-from tests.mavlink_bridge.helpers import make_mission
+from tests.mavlink_bridge.helpers import MavsdkAutopilot, make_mission
 
 pytestmark = pytest.mark.slow
 
@@ -32,45 +33,44 @@ def _fence() -> list[MissionItem]:
                         85450000 + 3000 * (i // 2), 0.0, 1) for i in range(4)]
 
 
-def test_uploads_to_mavsdk_mission_server_through_a_bad_link() -> None:
-    pytest.importorskip("mavsdk.asyncio")
-    from mavsdk import ComponentType
-    from mavsdk.asyncio import Configuration, Mavsdk
-    from mavsdk.asyncio.plugins.mission_raw_server import MissionRawServerAsync
-
+def test_uploads_to_mavsdk_mission_server_through_a_bad_link(tmp_path: Path) -> None:
+    pytest.importorskip("mavsdk")
     items = make_mission(6)
     seeds = range(8)
-
-    async def scenario() -> list[tuple[int, list[str], int]]:
-        listen, gport = free_udp_port(), free_udp_port()
-        proxy = UdpLinkProxy(("127.0.0.1", listen), ("127.0.0.1", gport),
-                             LinkConfig(seed=99)).start()
-        cfg = Configuration.create_with_component_type(ComponentType.AUTOPILOT)
-        out = []
-        try:
-            async with Mavsdk(cfg) as veh:
-                await veh.add_any_connection(f"udpout://127.0.0.1:{listen}")
-                server = MissionRawServerAsync(await veh.server_component())
-                conn = open_connection(f"udpin:127.0.0.1:{gport}", 245, 190)
+    listen, gport = free_udp_port(), free_udp_port()
+    proxy = UdpLinkProxy(("127.0.0.1", listen), ("127.0.0.1", gport),
+                         LinkConfig(seed=99)).start()
+    autopilot = MavsdkAutopilot(listen, tmp_path).start()
+    conn = open_connection(f"udpin:127.0.0.1:{gport}", 245, 190)
+    results = []
+    try:
+        hb = conn.wait_heartbeat(20.0)
+        assert hb is not None
+        client = MissionClient(conn, hb.get_srcSystem(), hb.get_srcComponent())
+        for seed in seeds:
+            while True:
+                if autopilot.dead():
+                    autopilot.restart()
+                _reseed(proxy, seed)
                 try:
-                    hb = await asyncio.to_thread(conn.wait_heartbeat, 10.0)
-                    assert hb is not None
-                    client = MissionClient(conn, hb.get_srcSystem(), hb.get_srcComponent())
-                    for seed in seeds:
-                        _reseed(proxy, seed)
-                        await asyncio.to_thread(client.upload, items)
-                        got = await asyncio.to_thread(client.download)
-                        out.append((seed, compare_plans(items, got),
-                                    client.stats.upload_restarts))
-                finally:
-                    conn.close()
-                del server
-        finally:
-            proxy.stop()
-        return out
-
-    results = asyncio.run(asyncio.wait_for(scenario(), 240))
-    assert [(seed, diffs) for seed, diffs, _ in results] == [(s, []) for s in seeds]
+                    client.upload(items)
+                    got = client.download()
+                except MissionError:
+                    if not autopilot.dead():
+                        raise
+                    continue  # MAVSDK died under us: the same seed again, on a new one
+                break
+            results.append((seed, compare_plans(items, got)))
+            # MAVSDK's native server has crashed under this traffic: tolerate a rare
+            # crash, and name it, but not a server that cannot live through the run
+            assert len(autopilot.crashes) <= 2, autopilot.crashes
+    finally:
+        conn.close()
+        autopilot.stop()
+        proxy.stop()
+    for crash in autopilot.crashes:
+        warnings.warn(f"MAVSDK's mission server died and was restarted: {crash}", stacklevel=1)
+    assert results == [(s, []) for s in seeds]
 
 
 def test_upload_and_verify_against_the_sitl_through_a_bad_link() -> None:
