@@ -43,7 +43,7 @@ from mission_planner.mission_items import (
     renumber,
 )
 from mission_planner.scenario import Cell, Scenario
-from mission_planner.waypoints import acceptance_radius_m, reduce_path
+from mission_planner.waypoints import acceptance_radius_m, expand_path, reduce_path
 
 NAN = float("nan")
 SPEED_TYPE_GROUND = 1.0  # DO_CHANGE_SPEED param1: fleet speeds are ground speeds
@@ -154,3 +154,39 @@ def build_mission(scenario: Scenario, uav_id: int, path: Sequence[Cell],
         raise ValueError(f"unknown ending {ending!r}")
     return MissionBuild(items=renumber(items, 0), first_waypoint_seq=first_wp,
                         waypoint_cells=list(wp_cells), home=home)
+
+
+def mission_path(scenario: Scenario, items: Sequence[MissionItem],
+                 autopilot: str = "px4") -> list[Cell] | None:
+    """The cells a mission of `build_mission` flies, read back from its items (what a
+    vehicle holds, e.g. after the agent restarted in flight).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Gives the grid's geo-reference.
+    items : sequence of MissionItem
+        The mission as downloaded: NAV_TAKEOFF and NAV_WAYPOINT positions, in seq order.
+    autopilot : {"px4", "ardupilot"}
+        ArduPilot's seq 0 is its home position, not a place to fly to.
+
+    Returns
+    -------
+    Neighbouring cells, first waypoint (or take-off cell) first; None when a waypoint lies
+    off the grid or two consecutive ones share no grid direction (not a mission built
+    here), or the mission flies nowhere.
+    """
+    georef = georef_for(scenario.grid)
+    cells: list[Cell] = []
+    for it in sorted(items, key=lambda i: i.seq):
+        if autopilot == "ardupilot" and it.seq == 0:
+            continue
+        if it.command not in (CMD_NAV_TAKEOFF, CMD_NAV_WAYPOINT):
+            continue
+        cell = georef.cell_of(it.x / 1e7, it.y / 1e7)
+        if cell is None:
+            if it.command == CMD_NAV_TAKEOFF:
+                continue  # a take-off without a position climbs where the vehicle stands
+            return None
+        cells.append(cell)
+    return expand_path(cells) or None

@@ -74,6 +74,31 @@ def reduce_path(path: Sequence[Cell], cell_size_m: float = 1.0,
     return [cells[i] for i in keep_idx]
 
 
+def expand_path(cells: Sequence[Cell]) -> list[Cell] | None:
+    """The neighbouring cells a reduced path flies: the inverse of `reduce_path`.
+
+    Consecutive kept cells lie on one of the 8 grid directions (every turn is kept), so the
+    cells between them are the straight run. Repeated consecutive cells are dropped first.
+
+    Returns
+    -------
+    The path, start first; None when two consecutive cells share no grid direction (not a
+    reduced path).
+    """
+    kept = _dedupe(cells)
+    if not kept:
+        return []
+    out = [kept[0]]
+    for (ax, ay), (bx, by) in zip(kept, kept[1:], strict=False):
+        dx, dy = bx - ax, by - ay
+        if dx and dy and abs(dx) != abs(dy):
+            return None
+        n = max(abs(dx), abs(dy))
+        sx, sy = (dx > 0) - (dx < 0), (dy > 0) - (dy < 0)
+        out.extend((ax + k * sx, ay + k * sy) for k in range(1, n + 1))
+    return out
+
+
 @dataclass(frozen=True)
 class Waypoint:
     """One place to fly to: its cell, its WGS84 centre and altitude, its acceptance radius."""

@@ -22,7 +22,7 @@ from mavplan.daemon.plan_slots import PlanSlots
 from mavplan.daemon.report import AgentReport, ReplanRecord
 from mavplan.daemon.tracker import PlanTracker, waypoint_ahead
 from mavplan.daemon.vehicle import VehicleLink
-from mission_planner.mission_builder import MissionBuild, build_mission, home_of
+from mission_planner.mission_builder import MissionBuild, build_mission, home_of, mission_path
 from mission_planner.mission_items import MissionItem
 from mission_planner.plan_file import make_plan, write_plan
 from mission_planner.plans import PathPlan, PlanChoice
@@ -212,6 +212,15 @@ class Replanner:
                           len(self.mission_items))
         except MissionError as exc:
             self.log.warning("could not read back the mission: %s", exc)
+            return
+        adapter = self.flight.adapter
+        path = mission_path(self.scenario, self.mission_items,
+                            adapter.flavour if adapter is not None else "px4")
+        if path is None:
+            self.log.warning("the mission read back is not one of ours: planning from "
+                             "the state log's plan")
+            return
+        self.tracker.adopt_mission(path)
 
     def _upload(self, path: list[Cell], include_takeoff: bool) -> bool:
         adapter = self.flight.adapter

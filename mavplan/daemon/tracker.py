@@ -120,6 +120,19 @@ class PlanTracker:
         self.plan = self.plan[self.plan.index(last):] if last in self.plan else [last]
         self._passed = set(cells[:-1])
 
+    def adopt_mission(self, path: list[Cell]) -> None:
+        """After a restart in flight: the vehicle flies `path` (its mission, read back),
+        whatever plan the state log last held (the agent may have stopped between logging
+        a plan and the vehicle taking its mission). plan[0] stays the last centre reached;
+        the cells from it to the mission's first are filled in as `between` does."""
+        if not path:
+            return
+        last = self.plan[0]
+        if last in path:
+            self.plan = path[path.index(last):]
+        else:
+            self.plan = [last] + self.between(last, path[0]) + path
+
     def replace(self, head: list[Cell], path: list[Cell]) -> bool:
         """Adopt head + path as the plan; True if it differs from the one held."""
         new_plan = head + path

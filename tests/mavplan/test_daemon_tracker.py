@@ -106,3 +106,21 @@ def test_time_rate_from_samples() -> None:
     for k in range(11):
         r.add(k * 0.1, k * 2.0)
     assert r.rate == pytest.approx(20.0)
+
+
+def test_adopt_mission_follows_what_the_vehicle_flies_not_the_logged_plan() -> None:
+    # the log holds PLAN, but the vehicle took another mission from (2, 0) on
+    t = PlanTracker((0, 0), (6, 4))
+    t.resume([(0, 0), (1, 0)], list(PLAN), 0.0)
+    flying = [(2, 0), (3, 0), (4, 0), (5, 1)]
+    t.adopt_mission(flying)
+    assert t.plan == [(1, 0)] + flying
+    o = t.origin_at((3.8, 0.5), flying=True, lead_cells=0.0)   # on the mission, past (3, 0)
+    assert o.cell == (4, 0) and o.head == [(3, 0)]
+
+
+def test_adopt_mission_fills_the_cells_before_its_first_waypoint() -> None:
+    t = PlanTracker((0, 0), (6, 4))
+    t.resume([(0, 0)], list(PLAN), 0.0)
+    t.adopt_mission([(2, 0), (3, 1)])   # uploaded with the origin two cells ahead
+    assert t.plan == [(0, 0), (1, 0), (2, 0), (3, 1)]

@@ -9,7 +9,7 @@ from typing import Any
 import pytest
 
 from mission_planner.geodesy import georef_for
-from mission_planner.mission_builder import build_mission
+from mission_planner.mission_builder import build_mission, mission_path
 from mission_planner.mission_check import check
 from mission_planner.mission_items import deg_to_e7, f32
 from mission_planner.scenario import Cell, Scenario, parse_scenario
@@ -196,3 +196,24 @@ def test_unknown_ending_is_refused_by_the_builder_too() -> None:
     odd = dataclasses.replace(s, fleet=dataclasses.replace(s.fleet, ending="hover"))
     with pytest.raises(ValueError, match=r"^unknown ending 'hover'$"):
         build_mission(odd, 1, PATH)
+
+
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+@pytest.mark.parametrize("takeoff", [True, False])
+def test_mission_path_reads_back_the_cells_the_mission_flies(autopilot: str,
+                                                             takeoff: bool) -> None:
+    s = make_scenario(max_leg_m=80.0)
+    path = PATH if takeoff else PATH[3:]
+    b = build_mission(s, 1, path, autopilot, include_takeoff=takeoff)
+    assert mission_path(s, b.items, autopilot) == path
+
+
+def test_mission_path_of_a_foreign_mission_is_none() -> None:
+    s = make_scenario()
+    items = build_mission(s, 1, PATH, "px4").items   # take-off (0, 2), waypoint (4, 2), ...
+    off_grid = [dataclasses.replace(it, x=0, y=0) if it.command == 16 else it for it in items]
+    assert mission_path(s, off_grid, "px4") is None
+    lat, lon = georef_for(s.grid).cell_center((2, 5))   # (0, 2) -> (2, 5): no grid direction
+    bent = [dataclasses.replace(it, x=deg_to_e7(lat), y=deg_to_e7(lon)) if it.seq == 2 else it
+            for it in items]
+    assert mission_path(s, bent, "px4") is None

@@ -11,6 +11,7 @@ from mission_planner.scenario import Cell, Grid
 from mission_planner.waypoints import (
     acceptance_radius_m,
     crossed_cells,
+    expand_path,
     reduce_path,
     waypoints_for,
 )
@@ -115,3 +116,17 @@ def test_waypoints_sit_at_cell_centres() -> None:
     for w in wps:
         assert (w.lat, w.lon) == georef_for(grid).cell_center(w.cell)
         assert w.alt_m == 60.0 and w.accept_radius_m == 10.0
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_expand_path_inverts_reduce_path(seed: int) -> None:
+    rng = random.Random(seed)
+    path = random_walk(rng, 40)
+    assert expand_path(reduce_path(path)) == path
+    assert expand_path(reduce_path(path, 10.0, max_leg_m=25.0)) == path
+
+
+def test_expand_path_refuses_a_leg_off_the_grid_directions() -> None:
+    assert expand_path([(0, 0), (2, 1)]) is None
+    assert expand_path([(0, 0), (0, 0), (3, 3)]) == [(0, 0), (1, 1), (2, 2), (3, 3)]
+    assert expand_path([]) == []
