@@ -51,6 +51,9 @@ def test_uploads_to_mavsdk_mission_server_through_a_bad_link(tmp_path: Path) -> 
             while True:
                 if autopilot.dead():
                     autopilot.restart()
+                    # MAVSDK's native server has crashed under this traffic: tolerate a
+                    # rare crash, and name it, but not one that cannot live through the run
+                    assert len(autopilot.crashes) <= 2, autopilot.crashes
                 _reseed(proxy, seed)
                 try:
                     client.upload(items)
@@ -61,9 +64,6 @@ def test_uploads_to_mavsdk_mission_server_through_a_bad_link(tmp_path: Path) -> 
                     continue  # MAVSDK died under us: the same seed again, on a new one
                 break
             results.append((seed, compare_plans(items, got)))
-            # MAVSDK's native server has crashed under this traffic: tolerate a rare
-            # crash, and name it, but not a server that cannot live through the run
-            assert len(autopilot.crashes) <= 2, autopilot.crashes
     finally:
         conn.close()
         autopilot.stop()
