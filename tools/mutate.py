@@ -63,7 +63,8 @@ TESTS: dict[str, list[str]] = {
                                  "tests/mission_planner/test_ellipse.py"],
     "mission_planner/plan_file.py": ["tests/mission_planner/test_plan_file.py",
                                      "tests/mission_planner/test_plan_file_mutants.py"],
-    "mavlink_bridge/mission_client.py": ["tests/mavlink_bridge/test_mission_client.py"],
+    "mavlink_bridge/mission_client.py": ["tests/mavlink_bridge/test_mission_client.py",
+                                         "tests/mavlink_bridge/test_mission_client_mutants.py"],
 }
 LISTED = ("habitat", "sweep", "simulate", "metrics", "mission_builder", "wpl_file",
           "plan_file", "mission_check")
