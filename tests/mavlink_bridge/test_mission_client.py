@@ -303,6 +303,9 @@ def test_restarts_are_bounded() -> None:
     with pytest.raises(MissionTransferError) as exc:
         client.upload(make_mission(6))
     assert exc.value.result_name == "MAV_MISSION_ERROR"
+    assert exc.value.result == mavlink.MAV_MISSION_ERROR
+    assert str(exc.value).startswith("mission upload: ")
+    assert str(exc.value).endswith(" (3 restarts): vehicle answered MAV_MISSION_ERROR")
     assert client.stats.upload_restarts == client.timing.max_restarts == 3
     assert vehicle.plans[0] == []
 

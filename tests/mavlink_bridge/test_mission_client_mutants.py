@@ -91,3 +91,12 @@ def test_a_download_the_vehicle_always_aborts_is_given_up_naming_the_count() -> 
         r.client.download()
     assert r.client.stats.download_restarts == n
     assert tries["n"] == n   # one abort per attempt, no attempt more
+
+
+def test_upload_as_another_plan_type_stores_the_items_as_that_type() -> None:
+    r = sim_rig()
+    items = make_mission(4)   # mission items (type 0) uploaded as a fence (type 1)
+    r.client.upload(items, mission_type=1)
+    assert r.vehicle.plans[0] == []
+    assert r.vehicle.plans[1] == [_with(it, mission_type=1) for it in items]
+    assert [it.mission_type for it in r.client.download(1)] == [1] * 4
