@@ -100,3 +100,29 @@ def test_upload_as_another_plan_type_stores_the_items_as_that_type() -> None:
     assert r.vehicle.plans[0] == []
     assert r.vehicle.plans[1] == [_with(it, mission_type=1) for it in items]
     assert [it.mission_type for it in r.client.download(1)] == [1] * 4
+
+
+def _from(src_system: int, src_component: int, target_system: int | None) -> object:
+    mav = mavlink.MAVLink(None, srcSystem=src_system, srcComponent=src_component)
+    msg = (mav.heartbeat_encode(2, 12, 0, 0, 0) if target_system is None
+           else mav.mission_count_encode(target_system, 190, 3, 0))
+    msg.pack(mav)   # fills in the header: source system and component
+    return msg
+
+
+def test_only_the_target_vehicle_s_messages_to_us_or_to_all_are_taken() -> None:
+    client = sim_rig().client   # we are 245/190, the vehicle 1/1
+    assert client._is_for_us(_from(1, 1, 245))
+    assert client._is_for_us(_from(1, 1, 0))        # broadcast
+    assert client._is_for_us(_from(1, 1, None))     # no target field
+    assert not client._is_for_us(_from(1, 1, 7))    # to another ground station
+    assert not client._is_for_us(_from(2, 1, 245))  # another vehicle
+    assert not client._is_for_us(_from(1, 2, 245))  # another component of the vehicle
+
+
+def test_holds_are_counted_with_their_time() -> None:
+    client = sim_rig().client
+    client._wait(0.05)
+    client._wait(0.02)
+    assert client.stats.holds == 2
+    assert client.stats.hold_s == pytest.approx(0.07)
