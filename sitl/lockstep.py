@@ -23,7 +23,7 @@ __all__ = ["FleetLockstep", "VehicleLockstep"]
 
 M = mavlink
 NO_CELL = (-1, -1)
-HEARTBEAT_WALL_S = 0.5  # HEARTBEATs in wall time while time is held
+HEARTBEAT_WALL_S = 0.5  # HEARTBEAT and status in wall time while time is held
 
 
 class VehicleLockstep:
@@ -201,7 +201,8 @@ class FleetLockstep:
 
     def keepalive(self, now: float) -> None:
         """While time is held: re-send the pending STEP (lost, or the agent not up yet),
-        and keep HEARTBEATs going in wall time so that no client declares a timeout."""
+        and send HEARTBEATs and the vehicle's status in wall time, so that no client
+        declares a timeout and every agent knows the status of the held instant."""
         if now - self._sent >= self.resend_s:
             self._sent = now
             for i in self.waiting:
@@ -209,4 +210,4 @@ class FleetLockstep:
         if now - self._hb >= HEARTBEAT_WALL_S:
             self._hb = now
             for v in self.vehicles:
-                v.streams.heartbeat_now()
+                v.streams.status_now()

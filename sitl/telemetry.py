@@ -162,11 +162,27 @@ class TelemetrySchedule:
         return [] if m is None else [v.enc.pack_msg(m)]
 
     def heartbeat_now(self) -> None:
-        """A HEARTBEAT outside the simulated-time schedule (while lockstep holds time)."""
+        """A HEARTBEAT outside the simulated-time schedule."""
         v = self.v
         if v.alive:
             v.out.add(v.enc.pack_values(M.MAVLink_heartbeat_message, *v.ap.heartbeat_values()))
             v.out.urgent = True
+
+    def status_now(self) -> None:
+        """The HEARTBEAT, MISSION_CURRENT and every enabled slow stream (SYS_STATUS,
+        GPS_RAW_INT, ...) as they are now, outside the schedule: while lockstep holds time
+        no stream comes due, and an agent waiting at step 0 for the fix that the boot
+        brought just after the last GPS_RAW_INT would wait for ever. Position and attitude
+        are left out: they cannot change while time is held."""
+        v = self.v
+        if not v.alive:
+            return
+        self.heartbeat_now()
+        v.send_msg(v.ap.mission_current())
+        for mid, iv in self.intervals.items():
+            if iv > 0 and mid not in (_GPI, _ATT):
+                for f in self.frames_of(mid):
+                    v.out.add(f)
 
     # ------------------------------------------------------------------ on request
     def home_position(self) -> Any:

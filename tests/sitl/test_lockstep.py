@@ -177,3 +177,27 @@ def test_time_runs_in_real_time_once_every_vehicle_is_out_of_the_loop() -> None:
     assert fl.all_finished
     assert fl.target(now=20.0, t=7.0) == 7.0
     assert fl.target(now=21.5, t=7.02) == pytest.approx(8.5)   # one second per second
+
+
+def test_status_held_at_step_zero_is_the_status_of_that_instant(small: Scenario,
+                                                                gcs: Gcs) -> None:
+    """ArduPilot boots to readiness just before step 0 holds time, between two GPS_RAW_INT
+    of its schedule: the agent is still told of the fix (and healthy sensors) while time is
+    held, or it would wait for a fix that only a running clock could bring."""
+    sc = dataclasses.replace(small, fleet=dataclasses.replace(small.fleet,
+                                                              uavs=small.fleet.uavs[:1]))
+    # ready at 5.01 s; the 5 Hz GPS_RAW_INT goes out at 5.0 s (no fix) and 5.2 s, and
+    # step 0 holds time at 5.02 s
+    f = Fleet(sc, FleetOptions(lockstep=True, local_ports=(0,), remote_ports=(gcs.port,),
+                               autopilot=("ardupilot",), ready_after_s=5.01,
+                               lockstep_resend_s=0.1))
+    gcs.peer = ("127.0.0.1", f.local_ports[0])
+    with f:
+        s0 = _steps(gcs)
+        assert isinstance(s0, ls.Step) and s0.step == 0
+        fix = gcs.wait("GPS_RAW_INT", 3.0, lambda m: m.fix_type >= M.GPS_FIX_TYPE_3D_FIX)
+        status = gcs.wait("SYS_STATUS", 3.0, lambda m: m.onboard_control_sensors_health
+                          & M.MAV_SYS_STATUS_SENSOR_GPS)
+        assert f.lockstep.step == 0 and f.lockstep.waiting  # still held
+    assert fix is not None and status is not None
+    assert f.t == pytest.approx(5.02)
