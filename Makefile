@@ -30,7 +30,7 @@ lint: $(TEST_STAMP)
 
 test: $(TEST_STAMP)
 	$(MAKE) lint
-	$(BIN)/python -m pytest -q -n 2 --maxschedchunk 1
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup
 
 bench: $(TEST_STAMP)
 	$(BIN)/python -m benchmarks

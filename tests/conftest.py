@@ -38,9 +38,9 @@ def pytest_configure(config: pytest.Config) -> None:
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """Slow (end-to-end) tests first, in collection order otherwise: under
-    `-n 2 --maxschedchunk 1` (make test: each worker takes the next test when it is
-    free) the long ones start early and the short ones fill the gaps, so no long test
-    is left to run alone at the end."""
+    `-n 2 --dist loadgroup` (make test: each worker takes the next test, or the next
+    `xdist_group` of tests, when it is free) the long ones start early and the short ones
+    fill the gaps, so no long test is left to run alone at the end."""
     items.sort(key=lambda item: item.get_closest_marker("slow") is None)
 
 

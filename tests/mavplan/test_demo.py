@@ -28,12 +28,14 @@ def demo(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, subprocess.Com
     return out, res
 
 
+@pytest.mark.xdist_group("demo")  # one worker runs the demo once for all three
 def test_demo_runs_and_prints_table2(demo: tuple[Path, subprocess.CompletedProcess[str]]) -> None:
     out, res = demo
     assert res.returncode == 0, res.stderr + res.stdout
     assert "posterior sum" in res.stdout and "w=1" in res.stdout and "bound 1.3" in res.stdout
 
 
+@pytest.mark.xdist_group("demo")  # one worker runs the demo once for all three
 def test_demo_metrics_equal_simulate(demo: tuple[Path, subprocess.CompletedProcess[str]]) -> None:
     out, _ = demo
     doc = json.loads((out / "report.json").read_text())
@@ -48,6 +50,7 @@ def test_demo_metrics_equal_simulate(demo: tuple[Path, subprocess.CompletedProce
         assert run["messages"]["datagrams_per_observation"] > 0
 
 
+@pytest.mark.xdist_group("demo")  # one worker runs the demo once for all three
 def test_demo_writes_missions_figures_tlogs(
         demo: tuple[Path, subprocess.CompletedProcess[str]]) -> None:
     out, _ = demo
