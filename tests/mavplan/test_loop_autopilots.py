@@ -4,6 +4,7 @@ mavplan's SITL in ArduPilot mode and the daemon as processes, real UDP on 127.0.
 from __future__ import annotations
 
 import json
+import time
 from typing import Any
 
 import pytest
@@ -68,9 +69,19 @@ def test_ardupilot_lockstep_with_emulated_sensing_equals_simulate(loop: Loop) ->
     from mission_planner.scenario import PlannerConfig
     from mission_planner.simulate import RunConfig, simulate
 
-    loop.start_sitl("--lockstep", "--autopilot", "ardupilot", "--no-sensor")
+    # The agents listen before the vehicles boot, so they hear the boot's GPS_RAW_INT
+    # without a fix. Ready at 5.01 s, between the GPS_RAW_INT of 5.0 s (no fix) and that
+    # of 5.2 s, while step 0 holds time at 5.02 s: the agents learn of the fix only from
+    # the status the vehicles send while time is held.
     d = loop.start_daemon("--exit-when-done", "--lockstep", "--w", "0.5", "--sensor",
                           "emulated")
+    log = loop.tmp / "replan.log"
+    deadline = time.monotonic() + 60
+    while "step -1" not in (log.read_text() if log.exists() else ""):
+        assert time.monotonic() < deadline and d.poll() is None, loop.logs()
+        time.sleep(0.05)
+    loop.start_sitl("--lockstep", "--autopilot", "ardupilot", "--no-sensor",
+                    "--ready-after", "5.01")
     wait_daemon(d, 180, loop)
     rep = loop.report()
     assert all(u["done"] and not u["lost"] for u in rep["uavs"]), loop.logs()
