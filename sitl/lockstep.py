@@ -23,7 +23,7 @@ __all__ = ["FleetLockstep", "VehicleLockstep"]
 
 M = mavlink
 NO_CELL = (-1, -1)
-HEARTBEAT_WALL_S = 0.5  # HEARTBEAT and status in wall time while time is held
+STATUS_WALL_S = 0.5  # HEARTBEAT and status in wall time while time is held
 
 
 class VehicleLockstep:
@@ -101,7 +101,7 @@ class FleetLockstep:
         self._centre: set[int] = set()
         self._msgs: dict[int, ls.Step] = {}
         self._sent = 0.0
-        self._hb = 0.0
+        self._status = 0.0
         self._t = 0.0              # the fleet's simulated time after the last tick
         self._wake = math.inf      # an agent asked for a step at this simulated time
         self._idle: tuple[float, float] | None = None  # (wall, sim) when all left the loop
@@ -207,7 +207,7 @@ class FleetLockstep:
             self._sent = now
             for i in self.waiting:
                 self.vehicles[i].lockstep.send_step(self._msgs[i])
-        if now - self._hb >= HEARTBEAT_WALL_S:
-            self._hb = now
+        if now - self._status >= STATUS_WALL_S:
+            self._status = now
             for v in self.vehicles:
                 v.streams.status_now()
