@@ -9,8 +9,12 @@
 - Scaling: one fleet replan (10 UAVs, bound 1.2, the synthetic case of bench_search) from
   64^2 to 4096^2, time and peak RSS per cell, each measured in a fresh process, next to
   the scipy csgraph sweep and a plain numba heap Dijkstra sweep.
+- Trees: the fixed-w goal trees of `simulate large --w 0.5`, directed toward their starts
+  (the default) against the plain Dijkstra order in the same run (same paths): cells
+  settled and CPU time, for one and two UAVs at several points of the crossing.
 
-Run: `python -m benchmarks planner` (several minutes; more at 4096^2).
+Run: `python -m benchmarks planner` (several minutes; more at 4096^2);
+`python -m benchmarks.bench_planner part trees` for the trees alone (about a minute).
 """
 
 from __future__ import annotations
@@ -38,8 +42,8 @@ from benchmarks.bench_search import (
     replan_scipy,
 )
 from mission_planner.habitat import Belief, sense_block, uniform_psi
-from mission_planner.scenario import Cell, Grid, Threat
-from mission_planner.search import GoalTree, node_costs, octile, warm_up
+from mission_planner.scenario import Cell, Grid, Threat, load_scenario
+from mission_planner.search import GoalTree, TreeStats, node_costs, octile, tree_walks, warm_up
 from mission_planner.sweep import PathPlan, Planner, PlanRequest, select, sweep_weights
 
 QUALITY_CASES = 240
@@ -260,11 +264,65 @@ def bench_scaling() -> None:
         print(f"  {n:>5}^2: " + "; ".join(parts), flush=True)
 
 
+def _along(a: Cell, b: Cell, frac: float) -> list[Cell]:
+    """The cells of a straight line from a toward b, up to frac of the way."""
+    n = max(abs(b[0] - a[0]), abs(b[1] - a[1]))
+    k = int(round(frac * n))
+    return [(round(a[0] + (b[0] - a[0]) * i / n), round(a[1] + (b[1] - a[1]) * i / n))
+            for i in range(k + 1)]
+
+
+def bench_trees() -> None:
+    """Directed against plain goal trees on `large` at w = 0.5, the fleet's straight tracks
+    sensed up to a point of the crossing, the tree asked for one UAV (or two)."""
+    sc = load_scenario("large")
+    w = 0.5
+    psi = uniform_psi(sc.grid, sc.threat)
+    step = (1.0 - w) * psi
+    truth = np.zeros((sc.grid.ny, sc.grid.nx), dtype=bool)
+    for x, y in sc.threat.agents:
+        truth[y, x] = True
+    uavs = sc.fleet.uavs
+    goal = uavs[0].goal
+    cpu_sum = {True: 0.0, False: 0.0}
+    cells_sum = {True: 0, False: 0}
+    for frac in (0.1, 0.3, 0.5, 0.7, 0.9):
+        belief = Belief.from_scenario(sc)
+        heads = []
+        for u in uavs:
+            track = _along(u.start, u.goal, frac)
+            for c in track:
+                belief.observe(sense_block(c, truth))
+            heads.append(track[-1])
+        danger = belief.danger()
+        for starts in ([heads[4]], [heads[1], heads[7]]):
+            row = {}
+            for directed in (True, False):
+                stats = TreeStats()
+
+                def one(directed: bool = directed, starts: list[Cell] = starts,
+                        stats: TreeStats = stats, danger: np.ndarray = danger) -> None:
+                    tree_walks(danger, w, step, goal, starts, stats=stats, directed=directed)
+
+                cpu = _cpu_timed(one, 3)
+                row[directed] = (cpu, stats.settled)
+                cpu_sum[directed] += cpu
+                cells_sum[directed] += stats.settled
+            (dc, ds), (pc, ps) = row[True], row[False]
+            print(f"trees at {frac:.0%} of the crossing, {len(starts)} start(s): directed"
+                  f" {ds:>7} cells {dc * 1e3:6.1f} ms, plain {ps:>7} cells {pc * 1e3:6.1f} ms"
+                  f" (cells {ds / ps:.2f}x, CPU time {dc / pc:.2f}x)", flush=True)
+    print(f"trees, all cases: cells {cells_sum[True] / cells_sum[False]:.2f}x, CPU time"
+          f" {cpu_sum[True] / cpu_sum[False]:.2f}x of the plain order (same run, same paths)",
+          flush=True)
+
+
 def run() -> None:
     warm_up()
     bench_quality()
     bench_single()
     bench_scaling()
+    bench_trees()
 
 
 if __name__ == "__main__":
@@ -272,5 +330,5 @@ if __name__ == "__main__":
         print(json.dumps(_scaling_child(int(sys.argv[2]), sys.argv[3])))
     elif sys.argv[1:2] == ["part"]:
         warm_up()
-        {"quality": bench_quality, "single": bench_single, "scaling": bench_scaling}[
-            sys.argv[2]]()
+        {"quality": bench_quality, "single": bench_single, "scaling": bench_scaling,
+         "trees": bench_trees}[sys.argv[2]]()

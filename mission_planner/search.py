@@ -31,6 +31,15 @@ is final and the bucket is drained first-in first-out, without a heap. Cells who
 out-edge is below the width (zero danger at w = 1) mark their bucket "hot", and a hot bucket
 is drained through a binary heap keyed (dist, length, index), which is exact for any width;
 width = inf makes the whole search one heap Dijkstra (`method="heap"`).
+
+`tree_walks` may direct the tree toward its starts (docs/model.md, "Directed goal tree"):
+buckets keyed by dist + h, h = (1 - slack) * step * octile to the nearest start, so an
+increment of the key is at least slack * step + the node cost. Every cell whose label or
+tie a cell's label depends on has a smaller dist and a key no larger, so it is settled
+first (in an earlier bucket, or earlier in the same heap-drained bucket): the labels, and
+so the paths, are those of the plain tree. Without a mask it is also lazy: node costs are
+read from the source map when a cell is reached, the labels are inf on entry and the ones
+set are listed and put back afterwards, so nothing of the window's size is written.
 """
 
 from __future__ import annotations
@@ -39,6 +48,7 @@ import logging
 import math
 import os
 import time
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -148,6 +158,24 @@ def _cost_range(flat: FloatMap, step: float) -> tuple[float, float, float]:  # p
         for c in flat:
             if c + step > 0.0 and c < pos:
                 pos = c
+    return lo, hi, pos
+
+
+@numba.njit(cache=True, nogil=True)
+def _range3(flat: FloatMap) -> tuple[float, float, float]:  # pragma: no cover - jit
+    """(min, max, least positive) in one pass; max is NaN if any value is."""
+    lo = np.inf
+    hi = -np.inf
+    pos = np.inf
+    tot = 0.0
+    for c in flat:
+        lo = min(lo, c)
+        hi = max(hi, c)
+        if c > 0.0 and c < pos:
+            pos = c
+        tot += c
+    if tot != tot:
+        hi = np.nan
     return lo, hi, pos
 
 
@@ -396,12 +424,59 @@ def _prepare(src: FloatMap, ox: int, oy: int, ny: int, nx: int, factor: float,
     return lo, hi, pos
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _h_min(x: int, y: int, tpx: IntArray, tpy: IntArray,
+           hs: float) -> float:  # pragma: no cover - jit
+    """hs * the least octile distance from (x, y) to a target (padded coordinates)."""
+    best = np.inf
+    for i in range(len(tpx)):
+        dx = abs(x - tpx[i])
+        dy = abs(y - tpy[i])
+        o = max(dx, dy) + (SQRT2 - 1.0) * min(dx, dy)
+        if o < best:
+            best = o
+    return hs * best
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _node_cost(nc: FloatMap, c: int, lazy: bool, src: FloatMap, factor: float,
+               si: int) -> float:  # pragma: no cover - jit
+    return factor * src[si] if lazy else nc[c]
+
+
+@numba.njit(cache=True, nogil=True)
+def _reset(dl: FloatMap, touched: npt.NDArray[np.int32], n: int) -> None:  # pragma: no cover
+    """Labels back to inf where a lazy search set them (its workspace is clean again)."""
+    for i in range(n):
+        c = touched[i]
+        dl[2 * c] = np.inf
+        dl[2 * c + 1] = np.inf
+
+
+@numba.njit(cache=True, nogil=True)
+def _clean(dl: FloatMap, nx: int, ny: int) -> None:  # pragma: no cover - jit
+    """The state a lazy search needs on entry: inf, the border settled at -1."""
+    pw, ph = nx + 2, ny + 2
+    dl[:2 * pw * ph] = np.inf
+    for x in range(pw):
+        for c in (x, (ph - 1) * pw + x):
+            dl[2 * c] = -1.0
+            dl[2 * c + 1] = -1.0
+    for y in range(ph):
+        for c in (y * pw, y * pw + pw - 1):
+            dl[2 * c] = -1.0
+            dl[2 * c + 1] = -1.0
+
+
 @numba.njit(cache=True, nogil=True)
 def _tree_run(nx: int, ny: int, nc: FloatMap, snc: FloatMap, sec_fac: float, dl: FloatMap,
               succ: ByteArray, want: npt.NDArray[np.uint8], step: float, goal: int,
               targets: IntArray, width: float, nslots: int, mode: int, cheap: float,
               ent: npt.NDArray[np.int32], cnext: npt.NDArray[np.int32], k1: FloatMap,
-              k2: FloatMap, ids: IntArray) -> tuple[int, int]:  # pragma: no cover - jit
+              k2: FloatMap, ids: IntArray, tpx: IntArray, tpy: IntArray, hs: float,
+              slack: float, lazy: bool, src: FloatMap, sec_src: FloatMap, has_sec: bool,
+              factor: float, ox: int, oy: int, snx: int,
+              touched: npt.NDArray[np.int32]) -> tuple[int, int, int]:  # pragma: no cover
     # The search proper, over arrays prepared by `_prepare` (or `_tree_kernel`) and owned
     # by the caller: nothing of the grid's size is allocated here. `want` is all zero on
     # entry and on return; succ needs no initial value (read only where a label was set).
@@ -423,6 +498,15 @@ def _tree_run(nx: int, ny: int, nc: FloatMap, snc: FloatMap, sec_fac: float, dl:
             want[tp] = 1
             remaining += 1
     inv = 0.0 if width == np.inf else 1.0 / width
+    directed = hs > 0.0 and len(tpx) > 0
+    coords = directed or lazy
+    inv_pw = 1.0 / pw
+    cx = cy = 0
+    # lazy: dl is inf but on the border (-1) on entry, node costs are read from the source
+    # grid (flat, rows of snx, the window at (ox, oy)) and every cell whose label is set is
+    # listed in `touched`, for the caller to reset
+    nt = 0
+    sx0 = ox - 1 - snx * (1 - oy)  # source index of padded cell (cx, cy): sx0 + cy*snx + cx
     mask = nslots - 1
     check = mode == _FIFO_HOT
     # bucket ring: each slot a FIFO list of chunks from one pool (cnext doubles as free list)
@@ -442,6 +526,9 @@ def _tree_run(nx: int, ny: int, nc: FloatMap, snc: FloatMap, sec_fac: float, dl:
     hsize = 0
 
     g = (goal // nx + 1) * pw + goal % nx + 1
+    if lazy:
+        touched[0] = g
+        nt = 1
     dl[2 * g] = 0.0
     dl[2 * g + 1] = 0.0
     c = free
@@ -449,13 +536,16 @@ def _tree_run(nx: int, ny: int, nc: FloatMap, snc: FloatMap, sec_fac: float, dl:
     nfree -= 1
     cnext[c] = -1
     ent[c * ch] = g
-    head[0] = c
-    tail[0] = c
-    fill[0] = 1
-    if check and nc[g] + step < cheap:
-        hot[0] = 1
+    # the goal's bucket: its f is the heuristic alone (0 without one)
+    curb = int(_h_min(goal % nx + 1, goal // nx + 1, tpx, tpy, hs) * inv) if directed else 0
+    s0 = curb & mask
+    head[s0] = c
+    tail[s0] = c
+    fill[s0] = 1
+    if check and _node_cost(nc, g, lazy, src, factor, sx0 + (goal // nx + 1) * snx
+                            + goal % nx + 1) + slack < cheap:
+        hot[s0] = 1
     queued = 1
-    curb = 0
     settled = 0
     status = _OK
     stop = False
@@ -499,8 +589,22 @@ def _tree_run(nx: int, ny: int, nc: FloatMap, snc: FloatMap, sec_fac: float, dl:
                     if remaining == 0:
                         stop = True
                         break
-                base = dl[np.uint64(2 * cur)] + nc[np.uint64(cur)]  # edge m -> cur enters cur
-                sbase = lc + sec_fac * snc[np.uint64(cur)]
+                if coords:  # row by a float product: an integer division costs more
+                    cy = int(cur * inv_pw)
+                    cx = cur - cy * pw
+                    if cx < 0:
+                        cy -= 1
+                        cx += pw
+                    elif cx >= pw:
+                        cy += 1
+                        cx -= pw
+                if lazy:
+                    si = sx0 + cy * snx + cx
+                    base = dl[np.uint64(2 * cur)] + factor * src[np.uint64(si)]
+                    sbase = lc + sec_src[np.uint64(si)] if has_sec else lc
+                else:
+                    base = dl[np.uint64(2 * cur)] + nc[np.uint64(cur)]  # m -> cur enters cur
+                    sbase = lc + sec_fac * snc[np.uint64(cur)]
                 for k in range(8):
                     # no test for settled neighbours: their dist is at most dist[cur] < cand
                     # and their length is negative, so neither branch below can fire
@@ -517,13 +621,19 @@ def _tree_run(nx: int, ny: int, nc: FloatMap, snc: FloatMap, sec_fac: float, dl:
                         dl[i0] = cand
                         dl[i1] = clen
                         succ[np.uint64(m)] = k
-                        b = int(cand * inv)
-                        if d0 < np.inf and int(d0 * inv) == b:
-                            continue  # already queued in that bucket
+                        hm = _h_min(cx + _DX[k], cy + _DY[k], tpx, tpy, hs) if directed else 0.0
+                        b = int((cand + hm) * inv)
+                        if d0 < np.inf:
+                            if int((d0 + hm) * inv) == b:
+                                continue  # already queued in that bucket
+                        elif lazy:
+                            touched[nt] = m
+                            nt += 1
                         if b <= curb:
                             b = curb + 1  # rounding guard: never into the bucket being drained
                         s2 = np.uint64(b & mask)
-                        if check and nc[np.uint64(m)] + step < cheap:
+                        if check and _node_cost(nc, m, lazy, src, factor, sx0 + (cy + _DY[k])
+                                                * snx + cx + _DX[k]) + slack < cheap:
                             hot[s2] = 1
                         t2 = tail[s2]
                         f2 = fill[s2]
@@ -571,8 +681,22 @@ def _tree_run(nx: int, ny: int, nc: FloatMap, snc: FloatMap, sec_fac: float, dl:
                 if remaining == 0:
                     stop = True
                     break
-            base = dl[2 * cur] + nc[cur]
-            sbase = lc + sec_fac * snc[cur]
+            if coords:
+                cy = int(cur * inv_pw)
+                cx = cur - cy * pw
+                if cx < 0:
+                    cy -= 1
+                    cx += pw
+                elif cx >= pw:
+                    cy += 1
+                    cx -= pw
+            if lazy:
+                si = sx0 + cy * snx + cx
+                base = dl[2 * cur] + factor * src[si]
+                sbase = lc + sec_src[si] if has_sec else lc
+            else:
+                base = dl[2 * cur] + nc[cur]
+                sbase = lc + sec_fac * snc[cur]
             for k in range(8):
                 m = cur + dlt[k]
                 cand = base + sd[k]
@@ -585,14 +709,19 @@ def _tree_run(nx: int, ny: int, nc: FloatMap, snc: FloatMap, sec_fac: float, dl:
                     dl[2 * m] = cand
                     dl[2 * m + 1] = clen
                     succ[m] = k
-                    b = int(cand * inv)
+                    hm = _h_min(cx + _DX[k], cy + _DY[k], tpx, tpy, hs) if directed else 0.0
+                    b = int((cand + hm) * inv)
+                    if lazy and d0 == np.inf:
+                        touched[nt] = m
+                        nt += 1
                     if b <= curb:
                         hsize = _hpush(k1, k2, ids, hsize, cand, clen, m)
                         continue
-                    if d0 < np.inf and int(d0 * inv) == b:
+                    if d0 < np.inf and int((d0 + hm) * inv) == b:
                         continue
                     s2 = np.uint64(b & mask)
-                    if check and nc[m] + step < cheap:
+                    if check and _node_cost(nc, m, lazy, src, factor, sx0 + (cy + _DY[k]) * snx
+                                            + cx + _DX[k]) + slack < cheap:
                         hot[s2] = 1
                     t2 = tail[s2]
                     f2 = fill[s2]
@@ -616,7 +745,7 @@ def _tree_run(nx: int, ny: int, nc: FloatMap, snc: FloatMap, sec_fac: float, dl:
         curb += 1
     for t in targets:
         want[(t // nx + 1) * pw + t % nx + 1] = 0
-    return settled, status
+    return settled, status, nt
 
 
 @numba.njit(cache=True, nogil=True)
@@ -645,8 +774,12 @@ def _tree_kernel(nx: int, ny: int, flat: FloatMap, step: float, goal: int, targe
     k1 = np.empty(heap_cap)
     k2 = np.empty(heap_cap)
     ids = np.empty(heap_cap, dtype=np.int64)
-    settled, status = _tree_run(nx, ny, nc, snc, sec_fac, dl, succ, want, step, goal, targets,
-                                width, nslots, mode, cheap, ent, cnext, k1, k2, ids)
+    none = np.zeros(0, dtype=np.int64)
+    nosrc = np.zeros(1)
+    settled, status, _ = _tree_run(nx, ny, nc, snc, sec_fac, dl, succ, want, step, goal,
+                                   targets, width, nslots, mode, cheap, ent, cnext, k1, k2, ids,
+                                   none, none, 0.0, step, False, nosrc, nosrc, False, 1.0, 0, 0,
+                                   0, np.zeros(1, dtype=np.int32))
     return dl, succ, settled, status
 
 
@@ -784,6 +917,76 @@ def _plan_from_range(cmin: float, cmax: float, cpos: float, step: float,
     elif method == "bucket/hot":
         mode = _FIFO_HOT
     return BucketPlan(width, _pow2(int(hi / width) + 3), mode, cheap)
+
+
+_RANGES: list[tuple[weakref.ref[npt.NDArray[np.float64]], tuple[float, float, float]]] = []
+
+
+def _danger_range(danger: FloatMap) -> tuple[float, float, float]:
+    """(min, max, least positive) of a danger map; kept for read-only maps (a belief's),
+    which every search of one instant shares."""
+    frozen = not danger.flags.writeable
+    if frozen:
+        for ref, rng in _RANGES:
+            if ref() is danger:
+                return rng
+    rng = _range3(danger.ravel())
+    if frozen:
+        _RANGES.append((weakref.ref(danger), rng))
+        del _RANGES[:-4]
+    return rng
+
+
+def _scaled_range(rng: tuple[float, float, float], factor: float,
+                  step: float) -> tuple[float, float, float]:
+    """`_prepare`'s (min, max, least c with c + step > 0) of factor * danger."""
+    lo, hi, pos = factor * rng[0], factor * rng[1], factor * rng[2]
+    if hi != hi:
+        return lo, hi, pos
+    if lo + step > 0.0:
+        return lo, hi, lo
+    return lo, hi, pos if pos + step > 0.0 else np.inf
+
+
+# more starts: the heuristic costs more than it saves (bench_planner, part trees)
+DIRECTED_MAX_TARGETS = 1
+_DIRECTED_SLACK = 0.02      # heuristic = (1 - this) * step * octile
+
+
+def _heuristic_scale(step: float, cmax: float, goal: Cell,
+                     starts: Sequence[Cell]) -> tuple[float, float]:
+    """(hs, slack): the directed tree's heuristic hs * octile(n, start), and the
+    part of every step's cost it leaves, step - hs; (0, step) for no heuristic."""
+    if not starts or len(starts) > DIRECTED_MAX_TARGETS or not step > 0.0:
+        return 0.0, step
+    slack = _DIRECTED_SLACK * step
+    far = max(max(abs(s[0] - goal[0]), abs(s[1] - goal[1])) for s in starts)
+    bound = (step * SQRT2 + cmax) * (far + 1)
+    if not (math.isfinite(bound) and slack > 1e-12 * bound):
+        return 0.0, step
+    return step - slack, slack
+
+
+def _directed_plan(cmin: float, cmax: float, step: float, slack: float) -> BucketPlan:
+    """The queue of a directed tree: the heuristic's change over a step takes all of its
+    length cost but the slack, so an increment of f is at least slack + the least node
+    cost; FIFO buckets just under that are exact (module docstring)."""
+    lo = step + cmin
+    hi = 2.0 * step * SQRT2 + cmax  # the largest increment of f over one step
+    _check_costs(step, lo, hi)
+    width = max((slack + cmin) * (1.0 - _FIFO_MARGIN), hi / MAX_BUCKET_SLOTS)
+    cheap = width / (1.0 - _FIFO_MARGIN)
+    mode = _FIFO_HOT if slack + cmin < cheap else _FIFO
+    return BucketPlan(width, _pow2(int(hi / width) + 3), mode, cheap)
+
+
+@dataclass
+class TreeStats:
+    """What one `tree_walks` search did."""
+
+    settled: int = 0        # cells settled
+    directed: bool = False  # searched toward the starts (A* order), not in Dijkstra order
+    lazy: bool = False      # node costs read from the danger map, no whole-window pass
 
 
 @dataclass(frozen=True)
@@ -951,6 +1154,8 @@ class _Workspace:
         self.dl = np.empty(2 * cells)
         self.succ = np.empty(cells, dtype=np.int8)
         self.want = np.zeros(cells, dtype=np.uint8)
+        self.touched = np.empty(cells, dtype=np.int32)
+        self.clean_for: tuple[int, int] | None = None  # (nx, ny): dl ready for a lazy search
         self.room(cells // (_CHUNK * 4) + min(MAX_BUCKET_SLOTS, cells // _CHUNK) + 64,
                   max(1 << 14, cells // 16))
 
@@ -967,6 +1172,16 @@ class _Workspace:
 _POOL: list[_Workspace] = []
 _POOL_SIZE = 4
 _POOL_MAX_CELLS = 1 << 22
+
+
+def _restore(ws: _Workspace, touched: int, nx: int, ny: int) -> None:
+    """Make `ws` clean for lazy searches of nx x ny again after one that set `touched`
+    labels: cell by cell, or in one sequential pass when that is most of the grid."""
+    if touched * 4 > (nx + 2) * (ny + 2):
+        _clean(ws.dl, nx, ny)
+    else:
+        _reset(ws.dl, ws.touched, touched)
+    ws.clean_for = (nx, ny)
 
 
 def _take_workspace(cells: int) -> _Workspace:
@@ -986,7 +1201,8 @@ def _give_back(ws: _Workspace) -> None:
 
 def tree_walks(danger: FloatMap, w: float, step: float, goal: Cell, starts: Sequence[Cell],
                region: Region | None = None, cost_mode: str = "linear",
-               tie_to_risk: bool = False) -> list[tuple[IntArray, float, float]]:
+               tie_to_risk: bool = False, stats: TreeStats | None = None,
+               directed: bool = True) -> list[tuple[IntArray, float, float]]:
     """The paths of `GoalTree(node_costs(danger, w, cost_mode), step, goal, starts,
     region=region, sec=node_costs(danger, 1, cost_mode) if tie_to_risk)` from each start.
 
@@ -1003,6 +1219,9 @@ def tree_walks(danger: FloatMap, w: float, step: float, goal: Cell, starts: Sequ
     cost_mode : "linear" or "survival".
     tie_to_risk : ties on cost go to the least length + risk (at w = 0: the least risk
         among the shortest paths).
+    stats : filled with what the search did (cells settled, directed, lazy).
+    directed : allow the directed tree (same result; False: the plain one, for tests and
+        benchmarks).
 
     Returns
     -------
@@ -1037,21 +1256,42 @@ def tree_walks(danger: FloatMap, w: float, step: float, goal: Cell, starts: Sequ
         for c in (goal, *starts):
             if not mask[c[1] - y0, c[0] - x0]:
                 raise ValueError(f"cell {c} outside the search region")
+    # the heuristic's targets, in padded coordinates
+    hx = np.array([t % nx + 1 for t in targets.tolist()], dtype=np.int64)
+    hy = np.array([t // nx + 1 for t in targets.tolist()], dtype=np.int64)
+    lazy = not has_mask
     ws = _take_workspace(cells)
+    nt = 0
     try:
         snc = ws.snc if tie_to_risk else ws.nc
+        if lazy and ws.clean_for != (nx, ny):
+            _clean(ws.dl, nx, ny)
+        ws.clean_for = None
         while True:
-            lo, hi, pos = _prepare(src, ox, oy, ny, nx, factor, sec_src, tie_to_risk, mask,
-                                   has_mask, float(step), ws.nc, snc, ws.dl)
-            plan = _plan_from_range(lo, hi, pos, float(step), None)
-            _settled, status = _tree_run(nx, ny, ws.nc, snc, 1.0 if tie_to_risk else 0.0,
-                                         ws.dl, ws.succ, ws.want, float(step), g, targets,
-                                         plan.width, plan.nslots, plan.mode, plan.cheap,
-                                         ws.ent, ws.cnext, ws.k1, ws.k2, ws.ids)
+            if lazy:
+                lo, hi, pos = _scaled_range(_danger_range(src), factor, float(step))
+            else:
+                lo, hi, pos = _prepare(src, ox, oy, ny, nx, factor, sec_src, tie_to_risk, mask,
+                                       has_mask, float(step), ws.nc, snc, ws.dl)
+            hs, slack = (_heuristic_scale(float(step), hi, goal, starts) if directed
+                         else (0.0, float(step)))
+            plan = (_directed_plan(lo, hi, float(step), slack) if hs > 0.0 else
+                    _plan_from_range(lo, hi, pos, float(step), None))
+            settled, status, nt = _tree_run(
+                nx, ny, ws.nc, snc, 1.0 if tie_to_risk else 0.0, ws.dl, ws.succ, ws.want,
+                float(step), g, targets, plan.width, plan.nslots, plan.mode, plan.cheap,
+                ws.ent, ws.cnext, ws.k1, ws.k2, ws.ids, hx, hy, hs, slack, lazy,
+                src.ravel(), sec_src.ravel(), tie_to_risk, factor, ox, oy, src.shape[1],
+                ws.touched)
             if status == _OK:
                 break
+            if lazy:
+                _restore(ws, nt, nx, ny)
+                nt = 0
             ws.room(4 * len(ws.cnext), 4 * len(ws.k1))  # rare: rerun with more room
             log.debug("goal tree queue overflow on %d x %d: rerun", nx, ny)
+        if stats is not None:
+            stats.settled, stats.directed, stats.lazy = int(settled), hs > 0.0, lazy
         out = []
         pw = nx + 2
         for c, t in zip(starts, targets.tolist(), strict=False):
@@ -1066,6 +1306,8 @@ def tree_walks(danger: FloatMap, w: float, step: float, goal: Cell, starts: Sequ
             out.append((xy, float(ws.dl[p]), length))
         return out
     finally:
+        if lazy:
+            _restore(ws, nt, nx, ny)
         _give_back(ws)
 
 

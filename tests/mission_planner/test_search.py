@@ -15,7 +15,9 @@ from mission_planner.ellipse import budget_region
 from mission_planner.search import (
     METHODS,
     GoalTree,
+    Region,
     SearchResult,
+    TreeStats,
     _tree_kernel,
     astar,
     bucket_plan,
@@ -506,3 +508,103 @@ def test_tree_walks_rerun_with_more_room_when_the_queue_overflows(monkeypatch) -
     assert len(tiny.cnext) > 9   # it grew
     want = GoalTree(node_costs(danger, 0.5), 0.05, (0, 0), [(39, 39)]).walk((39, 39))
     assert np.array_equal(xy, want[0]) and (cost, length) == want[1:]
+
+
+# ----------------------------------------------------------------------------- directed trees
+
+
+@st.composite
+def directed_problems(draw: st.DrawFn):
+    """A problem with one to four starts (the heuristic is used for one) and, sometimes,
+    a window without a mask (a lazy search with an offset into the danger map)."""
+    ncost, step, start, goal, danger, w, mode = draw(problems(max_side=14))
+    ny, nx = danger.shape
+    cells = st.tuples(st.integers(0, nx - 1), st.integers(0, ny - 1))
+    starts = [start, *draw(st.lists(cells, max_size=3))]
+    region = None
+    if draw(st.booleans()):
+        xs = [c[0] for c in (*starts, goal)]
+        ys = [c[1] for c in (*starts, goal)]
+        x0, y0 = draw(st.integers(0, min(xs))), draw(st.integers(0, min(ys)))
+        x1, y1 = draw(st.integers(max(xs), nx - 1)), draw(st.integers(max(ys), ny - 1))
+        region = Region(x0, y0, np.ones((y1 - y0 + 1, x1 - x0 + 1), dtype=bool))
+    return ncost, step, starts, goal, danger, w, mode, region
+
+
+@FAST
+@given(directed_problems(), st.booleans())
+def test_directed_tree_gives_the_plain_trees_paths(prob, tie_to_risk: bool) -> None:
+    ncost, step, starts, goal, danger, w, mode, region = prob
+    frozen = danger.copy()
+    frozen.setflags(write=False)
+    stats = TreeStats()
+    got = tree_walks(frozen, w, step, goal, starts, region, mode, tie_to_risk, stats=stats)
+    plain = tree_walks(danger, w, step, goal, starts, region, mode, tie_to_risk, directed=False)
+    sec = node_costs(danger, 1.0, mode) if tie_to_risk else None
+    tree = GoalTree(ncost, step, goal, starts, region=region, sec=sec)
+    for s, (xy, cost, length), (pxy, pcost, plength) in zip(starts, got, plain, strict=True):
+        want_xy, want_cost, want_length = tree.walk(s)
+        assert np.array_equal(xy, want_xy) and np.array_equal(pxy, want_xy)
+        assert cost == want_cost == pcost and length == want_length == plength
+    assert stats.lazy
+    if len(starts) > 1 or step == 0.0:
+        assert not stats.directed
+
+
+def test_directed_tree_settles_fewer_cells_than_the_plain_one() -> None:
+    rng = np.random.default_rng(3)
+    danger = rng.random((120, 160)) * 0.02
+    directed, plain = TreeStats(), TreeStats()
+    a = tree_walks(danger, 0.5, 0.01, (150, 60), [(10, 60)], stats=directed)
+    b = tree_walks(danger, 0.5, 0.01, (150, 60), [(10, 60)], stats=plain, directed=False)
+    assert np.array_equal(a[0][0], b[0][0]) and a[0][1:] == b[0][1:]
+    assert directed.directed and not plain.directed
+    assert directed.settled < 0.6 * plain.settled
+
+
+def test_two_starts_search_in_the_plain_order() -> None:
+    stats = TreeStats()
+    tree_walks(np.full((20, 20), 0.1), 0.5, 0.1, (19, 19), [(0, 0), (0, 19)], stats=stats)
+    assert not stats.directed and stats.settled > 0
+
+
+def test_lazy_and_masked_searches_share_a_workspace_without_leftovers(monkeypatch) -> None:
+    from mission_planner import search
+
+    monkeypatch.setattr(search, "_POOL", [])
+    rng = np.random.default_rng(21)
+    big, small = rng.random((40, 50)), rng.random((9, 7))
+    masked = budget_region(big.shape, (45, 30), [((5, 5), 70.0)])
+    window = Region(3, 2, np.ones((30, 40), dtype=bool))
+    runs = [  # whole grid (most cells touched: restored by one pass), a masked window
+        (big, (49, 39), [(0, 0)], None),       # (written whole), an unmasked window at an
+        (big, (45, 30), [(5, 5)], masked),     # offset, a near start (few cells touched:
+        (big, (20, 20), [(30, 25)], window),   # restored cell by cell), another shape
+        (big, (10, 10), [(11, 11)], None),
+        (small, (0, 0), [(6, 8), (3, 1), (0, 8)], None),
+        (big, (49, 39), [(0, 0)], None),
+    ]
+    for _ in range(2):
+        for danger, goal, starts, region in runs:
+            got = tree_walks(danger, 0.4, 0.06, goal, starts, region)
+            tree = GoalTree(node_costs(danger, 0.4), 0.06, goal, starts, region=region)
+            for s, (xy, cost, length) in zip(starts, got, strict=True):
+                want = tree.walk(s)
+                assert np.array_equal(xy, want[0]) and (cost, length) == want[1:]
+    assert len(search._POOL) == 1   # one workspace served every search
+
+
+@pytest.mark.parametrize("w", [0.2, 0.5, 0.9])
+def test_directed_tree_is_exact_through_free_corridors(w: float) -> None:
+    # zero-danger corridors: steps toward a start raise dist + h by the slack alone
+    rng = np.random.default_rng(30)
+    danger = rng.choice([0.0, 0.1, 0.5], (64, 64), p=[0.5, 0.4, 0.1])
+    danger[10:54, 20:24] = 0.0
+    danger[30:34, 0:64] = 0.0
+    goal = (63, 40)
+    for _ in range(12):
+        starts = [(int(x), int(y)) for x, y in rng.integers(0, 64, (1, 2))]
+        got = tree_walks(danger, w, (1.0 - w) * 0.1, goal, starts)
+        want = tree_walks(danger, w, (1.0 - w) * 0.1, goal, starts, directed=False)
+        for (xy, cost, length), (wxy, wcost, wlength) in zip(got, want, strict=True):
+            assert np.array_equal(xy, wxy) and cost == wcost and length == wlength
