@@ -439,6 +439,21 @@ def _h_min(x: int, y: int, tpx: IntArray, tpy: IntArray,
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
+def _col_row(c: int, pw: int, inv_pw: float) -> tuple[int, int]:  # pragma: no cover - jit
+    """(x, y) of padded cell c: the row by a float product (an integer division costs more
+    in the search's inner loop), corrected by one where it rounds the wrong way."""
+    y = int(c * inv_pw)
+    x = c - y * pw
+    if x < 0:
+        y -= 1
+        x += pw
+    elif x >= pw:
+        y += 1
+        x -= pw
+    return x, y
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
 def _node_cost(nc: FloatMap, c: int, lazy: bool, src: FloatMap, factor: float,
                si: int) -> float:  # pragma: no cover - jit
     return factor * src[si] if lazy else nc[c]
@@ -589,15 +604,8 @@ def _tree_run(nx: int, ny: int, nc: FloatMap, snc: FloatMap, sec_fac: float, dl:
                     if remaining == 0:
                         stop = True
                         break
-                if coords:  # row by a float product: an integer division costs more
-                    cy = int(cur * inv_pw)
-                    cx = cur - cy * pw
-                    if cx < 0:
-                        cy -= 1
-                        cx += pw
-                    elif cx >= pw:
-                        cy += 1
-                        cx -= pw
+                if coords:
+                    cx, cy = _col_row(cur, pw, inv_pw)
                 if lazy:
                     si = sx0 + cy * snx + cx
                     base = dl[np.uint64(2 * cur)] + factor * src[np.uint64(si)]
@@ -682,14 +690,7 @@ def _tree_run(nx: int, ny: int, nc: FloatMap, snc: FloatMap, sec_fac: float, dl:
                     stop = True
                     break
             if coords:
-                cy = int(cur * inv_pw)
-                cx = cur - cy * pw
-                if cx < 0:
-                    cy -= 1
-                    cx += pw
-                elif cx >= pw:
-                    cy += 1
-                    cx -= pw
+                cx, cy = _col_row(cur, pw, inv_pw)
             if lazy:
                 si = sx0 + cy * snx + cx
                 base = dl[2 * cur] + factor * src[si]
