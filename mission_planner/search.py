@@ -332,10 +332,10 @@ _OVERFLOW = 1
 
 
 @numba.njit(cache=True, nogil=True)
-def _tree_state(nx: int, ny: int) -> FloatMap:  # pragma: no cover - jit
-    """Interleaved (dist, length), inf; border cells: settled (length < 0) at dist -1."""
+def _clean(dl: FloatMap, nx: int, ny: int) -> None:  # pragma: no cover - jit
+    """The state a lazy search needs on entry: inf, the border settled at -1."""
     pw, ph = nx + 2, ny + 2
-    dl = np.full(2 * pw * ph, np.inf)
+    dl[:2 * pw * ph] = np.inf
     for x in range(pw):
         for c in (x, (ph - 1) * pw + x):
             dl[2 * c] = -1.0
@@ -344,6 +344,13 @@ def _tree_state(nx: int, ny: int) -> FloatMap:  # pragma: no cover - jit
         for c in (y * pw, y * pw + pw - 1):
             dl[2 * c] = -1.0
             dl[2 * c + 1] = -1.0
+
+
+@numba.njit(cache=True, nogil=True)
+def _tree_state(nx: int, ny: int) -> FloatMap:  # pragma: no cover - jit
+    """Interleaved (dist, length), inf; border cells: settled (length < 0) at dist -1."""
+    dl = np.empty(2 * (nx + 2) * (ny + 2))
+    _clean(dl, nx, ny)
     return dl
 
 
@@ -466,21 +473,6 @@ def _reset(dl: FloatMap, touched: npt.NDArray[np.int32], n: int) -> None:  # pra
         c = touched[i]
         dl[2 * c] = np.inf
         dl[2 * c + 1] = np.inf
-
-
-@numba.njit(cache=True, nogil=True)
-def _clean(dl: FloatMap, nx: int, ny: int) -> None:  # pragma: no cover - jit
-    """The state a lazy search needs on entry: inf, the border settled at -1."""
-    pw, ph = nx + 2, ny + 2
-    dl[:2 * pw * ph] = np.inf
-    for x in range(pw):
-        for c in (x, (ph - 1) * pw + x):
-            dl[2 * c] = -1.0
-            dl[2 * c + 1] = -1.0
-    for y in range(ph):
-        for c in (y * pw, y * pw + pw - 1):
-            dl[2 * c] = -1.0
-            dl[2 * c + 1] = -1.0
 
 
 @numba.njit(cache=True, nogil=True)
