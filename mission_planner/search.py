@@ -141,27 +141,6 @@ def _fresh_state(nx: int,
 
 
 @numba.njit(cache=True, nogil=True)
-def _cost_range(flat: FloatMap, step: float) -> tuple[float, float, float]:  # pragma: no cover
-    """(min, max, least c with c + step > 0) of the node costs; max is NaN if any c is."""
-    lo = np.inf
-    hi = -np.inf
-    tot = 0.0
-    for c in flat:
-        lo = min(lo, c)
-        hi = max(hi, c)
-        tot += c  # NaN propagates (min/max may skip it)
-    if tot != tot:
-        hi = np.nan
-    pos = lo
-    if not lo + step > 0.0:
-        pos = np.inf
-        for c in flat:
-            if c + step > 0.0 and c < pos:
-                pos = c
-    return lo, hi, pos
-
-
-@numba.njit(cache=True, nogil=True)
 def _range3(flat: FloatMap) -> tuple[float, float, float]:  # pragma: no cover - jit
     """(min, max, least positive) in one pass; max is NaN if any value is."""
     lo = np.inf
@@ -366,8 +345,8 @@ def _prepare(src: FloatMap, ox: int, oy: int, ny: int, nx: int, factor: float,
 
     With a mask, only the allowed cells and the cells next to them are written (row by
     row, between the allowed extents of the row and its two neighbours, one cell wider):
-    a search reads nothing else. Returns `_cost_range` of factor * src over the allowed
-    cells (the others are never entered)."""
+    a search reads nothing else. Returns (min, max, least c with c + step > 0) of
+    factor * src over the allowed cells (the others are never entered)."""
     pw, ph = nx + 2, ny + 2
     first = np.zeros(ny + 2, dtype=np.int64)   # per padded row: allowed x extent
     last = np.full(ny + 2, -1, dtype=np.int64)
@@ -887,13 +866,14 @@ def bucket_plan(ncost: FloatMap, step: float, method: str | None = None) -> Buck
     """
     if method is not None and method not in METHODS:
         raise ValueError(f"unknown goal-tree method {method!r}")
-    cmin, cmax, cpos = _cost_range(np.ascontiguousarray(ncost, np.float64).ravel(), step)
+    cmin, cmax, cpos = _scaled_range(_range3(np.ascontiguousarray(ncost, np.float64).ravel()),
+                                     1.0, step)
     return _plan_from_range(cmin, cmax, cpos, step, method)
 
 
 def _plan_from_range(cmin: float, cmax: float, cpos: float, step: float,
                      method: str | None) -> BucketPlan:
-    """`bucket_plan` from `_cost_range`'s (min, max, least c with c + step > 0)."""
+    """`bucket_plan` from the node costs' (min, max, least c with c + step > 0)."""
     lo = step + cmin
     hi = step * SQRT2 + cmax
     _check_costs(step, lo, hi)
