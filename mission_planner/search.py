@@ -32,14 +32,16 @@ out-edge is below the width (zero danger at w = 1) mark their bucket "hot", and 
 is drained through a binary heap keyed (dist, length, index), which is exact for any width;
 width = inf makes the whole search one heap Dijkstra (`method="heap"`).
 
-`tree_walks` may direct the tree toward its starts (docs/model.md, "Directed goal tree"):
-buckets keyed by dist + h, h = (1 - slack) * step * octile to the nearest start, so an
-increment of the key is at least slack * step + the node cost. Every cell whose label or
-tie a cell's label depends on has a smaller dist and a key no larger, so it is settled
-first (in an earlier bucket, or earlier in the same heap-drained bucket): the labels, and
-so the paths, are those of the plain tree. Without a mask it is also lazy: node costs are
-read from the source map when a cell is reached, the labels are inf on entry and the ones
-set are listed and put back afterwards, so nothing of the window's size is written.
+`tree_walks` may direct the tree toward its start (docs/model.md, "Directed goal tree"):
+buckets keyed by dist + h, h = (1 - 1e-6) * step * octile to the start, a consistent
+heuristic, so keys never decrease along a path. The buckets are one step wide and
+label-correcting (`_directed_run`): a cell improved by a later cell of the bucket being
+drained is queued there again and settled again, and the search stops when a bucket is
+emptied with the start settled. Every cell whose key is no larger is final by then (the
+cells its label and its tie depend on have keys no larger), so the labels, and the paths,
+are those of the plain tree. Without a mask a search is also lazy: node costs are read
+from the source map when a cell is reached, the labels are inf on entry and the ones set
+are listed and put back afterwards, so nothing of the window's size is written.
 """
 
 from __future__ import annotations
@@ -455,12 +457,38 @@ def _reset(dl: FloatMap, touched: npt.NDArray[np.int32], n: int) -> None:  # pra
 
 
 @numba.njit(cache=True, nogil=True)
+def _mark_targets(targets: IntArray, want: npt.NDArray[np.uint8], nx: int,
+                  value: int) -> int:  # pragma: no cover - jit
+    """want[padded target] = value for every target; returns how many distinct ones."""
+    pw = nx + 2
+    n = 0
+    for t in targets:
+        tp = (t // nx + 1) * pw + t % nx + 1
+        if want[tp] != value:
+            want[tp] = value
+            n += 1
+    return n
+
+
+@numba.njit(cache=True, nogil=True)
+def _ring(nslots: int, cnext: npt.NDArray[np.int32]) -> tuple[
+        npt.NDArray[np.int32], npt.NDArray[np.int32], npt.NDArray[np.int32]]:  # pragma: no cover
+    """An empty ring of nslots FIFO lists (head chunk, tail chunk, fill of the tail), and
+    every chunk of the pool on the free list (cnext, from chunk 0)."""
+    for c in range(len(cnext) - 1):
+        cnext[c] = c + 1
+    cnext[len(cnext) - 1] = -1
+    return (np.full(nslots, -1, dtype=np.int32), np.full(nslots, -1, dtype=np.int32),
+            np.zeros(nslots, dtype=np.int32))
+
+
+@numba.njit(cache=True, nogil=True)
 def _tree_run(nx: int, ny: int, nc: FloatMap, snc: FloatMap, sec_fac: float, dl: FloatMap,
               succ: ByteArray, want: npt.NDArray[np.uint8], step: float, goal: int,
               targets: IntArray, width: float, nslots: int, mode: int, cheap: float,
               ent: npt.NDArray[np.int32], cnext: npt.NDArray[np.int32], k1: FloatMap,
-              k2: FloatMap, ids: IntArray, tpx: IntArray, tpy: IntArray, hs: float,
-              slack: float, lazy: bool, src: FloatMap, sec_src: FloatMap, has_sec: bool,
+              k2: FloatMap, ids: IntArray, lazy: bool, src: FloatMap, sec_src: FloatMap,
+              has_sec: bool,
               factor: float, ox: int, oy: int, snx: int,
               touched: npt.NDArray[np.int32]) -> tuple[int, int, int]:  # pragma: no cover
     # The search proper, over arrays prepared by `_prepare` (or `_tree_kernel`) and owned
@@ -477,15 +505,8 @@ def _tree_run(nx: int, ny: int, nc: FloatMap, snc: FloatMap, sec_fac: float, dl:
     sd = np.empty(8)
     for k in range(8):
         sd[k] = step * _DD[k]
-    remaining = 0
-    for t in targets:
-        tp = (t // nx + 1) * pw + t % nx + 1
-        if want[tp] == 0:
-            want[tp] = 1
-            remaining += 1
+    remaining = _mark_targets(targets, want, nx, 1)
     inv = 0.0 if width == np.inf else 1.0 / width
-    directed = hs > 0.0 and len(tpx) > 0
-    coords = directed or lazy
     inv_pw = 1.0 / pw
     cx = cy = 0
     # lazy: dl is inf but on the border (-1) on entry, node costs are read from the source
@@ -497,16 +518,10 @@ def _tree_run(nx: int, ny: int, nc: FloatMap, snc: FloatMap, sec_fac: float, dl:
     check = mode == _FIFO_HOT
     # bucket ring: each slot a FIFO list of chunks from one pool (cnext doubles as free list)
     ch = _CHUNK
-    pool_chunks = len(cnext)
     heap_cap = len(k1)
-    for c in range(pool_chunks - 1):
-        cnext[c] = c + 1
-    cnext[pool_chunks - 1] = -1
+    head, tail, fill = _ring(nslots, cnext)
     free = 0
-    nfree = pool_chunks
-    head = np.full(nslots, -1, dtype=np.int32)
-    tail = np.full(nslots, -1, dtype=np.int32)
-    fill = np.zeros(nslots, dtype=np.int32)
+    nfree = len(cnext)
     hot = np.zeros(nslots, dtype=np.uint8)
     # heap that drains a bucket whose cells may improve each other
     hsize = 0
@@ -522,14 +537,13 @@ def _tree_run(nx: int, ny: int, nc: FloatMap, snc: FloatMap, sec_fac: float, dl:
     nfree -= 1
     cnext[c] = -1
     ent[c * ch] = g
-    # the goal's bucket: its f is the heuristic alone (0 without one)
-    curb = int(_h_min(goal % nx + 1, goal // nx + 1, tpx, tpy, hs) * inv) if directed else 0
+    curb = 0
     s0 = curb & mask
     head[s0] = c
     tail[s0] = c
     fill[s0] = 1
     if check and _node_cost(nc, g, lazy, src, factor, sx0 + (goal // nx + 1) * snx
-                            + goal % nx + 1) + slack < cheap:
+                            + goal % nx + 1) + step < cheap:
         hot[s0] = 1
     queued = 1
     settled = 0
@@ -575,9 +589,8 @@ def _tree_run(nx: int, ny: int, nc: FloatMap, snc: FloatMap, sec_fac: float, dl:
                     if remaining == 0:
                         stop = True
                         break
-                if coords:
-                    cx, cy = _col_row(cur, pw, inv_pw)
                 if lazy:
+                    cx, cy = _col_row(cur, pw, inv_pw)
                     si = sx0 + cy * snx + cx
                     base = dl[np.uint64(2 * cur)] + factor * src[np.uint64(si)]
                     sbase = lc + sec_src[np.uint64(si)] if has_sec else lc
@@ -600,10 +613,9 @@ def _tree_run(nx: int, ny: int, nc: FloatMap, snc: FloatMap, sec_fac: float, dl:
                         dl[i0] = cand
                         dl[i1] = clen
                         succ[np.uint64(m)] = k
-                        hm = _h_min(cx + _DX[k], cy + _DY[k], tpx, tpy, hs) if directed else 0.0
-                        b = int((cand + hm) * inv)
+                        b = int(cand * inv)
                         if d0 < np.inf:
-                            if int((d0 + hm) * inv) == b:
+                            if int(d0 * inv) == b:
                                 continue  # already queued in that bucket
                         elif lazy:
                             touched[nt] = m
@@ -612,7 +624,7 @@ def _tree_run(nx: int, ny: int, nc: FloatMap, snc: FloatMap, sec_fac: float, dl:
                             b = curb + 1  # rounding guard: never into the bucket being drained
                         s2 = np.uint64(b & mask)
                         if check and _node_cost(nc, m, lazy, src, factor, sx0 + (cy + _DY[k])
-                                                * snx + cx + _DX[k]) + slack < cheap:
+                                                * snx + cx + _DX[k]) + step < cheap:
                             hot[s2] = 1
                         t2 = tail[s2]
                         f2 = fill[s2]
@@ -660,9 +672,8 @@ def _tree_run(nx: int, ny: int, nc: FloatMap, snc: FloatMap, sec_fac: float, dl:
                 if remaining == 0:
                     stop = True
                     break
-            if coords:
-                cx, cy = _col_row(cur, pw, inv_pw)
             if lazy:
+                cx, cy = _col_row(cur, pw, inv_pw)
                 si = sx0 + cy * snx + cx
                 base = dl[2 * cur] + factor * src[si]
                 sbase = lc + sec_src[si] if has_sec else lc
@@ -681,19 +692,18 @@ def _tree_run(nx: int, ny: int, nc: FloatMap, snc: FloatMap, sec_fac: float, dl:
                     dl[2 * m] = cand
                     dl[2 * m + 1] = clen
                     succ[m] = k
-                    hm = _h_min(cx + _DX[k], cy + _DY[k], tpx, tpy, hs) if directed else 0.0
-                    b = int((cand + hm) * inv)
+                    b = int(cand * inv)
                     if lazy and d0 == np.inf:
                         touched[nt] = m
                         nt += 1
                     if b <= curb:
                         hsize = _hpush(k1, k2, ids, hsize, cand, clen, m)
                         continue
-                    if d0 < np.inf and int((d0 + hm) * inv) == b:
+                    if d0 < np.inf and int(d0 * inv) == b:
                         continue
                     s2 = np.uint64(b & mask)
                     if check and _node_cost(nc, m, lazy, src, factor, sx0 + (cy + _DY[k]) * snx
-                                            + cx + _DX[k]) + slack < cheap:
+                                            + cx + _DX[k]) + step < cheap:
                         hot[s2] = 1
                     t2 = tail[s2]
                     f2 = fill[s2]
@@ -715,8 +725,151 @@ def _tree_run(nx: int, ny: int, nc: FloatMap, snc: FloatMap, sec_fac: float, dl:
                 elif clen == l0 and cur < m - dlt[succ[m]]:
                     succ[m] = k
         curb += 1
-    for t in targets:
-        want[(t // nx + 1) * pw + t % nx + 1] = 0
+    _mark_targets(targets, want, nx, 0)
+    return settled, status, nt
+
+
+@numba.njit(cache=True, nogil=True)
+def _directed_run(nx: int, ny: int, nc: FloatMap, snc: FloatMap, sec_fac: float,
+                  dl: FloatMap, succ: ByteArray, want: npt.NDArray[np.uint8], step: float,
+                  goal: int, targets: IntArray, width: float, nslots: int,
+                  ent: npt.NDArray[np.int32], cnext: npt.NDArray[np.int32], tpx: IntArray,
+                  tpy: IntArray, hs: float, lazy: bool, src: FloatMap, sec_src: FloatMap,
+                  has_sec: bool, factor: float, ox: int, oy: int, snx: int,
+                  touched: npt.NDArray[np.int32]) -> tuple[int, int, int]:  # pragma: no cover
+    # A goal tree toward its targets, on the arrays `_tree_run` takes: buckets of the key
+    # dist + h, h = hs * octile to the nearest target (a consistent heuristic), drained
+    # first-in first-out and label-correcting: a cell is settled when its entry is taken,
+    # and settled again if a later cell of the same bucket improves it (its length is made
+    # positive, it is queued in the bucket being drained). The search stops when a bucket
+    # is emptied with every target settled: by then every cell whose key is no larger is
+    # final (module docstring). Returns (cells settled, counting a cell again each time,
+    # status, labels set).
+    pw = nx + 2
+    dlt = _deltas(pw)
+    sd = np.empty(8)
+    for k in range(8):
+        sd[k] = step * _DD[k]
+    remaining = _mark_targets(targets, want, nx, 1)
+    inv = 1.0 / width
+    inv_pw = 1.0 / pw
+    sx0 = ox - 1 - snx * (1 - oy)  # source index of padded cell (cx, cy): sx0 + cy*snx + cx
+    mask = nslots - 1
+    ch = _CHUNK
+    head, tail, fill = _ring(nslots, cnext)
+    free = 0
+    nfree = len(cnext)
+    g = (goal // nx + 1) * pw + goal % nx + 1
+    nt = 0
+    if lazy:
+        touched[0] = g
+        nt = 1
+    dl[2 * g] = 0.0
+    dl[2 * g + 1] = 0.0
+    curb = int(_h_min(goal % nx + 1, goal // nx + 1, tpx, tpy, hs) * inv)
+    c = free
+    free = cnext[c]
+    nfree -= 1
+    cnext[c] = -1
+    ent[c * ch] = g
+    head[curb & mask] = c
+    tail[curb & mask] = c
+    fill[curb & mask] = 1
+    queued = 1
+    settled = 0
+    status = _OK
+    while queued > 0:
+        s = curb & mask
+        c = head[s]
+        if c == -1:
+            if remaining == 0:
+                break  # bucket curb emptied, every target settled: all final
+            curb += 1
+            continue
+        last = tail[s]
+        lastfill = fill[s]
+        head[s] = -1
+        tail[s] = -1
+        fill[s] = 0
+        while c != -1:  # walk the bucket's chunks; re-queued cells start a new list
+            cnt = lastfill if c == last else ch
+            for j in range(cnt):
+                cur = ent[np.uint64(c * ch + j)]
+                queued -= 1
+                lc = dl[np.uint64(2 * cur + 1)]
+                if lc < 0.0:
+                    continue  # settled with its current label: a stale entry
+                if nfree < 8:
+                    status = _OVERFLOW  # no room for this cell's pushes
+                    break
+                dl[np.uint64(2 * cur + 1)] = -lc
+                settled += 1
+                if want[np.uint64(cur)] == 1:  # a target, counted once: settled again, it
+                    want[np.uint64(cur)] = 2   # is in the bucket being drained, before the end
+                    remaining -= 1
+                cx, cy = _col_row(cur, pw, inv_pw)
+                if lazy:
+                    si = sx0 + cy * snx + cx
+                    base = dl[np.uint64(2 * cur)] + factor * src[np.uint64(si)]
+                    sbase = lc + sec_src[np.uint64(si)] if has_sec else lc
+                else:
+                    base = dl[np.uint64(2 * cur)] + nc[np.uint64(cur)]
+                    sbase = lc + sec_fac * snc[np.uint64(cur)]
+                for k in range(8):
+                    m = cur + dlt[k]
+                    i0 = np.uint64(2 * m)
+                    i1 = np.uint64(2 * m + 1)
+                    cand = base + sd[k]
+                    d0 = dl[i0]
+                    if cand > d0:
+                        continue  # the border and blocked cells (dist -1) end here
+                    clen = sbase + _DD[k]
+                    l0 = dl[i1]
+                    done = l0 < 0.0
+                    if done:
+                        l0 = -l0
+                    if cand < d0 or clen < l0:
+                        dl[i0] = cand
+                        dl[i1] = clen  # positive: to settle (again)
+                        succ[np.uint64(m)] = k
+                        hm = _h_min(cx + _DX[k], cy + _DY[k], tpx, tpy, hs)
+                        b = max(int((cand + hm) * inv), curb)
+                        if d0 < np.inf:
+                            if not done and max(int((d0 + hm) * inv), curb) == b:
+                                continue  # already queued in that bucket
+                        elif lazy:
+                            touched[nt] = m
+                            nt += 1
+                        s2 = np.uint64(b & mask)
+                        t2 = tail[s2]
+                        f2 = fill[s2]
+                        if t2 == -1 or f2 == ch:  # open a chunk (inlined: a call doubles the time)
+                            c2 = free
+                            free = cnext[c2]
+                            nfree -= 1
+                            cnext[c2] = -1
+                            if t2 == -1:
+                                head[s2] = c2
+                            else:
+                                cnext[t2] = c2
+                            tail[s2] = c2
+                            t2 = c2
+                            f2 = 0
+                        ent[np.uint64(t2 * ch + f2)] = m
+                        fill[s2] = f2 + 1
+                        queued += 1
+                    elif clen == l0 and cur < m - dlt[succ[m]]:
+                        succ[m] = k  # same (cost, length): the lower-index successor wins
+            nxt = cnext[c]
+            cnext[c] = free
+            free = c
+            nfree += 1
+            c = nxt
+            if status != _OK:
+                break
+        if status != _OK:
+            break
+    _mark_targets(targets, want, nx, 0)
     return settled, status, nt
 
 
@@ -746,11 +899,10 @@ def _tree_kernel(nx: int, ny: int, flat: FloatMap, step: float, goal: int, targe
     k1 = np.empty(heap_cap)
     k2 = np.empty(heap_cap)
     ids = np.empty(heap_cap, dtype=np.int64)
-    none = np.zeros(0, dtype=np.int64)
     nosrc = np.zeros(1)
     settled, status, _ = _tree_run(nx, ny, nc, snc, sec_fac, dl, succ, want, step, goal,
                                    targets, width, nslots, mode, cheap, ent, cnext, k1, k2, ids,
-                                   none, none, 0.0, step, False, nosrc, nosrc, False, 1.0, 0, 0,
+                                   False, nosrc, nosrc, False, 1.0, 0, 0,
                                    0, np.zeros(1, dtype=np.int32))
     return dl, succ, settled, status
 
@@ -923,41 +1075,42 @@ def _scaled_range(rng: tuple[float, float, float], factor: float,
 
 # more starts: the heuristic costs more than it saves (bench_planner, part trees)
 DIRECTED_MAX_TARGETS = 1
-_DIRECTED_SLACK = 0.02      # heuristic = (1 - this) * step * octile
+# heuristic = (1 - this) * step * octile: every step raises the key by at least this part
+# of its length cost, far above the rounding of the sums (the stopping rule needs keys
+# that never decrease along a path, module docstring)
+_DIRECTED_SLACK = 1e-6
 
 
-def _heuristic_scale(step: float, cmax: float, goal: Cell,
-                     starts: Sequence[Cell]) -> tuple[float, float]:
-    """(hs, slack): the directed tree's heuristic hs * octile(n, start), and the
-    part of every step's cost it leaves, step - hs; (0, step) for no heuristic."""
+def _heuristic_scale(step: float, cmax: float, goal: Cell, starts: Sequence[Cell]) -> float:
+    """The directed tree's heuristic scale hs (h = hs * octile(n, start)); 0 for none:
+    more starts than DIRECTED_MAX_TARGETS, no length cost, or keys so large that the
+    slack would drown in their rounding."""
     if not starts or len(starts) > DIRECTED_MAX_TARGETS or not step > 0.0:
-        return 0.0, step
+        return 0.0
     slack = _DIRECTED_SLACK * step
     far = max(max(abs(s[0] - goal[0]), abs(s[1] - goal[1])) for s in starts)
     bound = (step * SQRT2 + cmax) * (far + 1)
     if not (math.isfinite(bound) and slack > 1e-12 * bound):
-        return 0.0, step
-    return step - slack, slack
+        return 0.0
+    return step - slack
 
 
-def _directed_plan(cmin: float, cmax: float, step: float, slack: float) -> BucketPlan:
-    """The queue of a directed tree: the heuristic's change over a step takes all of its
-    length cost but the slack, so an increment of f is at least slack + the least node
-    cost; FIFO buckets just under that are exact (module docstring)."""
+def _directed_plan(cmin: float, cmax: float, step: float) -> BucketPlan:
+    """The ring of a directed tree: buckets one step wide (label-correcting, so any width
+    is exact; measured in bench_planner, part trees), enough slots for the largest
+    increment of the key over one step."""
     lo = step + cmin
-    hi = 2.0 * step * SQRT2 + cmax  # the largest increment of f over one step
+    hi = 2.0 * step * SQRT2 + cmax  # the largest increment of the key over one step
     _check_costs(step, lo, hi)
-    width = max((slack + cmin) * (1.0 - _FIFO_MARGIN), hi / MAX_BUCKET_SLOTS)
-    cheap = width / (1.0 - _FIFO_MARGIN)
-    mode = _FIFO_HOT if slack + cmin < cheap else _FIFO
-    return BucketPlan(width, _pow2(int(hi / width) + 3), mode, cheap)
+    width = max(step, hi / MAX_BUCKET_SLOTS)
+    return BucketPlan(width, _pow2(int(hi / width) + 3), _FIFO, 0.0)
 
 
 @dataclass
 class TreeStats:
     """What one `tree_walks` search did."""
 
-    settled: int = 0        # cells settled
+    settled: int = 0        # cells settled (a directed tree counts a cell settled again)
     directed: bool = False  # searched toward the starts (A* order), not in Dijkstra order
     lazy: bool = False      # node costs read from the danger map, no whole-window pass
 
@@ -1246,16 +1399,21 @@ def tree_walks(danger: FloatMap, w: float, step: float, goal: Cell, starts: Sequ
             else:
                 lo, hi, pos = _prepare(src, ox, oy, ny, nx, factor, sec_src, tie_to_risk, mask,
                                        has_mask, float(step), ws.nc, snc, ws.dl)
-            hs, slack = (_heuristic_scale(float(step), hi, goal, starts) if directed
-                         else (0.0, float(step)))
-            plan = (_directed_plan(lo, hi, float(step), slack) if hs > 0.0 else
-                    _plan_from_range(lo, hi, pos, float(step), None))
-            settled, status, nt = _tree_run(
-                nx, ny, ws.nc, snc, 1.0 if tie_to_risk else 0.0, ws.dl, ws.succ, ws.want,
-                float(step), g, targets, plan.width, plan.nslots, plan.mode, plan.cheap,
-                ws.ent, ws.cnext, ws.k1, ws.k2, ws.ids, hx, hy, hs, slack, lazy,
-                src.ravel(), sec_src.ravel(), tie_to_risk, factor, ox, oy, src.shape[1],
-                ws.touched)
+            hs = _heuristic_scale(float(step), hi, goal, starts) if directed else 0.0
+            if hs > 0.0:
+                plan = _directed_plan(lo, hi, float(step))
+                settled, status, nt = _directed_run(
+                    nx, ny, ws.nc, snc, 1.0 if tie_to_risk else 0.0, ws.dl, ws.succ, ws.want,
+                    float(step), g, targets, plan.width, plan.nslots, ws.ent, ws.cnext, hx, hy,
+                    hs, lazy, src.ravel(), sec_src.ravel(), tie_to_risk, factor, ox, oy,
+                    src.shape[1], ws.touched)
+            else:
+                plan = _plan_from_range(lo, hi, pos, float(step), None)
+                settled, status, nt = _tree_run(
+                    nx, ny, ws.nc, snc, 1.0 if tie_to_risk else 0.0, ws.dl, ws.succ, ws.want,
+                    float(step), g, targets, plan.width, plan.nslots, plan.mode, plan.cheap,
+                    ws.ent, ws.cnext, ws.k1, ws.k2, ws.ids, lazy, src.ravel(),
+                    sec_src.ravel(), tie_to_risk, factor, ox, oy, src.shape[1], ws.touched)
             if status == _OK:
                 break
             if lazy:

@@ -9,11 +9,15 @@ Events at one instant are handled in increasing UAV id; the replans they cause a
 once, after the last of them. This gives the same flights as replanning after each
 event, since a plan is only acted on at the UAV's next cell centre, which comes later.
 
-The next instant's replan is often known before this one's is made: when the UAVs that
-reach a centre next are all in flight to cells already chosen, what they will sense and
-whom it replans follows from the plans in force. Its search then runs ahead on a second
-core (`_Ahead`), and is used only if the instant, when it comes, asks for exactly that
-search (same planner, requests and danger map): the same flights as searching then.
+Replans of coming instants are searched on a second core while this one's is made
+(`_Ahead`), on predicted flights: the UAVs in flight reach the cells they fly to, and
+every UAV then keeps going straight on (a replan seldom turns a UAV: the cells it just
+sensed are the safest ahead). What they will sense and whom it replans follows. When a
+search made ahead answers an instant, the next one is searched here and the one after it
+on the second core meanwhile. A search made ahead is used only if its instant, when it
+comes, asks for exactly that search (same planner, requests and danger map): the same
+flights as searching then. A wrong prediction costs the second core's time, never a
+result.
 """
 
 from __future__ import annotations
@@ -114,6 +118,7 @@ class RunResult:
     searches: int = 0  # goal-tree searches made by all the replans of the run
     changes: list[ChangeRecord] = field(default_factory=list)  # the schedule, as adopted
     searched_ahead: int = 0  # replans answered by a search made ahead (not in the JSON)
+    ahead_started: int = 0   # searches started ahead, used or not (not in the JSON)
 
     def mean(self) -> dict[str, float]:
         return fleet_mean(self.uavs)
@@ -221,25 +226,34 @@ class _Ahead:
     computed afresh; when a forecast did not come true its counts differ from the run's,
     and it starts again from the copy handed over. `take` hands the plans over only to the
     replan that asks for exactly that search: the same planners and requests, and a danger
-    map equal to the one it was made on.
+    map equal to the one it was made on. A search made for a later instant (`at`) is kept
+    until that instant.
     """
 
     def __init__(self) -> None:
         self._pool: ThreadPoolExecutor | None = None
         self._key: list[tuple[int, PlanRequest]] = []
+        self._at: float | None = None
         self._job: Future[tuple[FloatMap, list[PlanChoice]]] | None = None
         self._shadow: Belief | None = None  # touched by the worker only
         self._unsent: list[list[ObservedCell]] = []
         self.used = 0
+        self.started = 0
 
     def record(self, block: list[ObservedCell]) -> None:
         """An observation applied to the run's belief."""
         self._unsent.append(block)
 
+    @property
+    def idle(self) -> bool:
+        """No search is held: one may be started."""
+        return self._job is None
+
     def start(self, seen: Belief, counts: tuple[int, int], forecast: list[list[ObservedCell]],
-              pairs: list[tuple[MissionPlanner, PlanRequest]]) -> None:
+              pairs: list[tuple[MissionPlanner, PlanRequest]], at: float | None = None) -> None:
         """Search `pairs` on the run's belief (whose observed and occupied counts are
-        `counts`) plus the `forecast` observations; `seen` is a copy of it with them."""
+        `counts`) plus the `forecast` observations; `seen` is a copy of it with them. `at`:
+        the instant it is for (None: the next one that asks)."""
         if self._pool is None:
             self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="simulate-ahead")
         new, self._unsent = self._unsent, []
@@ -258,10 +272,16 @@ class _Ahead:
             return danger, _plan_pairs(danger, pairs)
 
         self._key = [(id(mp), r) for mp, r in pairs]
+        self._at = at
         self._job = self._pool.submit(run)
+        self.started += 1
 
-    def take(self, danger: FloatMap,
-             pairs: list[tuple[MissionPlanner, PlanRequest]]) -> list[PlanChoice] | None:
+    def take(self, danger: FloatMap, pairs: list[tuple[MissionPlanner, PlanRequest]],
+             now: float | None = None) -> list[PlanChoice] | None:
+        """The plans of the search held, if it is exactly the one asked for at `now` (None:
+        whatever instant it was for); one for a later instant stays held."""
+        if self._at is not None and now is not None and self._at - now > SAME_INSTANT_S:
+            return None
         job, self._job = self._job, None
         if job is None or self._key != [(id(mp), r) for mp, r in pairs]:
             return None
@@ -348,36 +368,67 @@ def simulate(scenario: Scenario, config: RunConfig,
     exact_read = all(s.fp <= 0.0 and s.fn <= 0.0 for s in sensors.values())
     early = _Ahead() if ahead and exact_read else None
 
-    def search_ahead(now: float) -> None:
-        """Start the next instant's replan if the plans in force decide it: the UAVs that
-        reach a centre next are all in flight now (none of those at a centre now can be
-        there as soon), so the cells they sense and the requests are known."""
+    def search_ahead(now: float, undecided: set[int], skip: int = 0) -> None:
+        """Start the replan of a coming instant on predicted flights: a UAV reaches the
+        cell it flies to (or, at a centre now and in `undecided`, whose replan is being
+        made, the cell straight on from its last step), then keeps going straight on, cell
+        after cell (a replan seldom turns a UAV: the cells it just sensed are the safest
+        ahead). skip = 0: the next instant that learns something; 1: the one after (the
+        next is searched here meanwhile). A wrong prediction only costs the second core's
+        time: `take` finds other requests or another danger map and the search is unused."""
         assert early is not None and truth is not None
-        flying = [u for u in uavs
-                  if u.active and len(u.plan) > 1 and u.t_next - now > SAME_INSTANT_S]
-        if not flying:
-            return
-        t1 = min(u.t_next for u in flying)
-        ids = {u.spec.id for u in flying}
-        if any(t1 + 2 * SAME_INSTANT_S >= u.t_next + cell_m / u.spec.speed_mps
-               for u in uavs if u.active and u.spec.id not in ids):
-            return
-        seen = belief.copy()
-        learned = False
-        pairs: list[tuple[MissionPlanner, PlanRequest]] = []
-        forecast: list[list[ObservedCell]] = []
-        for u in flying:
-            if u.t_next - t1 > SAME_INSTANT_S:
+        nx, ny = grid.nx, grid.ny
+
+        def straight_on(a: Cell, b: Cell) -> Cell | None:
+            c = (2 * b[0] - a[0], 2 * b[1] - a[1])
+            return c if 0 <= c[0] < nx and 0 <= c[1] < ny else None
+
+        # id: (arrival time, cell, the cell before it, flown on arrival)
+        ahead_of: dict[int, tuple[float, Cell, Cell, float]] = {}
+        for u in uavs:
+            if not u.active or len(u.plan) < 2:
                 continue
-            cell = u.plan[1]
-            forecast.append(sense_block(cell, truth))
-            learned |= bool(seen.observe(forecast[-1]))
-            if cell != u.spec.goal:
-                flown = u.flown + step_length(u.plan[0], cell)
+            here, t = u.plan[0], u.t_next
+            nxt: Cell | None = u.plan[1]
+            at_centre = t - now <= SAME_INSTANT_S
+            if at_centre and u.spec.id in undecided and len(u.entered) > 1:
+                nxt = straight_on(u.entered[-2], here)
+            if nxt is None:
+                continue
+            if at_centre:
+                t += step_length(here, nxt) * cell_m / u.spec.speed_mps
+            ahead_of[u.spec.id] = (t, nxt, here, u.flown + step_length(here, nxt))
+        seen = belief.copy()
+        forecast: list[list[ObservedCell]] = []
+        for _ in range(2 * len(uavs) + 2):  # instants that learn nothing are passed over
+            if not ahead_of:
+                return
+            t1 = min(v[0] for v in ahead_of.values())
+            learned = False
+            pairs: list[tuple[MissionPlanner, PlanRequest]] = []
+            for u in uavs:
+                if u.spec.id not in ahead_of or ahead_of[u.spec.id][0] - t1 > SAME_INSTANT_S:
+                    continue
+                t_u, cell, before, flown = ahead_of.pop(u.spec.id)
+                forecast.append(sense_block(cell, truth))
+                learned |= bool(seen.observe(forecast[-1]))
+                if cell == u.spec.goal:
+                    continue
                 mpu = mps[u.spec.id]
                 pairs.append((mpu, mpu.request(cell, u.spec.goal, u.l_min, flown)))
-        if learned and pairs:
-            early.start(seen, (belief.n_observed, belief.n_occupied), forecast, pairs)
+                on = straight_on(before, cell)
+                if on is not None:
+                    step = step_length(cell, on)
+                    ahead_of[u.spec.id] = (t_u + step * cell_m / u.spec.speed_mps, on, cell,
+                                           flown + step)
+            if not learned:
+                continue
+            if skip == 0:
+                if pairs:
+                    early.start(seen, (belief.n_observed, belief.n_occupied), forecast, pairs,
+                                at=t1)
+                return
+            skip -= 1
 
     def replan(group: list[_Uav], now: float, count: bool = True) -> None:
         # A UAV between two centres acts on its new plan only at the next centre, and any
@@ -401,14 +452,19 @@ def simulate(scenario: Scenario, config: RunConfig,
             settle([u for u in group if u.pending is not None and u.pending[0] is not danger])
         if due:
             pairs = [(mps[u.spec.id], r) for u, r in due]
-            choices = early.take(danger, pairs) if early is not None else None
+            choices = early.take(danger, pairs, now) if early is not None else None
+            taken = choices is not None
             if choices is None:
-                if early is not None:
-                    search_ahead(now)  # on the second core while this one is searched
+                if early is not None and early.idle:  # on the second core meanwhile
+                    search_ahead(now, {u.spec.id for u, _ in due})
                 choices = _plan_pairs(danger, pairs)
             for (u, _), choice in zip(due, choices, strict=True):
                 u.plan = choice.chosen.path
                 u.searches += choice.searches
+            if taken and early is not None and early.idle:
+                # this instant cost nothing here: the next is searched here when it comes,
+                # the one after it on the second core meanwhile
+                search_ahead(now, set(), skip=1)
 
     def settle(group: list[_Uav]) -> None:
         """Make the deferred searches of `group` (one per danger map): before its arrival
@@ -507,7 +563,8 @@ def simulate(scenario: Scenario, config: RunConfig,
                      events=events, visits=visits, searches=sum(u.searches for u in uavs),
                      changes=sorted((r for sch in schedules.values() for r in sch.records),
                                     key=lambda r: (r.applied_s, r.uav)),
-                     searched_ahead=early.used if early is not None else 0)
+                     searched_ahead=early.used if early is not None else 0,
+                     ahead_started=early.started if early is not None else 0)
 
 
 def flight_result(scenario: Scenario, uav_id: int, cells: list[Cell], prior_sum: float,

@@ -123,6 +123,36 @@ def test_another_search_or_danger_map_gets_nothing(small: Scenario) -> None:
         ahead.close()
 
 
+def test_a_search_for_a_later_instant_is_kept_until_then(small: Scenario) -> None:
+    """Searched two instants ahead, it is not offered to the instant in between (which is
+    searched on its own meanwhile) and is handed over at its own instant."""
+    belief = Belief.from_scenario(small)
+    a = _Tagger("a")
+    ahead = _Ahead()
+    try:
+        ahead.start(belief.copy(), (belief.n_observed, belief.n_occupied), [],
+                    [(a, _req(1))], at=5.0)
+        assert ahead.take(belief.danger(), [(a, _req(0))], now=2.5) is None
+        assert not ahead.idle   # still held
+        assert ahead.take(belief.danger(), [(a, _req(1))], now=5.0) == [("a", _req(1))]
+        assert ahead.idle and ahead.used == 1
+    finally:
+        ahead.close()
+
+
+def test_a_search_for_an_instant_gone_by_is_dropped(small: Scenario) -> None:
+    belief = Belief.from_scenario(small)
+    a = _Tagger("a")
+    ahead = _Ahead()
+    try:
+        ahead.start(belief.copy(), (belief.n_observed, belief.n_occupied), [],
+                    [(a, _req(1))], at=5.0)
+        assert ahead.take(belief.danger(), [(a, _req(2))], now=6.0) is None
+        assert ahead.idle and ahead.used == 0
+    finally:
+        ahead.close()
+
+
 def test_the_search_is_made_on_the_forecast_belief(small: Scenario) -> None:
     """The worker's danger map is the run's belief plus the forecast observations."""
     belief = Belief.from_scenario(small)
@@ -435,9 +465,11 @@ def test_a_change_just_after_take_off_waits_for_the_first_centre(small: Scenario
     assert all(c.cell != start[c.uav] for c in got.changes)
 
 
-def test_one_uav_never_searches_ahead(tmp_path: Any) -> None:
-    """A replan of a lone UAV is made at the centre it just reached: no UAV is in flight
-    then, so no later instant is decided yet and nothing is searched ahead."""
+def test_one_uav_searches_its_next_replan_ahead(tmp_path: Any) -> None:
+    """A lone UAV replans at the centre it just reached, so its next instant is only
+    predicted (straight on): searched ahead while this replan is made, used when the
+    replan keeps that direction, and the run is that of searching each replan when it
+    comes."""
     from dataclasses import replace
 
     from mission_planner.generator import GeneratorSpec, generate
@@ -449,9 +481,30 @@ def test_one_uav_never_searches_ahead(tmp_path: Any) -> None:
                                 fleet="random"), 0)
     for one in (_load(tmp_path, LINE, "line"),
                 replace(sc, fleet=replace(sc.fleet, uavs=sc.fleet.uavs[:1]))):
-        run = simulate(one, RunConfig(PlannerConfig(w=0.5)), ahead=True)
+        cfg = RunConfig(PlannerConfig(w=0.5))
+        run, plain = simulate(one, cfg, ahead=True), simulate(one, cfg, ahead=False)
         assert run.uavs[0].replans > 0
-        assert run.searched_ahead == 0
+        assert run.searched_ahead > 0
+        assert run.to_json() == plain.to_json()
+        assert run.visits == plain.visits
+
+
+def test_a_wrong_prediction_is_searched_but_never_used() -> None:
+    """Replans that change the next step leave searches made ahead on the wrong cell: some
+    are started and not used, and the flights are still those of searching each replan
+    when it comes."""
+    from mission_planner.generator import GeneratorSpec, generate
+    from mission_planner.scenario import PlannerConfig
+    from mission_planner.simulate import RunConfig, simulate
+
+    sc = generate(GeneratorSpec(nx=24, ny=18, n_hostile=30, n_uavs=3, layout="clustered",
+                                fleet="converge"), 3)
+    cfg = RunConfig(PlannerConfig(w=0.7))
+    run, plain = simulate(sc, cfg, ahead=True), simulate(sc, cfg, ahead=False)
+    assert 0 < run.searched_ahead < run.ahead_started
+    assert run.to_json() == plain.to_json()
+    assert run.visits == plain.visits
+    assert plain.ahead_started == 0
 
 
 def test_searches_are_counted_one_per_fixed_w_plan(tmp_path: Any) -> None:
