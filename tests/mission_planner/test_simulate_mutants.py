@@ -73,8 +73,9 @@ def test_plan_pairs_of_one_planner_is_one_call() -> None:
     assert a.calls == [r]
 
 
-def _start(ahead: _Ahead, belief: Belief, pairs: list[tuple[Any, PlanRequest]]) -> None:
-    ahead.start(belief.copy(), (belief.n_observed, belief.n_occupied), [], pairs)
+def _start(ahead: _Ahead, belief: Belief, pairs: list[tuple[Any, PlanRequest]],
+           at: float | None = None) -> None:
+    ahead.start(belief.copy(), (belief.n_observed, belief.n_occupied), [], pairs, at=at)
 
 
 def test_nothing_is_handed_over_before_a_search_is_started(small: Scenario) -> None:
@@ -125,30 +126,20 @@ def test_another_search_or_danger_map_gets_nothing(small: Scenario) -> None:
 
 def test_a_search_for_a_later_instant_is_kept_until_then(small: Scenario) -> None:
     """Searched two instants ahead, it is not offered to the instant in between (which is
-    searched on its own meanwhile) and is handed over at its own instant."""
+    searched on its own meanwhile) and is handed over at its own instant; one whose
+    instant went by is dropped."""
     belief = Belief.from_scenario(small)
     a = _Tagger("a")
     ahead = _Ahead()
     try:
-        ahead.start(belief.copy(), (belief.n_observed, belief.n_occupied), [],
-                    [(a, _req(1))], at=5.0)
+        _start(ahead, belief, [(a, _req(1))], at=5.0)
         assert ahead.take(belief.danger(), [(a, _req(0))], now=2.5) is None
         assert not ahead.idle   # still held
         assert ahead.take(belief.danger(), [(a, _req(1))], now=5.0) == [("a", _req(1))]
         assert ahead.idle and ahead.used == 1
-    finally:
-        ahead.close()
-
-
-def test_a_search_for_an_instant_gone_by_is_dropped(small: Scenario) -> None:
-    belief = Belief.from_scenario(small)
-    a = _Tagger("a")
-    ahead = _Ahead()
-    try:
-        ahead.start(belief.copy(), (belief.n_observed, belief.n_occupied), [],
-                    [(a, _req(1))], at=5.0)
+        _start(ahead, belief, [(a, _req(1))], at=5.0)
         assert ahead.take(belief.danger(), [(a, _req(2))], now=6.0) is None
-        assert ahead.idle and ahead.used == 0
+        assert ahead.idle and ahead.used == 1
     finally:
         ahead.close()
 
