@@ -19,9 +19,11 @@ import multiprocessing
 import os
 import re
 import signal
+import threading
 from collections import deque
-from collections.abc import Callable, Hashable
+from collections.abc import Callable, Hashable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from contextlib import contextmanager
 from typing import Any, Protocol
 
 from mavplan.experiments.tasks import Task, run_batch
@@ -34,6 +36,7 @@ log = logging.getLogger(__name__)
 MIN_BATCH_S = 0.1
 MAX_BATCH = 256
 TAIL_FRACTION = 0.25
+POLL_S = 0.25  # the longest a local wait lasts before a Ctrl-C is looked at
 SCHEDULER_RE = re.compile(r"^(tcp|tls|inproc|ucx)://(\[[0-9a-fA-F:]+\]|[A-Za-z0-9.\-_]+):(\d+)$")
 
 Rows = list[dict[str, Any]]
@@ -79,7 +82,8 @@ class LocalEngine:
         return self.pool.submit(run_batch, batch)
 
     def wait_any(self, futures: set[Any]) -> tuple[set[Any], set[Any]]:
-        done, pending = wait(futures, return_when=FIRST_COMPLETED)
+        """The futures done within POLL_S (maybe none) and the others."""
+        done, pending = wait(futures, timeout=POLL_S, return_when=FIRST_COMPLETED)
         return set(done), set(pending)
 
     def result(self, future: Any) -> tuple[Rows, float]:
@@ -139,6 +143,25 @@ class DaskEngine:
         self.client.close()
 
 
+@contextmanager
+def _ctrl_c_between_waits() -> Iterator[threading.Event]:
+    """Ctrl-C (SIGINT) sets the event instead of raising wherever the main thread is:
+    raised inside the process pool's own code (a submit, a wait), KeyboardInterrupt can
+    leave the pool half-updated, and the campaign then neither stops nor finishes. The
+    loop raises it itself between two waits. Left alone when SIGINT is not Python's
+    default handler (another handler, or ignored) or off the main thread."""
+    stop = threading.Event()
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGINT) is not signal.default_int_handler):
+        yield stop
+        return
+    signal.signal(signal.SIGINT, lambda signum, frame: stop.set())
+    try:
+        yield stop
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def run_campaign(tasks: list[Task], engine: Engine,
                  on_batch: Callable[[Rows, int], None]) -> int:
     """Run every task; `on_batch(rows, n_tasks)` gets each finished batch.
@@ -182,30 +205,33 @@ def run_campaign(tasks: list[Task], engine: Engine,
         queue = deque(sorted(queue, key=lambda kt: -means.get(kt[0], unknown)))
         sorted_at = spent_tasks
 
-    try:
-        while queue or inflight:
-            while queue and len(inflight) < 2 * engine.workers:
-                # sorted again as the means firm up, a few times (a sort is O(n log n))
-                if len(queue) <= tail and cost and (sorted_at < 0
-                                                    or spent_tasks > 1.1 * sorted_at):
-                    longest_first()
-                n = next_size()
-                batch = [queue.popleft() for _ in range(min(n, len(queue)))]
-                inflight[engine.submit([t for _, t in batch])] = [k for k, _ in batch]
-            finished, _ = engine.wait_any(set(inflight))
-            for fut in finished:
-                kinds = inflight.pop(fut)
-                rows, secs = engine.result(fut)
-                for k in kinds:
-                    c = cost.setdefault(k, [0.0, 0])
-                    c[0] += secs / len(kinds)
-                    c[1] += 1
-                spent_s += secs
-                spent_tasks += len(kinds)
-                done += len(kinds)
-                on_batch(rows, len(kinds))
-    except BaseException:  # Ctrl-C or a failed task: stop the workers, keep what is written
-        engine.close(cancel=True)
-        raise
+    with _ctrl_c_between_waits() as stop:
+        try:
+            while queue or inflight:
+                if stop.is_set():
+                    raise KeyboardInterrupt
+                while queue and len(inflight) < 2 * engine.workers:
+                    # sorted again as the means firm up, a few times (a sort is O(n log n))
+                    if len(queue) <= tail and cost and (sorted_at < 0
+                                                        or spent_tasks > 1.1 * sorted_at):
+                        longest_first()
+                    n = next_size()
+                    batch = [queue.popleft() for _ in range(min(n, len(queue)))]
+                    inflight[engine.submit([t for _, t in batch])] = [k for k, _ in batch]
+                finished, _ = engine.wait_any(set(inflight))
+                for fut in finished:
+                    kinds = inflight.pop(fut)
+                    rows, secs = engine.result(fut)
+                    for k in kinds:
+                        c = cost.setdefault(k, [0.0, 0])
+                        c[0] += secs / len(kinds)
+                        c[1] += 1
+                    spent_s += secs
+                    spent_tasks += len(kinds)
+                    done += len(kinds)
+                    on_batch(rows, len(kinds))
+        except BaseException:  # Ctrl-C or a failed task: stop the workers, keep what is written
+            engine.close(cancel=True)
+            raise
     engine.close()
     return done

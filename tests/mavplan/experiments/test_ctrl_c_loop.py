@@ -1,0 +1,61 @@
+"""Ctrl-C in `run_campaign` is raised between two waits, never inside the pool's own code."""
+
+from __future__ import annotations
+
+import os
+import signal
+from typing import Any
+
+import pytest
+
+from mavplan.experiments.engines import run_campaign
+from mavplan.experiments.spec import ScenarioSource
+from mavplan.experiments.tasks import Task
+
+
+class _SignalsOnce:
+    """An engine whose second wait is hit by SIGINT half-way through: the rest of that
+    wait must still run (a KeyboardInterrupt inside a real pool's wait or submit can
+    leave it half-updated)."""
+
+    workers = 1
+
+    def __init__(self) -> None:
+        self.waits = 0
+        self.finished_waits = 0
+        self.cancelled: bool | None = None
+        self.n = 0
+
+    def submit(self, batch: list[Task]) -> Any:
+        self.n += 1
+        return (self.n, len(batch))
+
+    def wait_any(self, futures: set[Any]) -> tuple[set[Any], set[Any]]:
+        self.waits += 1
+        if self.waits == 2:
+            os.kill(os.getpid(), signal.SIGINT)
+        first = min(futures)
+        self.finished_waits += 1
+        return {first}, futures - {first}
+
+    def result(self, future: Any) -> tuple[list[dict[str, Any]], float]:
+        return [{"task": "x"}] * future[1], 0.01 * future[1]
+
+    def close(self, cancel: bool = False) -> None:
+        self.cancelled = cancel
+
+
+def _tasks(n: int) -> list[Task]:
+    src = ScenarioSource(label="s", toml_text="name = 's'")
+    return [Task(src, (), seed) for seed in range(n)]
+
+
+def test_ctrl_c_stops_the_campaign_after_the_wait_it_hit() -> None:
+    eng = _SignalsOnce()
+    handed: list[int] = []
+    with pytest.raises(KeyboardInterrupt):
+        run_campaign(_tasks(50), eng, lambda rows, n: handed.append(n))
+    assert eng.finished_waits == eng.waits == 2   # the interrupted wait ran to its end
+    assert eng.cancelled is True                  # the workers were stopped
+    assert sum(handed) > 0                        # what finished was handed over
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
