@@ -9,45 +9,30 @@ from typing import Any
 import pytest
 
 from mavplan.experiments.engines import run_campaign
-from mavplan.experiments.spec import ScenarioSource
-from mavplan.experiments.tasks import Task
+from tests.mavplan.experiments.test_batching import _Recorder, _tasks
 
 
-class _SignalsOnce:
+class _SignalsOnce(_Recorder):
     """An engine whose second wait is hit by SIGINT half-way through: the rest of that
     wait must still run (a KeyboardInterrupt inside a real pool's wait or submit can
     leave it half-updated)."""
 
-    workers = 1
-
     def __init__(self) -> None:
+        super().__init__(per_task_s=0.01)
         self.waits = 0
         self.finished_waits = 0
         self.cancelled: bool | None = None
-        self.n = 0
-
-    def submit(self, batch: list[Task]) -> Any:
-        self.n += 1
-        return (self.n, len(batch))
 
     def wait_any(self, futures: set[Any]) -> tuple[set[Any], set[Any]]:
         self.waits += 1
         if self.waits == 2:
             os.kill(os.getpid(), signal.SIGINT)
-        first = min(futures)
+        got = super().wait_any(futures)
         self.finished_waits += 1
-        return {first}, futures - {first}
-
-    def result(self, future: Any) -> tuple[list[dict[str, Any]], float]:
-        return [{"task": "x"}] * future[1], 0.01 * future[1]
+        return got
 
     def close(self, cancel: bool = False) -> None:
         self.cancelled = cancel
-
-
-def _tasks(n: int) -> list[Task]:
-    src = ScenarioSource(label="s", toml_text="name = 's'")
-    return [Task(src, (), seed) for seed in range(n)]
 
 
 def test_ctrl_c_stops_the_campaign_after_the_wait_it_hit() -> None:
