@@ -36,11 +36,17 @@ class _SignalsOnce(_Recorder):
 
 
 def test_ctrl_c_stops_the_campaign_after_the_wait_it_hit() -> None:
-    eng = _SignalsOnce()
-    handed: list[int] = []
-    with pytest.raises(KeyboardInterrupt):
-        run_campaign(_tasks(50), eng, lambda rows, n: handed.append(n))
-    assert eng.finished_waits == eng.waits == 2   # the interrupted wait ran to its end
-    assert eng.cancelled is True                  # the workers were stopped
-    assert sum(handed) > 0                        # what finished was handed over
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    # Ctrl-C's default handler, as in a terminal (a suite run as a background job has
+    # SIGINT ignored, and the campaign then rightly leaves it alone)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        eng = _SignalsOnce()
+        handed: list[int] = []
+        with pytest.raises(KeyboardInterrupt):
+            run_campaign(_tasks(50), eng, lambda rows, n: handed.append(n))
+        assert eng.finished_waits == eng.waits == 2   # the interrupted wait ran to its end
+        assert eng.cancelled is True                  # the workers were stopped
+        assert sum(handed) > 0                        # what finished was handed over
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, previous)

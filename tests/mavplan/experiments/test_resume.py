@@ -19,12 +19,19 @@ from mavplan.experiments.tasks import expand
 from tests.mavplan.experiments.helpers import mavplan, stored_rows, write_spec
 
 
+def _as_from_a_terminal() -> None:
+    """In the child, before exec: Ctrl-C's default action, as in a terminal. A suite run
+    as a background job (`... &` in a script) has SIGINT ignored, and an ignored signal
+    stays ignored across exec: the campaign would rightly ignore it too."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start(spec: Path, out: Path) -> subprocess.Popen[str]:
     # its own session, so that the signal reaches the campaign and its worker processes
     return subprocess.Popen([sys.executable, "-m", "mavplan", "experiment", str(spec),
                              "--workers", "1", "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=_as_from_a_terminal)
 
 
 def _wait_for_results(out: Path, proc: subprocess.Popen[str], deadline_s: float = 180) -> None:
