@@ -471,15 +471,39 @@ def _mark_targets(targets: IntArray, want: npt.NDArray[np.uint8], nx: int,
 
 
 @numba.njit(cache=True, nogil=True)
-def _ring(nslots: int, cnext: npt.NDArray[np.int32]) -> tuple[
-        npt.NDArray[np.int32], npt.NDArray[np.int32], npt.NDArray[np.int32]]:  # pragma: no cover
-    """An empty ring of nslots FIFO lists (head chunk, tail chunk, fill of the tail), and
-    every chunk of the pool on the free list (cnext, from chunk 0)."""
+def _ring(nslots: int, cnext: npt.NDArray[np.int32], ent: npt.NDArray[np.int32], first: int,
+          slot: int) -> tuple[npt.NDArray[np.int32], npt.NDArray[np.int32],
+                              npt.NDArray[np.int32], int]:  # pragma: no cover - jit
+    """A ring of nslots FIFO lists (head chunk, tail chunk, fill of the tail) holding cell
+    `first` alone, in `slot` (chunk 0); every other chunk of the pool on the free list
+    (cnext), whose head is returned last."""
     for c in range(len(cnext) - 1):
         cnext[c] = c + 1
     cnext[len(cnext) - 1] = -1
-    return (np.full(nslots, -1, dtype=np.int32), np.full(nslots, -1, dtype=np.int32),
-            np.zeros(nslots, dtype=np.int32))
+    free = cnext[0]
+    cnext[0] = -1
+    ent[0] = first
+    head = np.full(nslots, -1, dtype=np.int32)
+    tail = np.full(nslots, -1, dtype=np.int32)
+    fill = np.zeros(nslots, dtype=np.int32)
+    head[slot] = 0
+    tail[slot] = 0
+    fill[slot] = 1
+    return head, tail, fill, free
+
+
+@numba.njit(cache=True, nogil=True)
+def _root(goal: int, nx: int, dl: FloatMap, touched: npt.NDArray[np.int32],
+          lazy: bool) -> tuple[int, int]:  # pragma: no cover - jit
+    """The goal's padded index, labelled (0, 0); listed as set when lazy. Returns it and
+    the number of labels listed."""
+    g = (goal // nx + 1) * (nx + 2) + goal % nx + 1
+    dl[2 * g] = 0.0
+    dl[2 * g + 1] = 0.0
+    if lazy:
+        touched[0] = g
+        return g, 1
+    return g, 0
 
 
 @numba.njit(cache=True, nogil=True)
@@ -512,36 +536,20 @@ def _tree_run(nx: int, ny: int, nc: FloatMap, snc: FloatMap, sec_fac: float, dl:
     # lazy: dl is inf but on the border (-1) on entry, node costs are read from the source
     # grid (flat, rows of snx, the window at (ox, oy)) and every cell whose label is set is
     # listed in `touched`, for the caller to reset
-    nt = 0
     sx0 = ox - 1 - snx * (1 - oy)  # source index of padded cell (cx, cy): sx0 + cy*snx + cx
     mask = nslots - 1
     check = mode == _FIFO_HOT
     # bucket ring: each slot a FIFO list of chunks from one pool (cnext doubles as free list)
     ch = _CHUNK
     heap_cap = len(k1)
-    head, tail, fill = _ring(nslots, cnext)
-    free = 0
-    nfree = len(cnext)
     hot = np.zeros(nslots, dtype=np.uint8)
     # heap that drains a bucket whose cells may improve each other
     hsize = 0
-
-    g = (goal // nx + 1) * pw + goal % nx + 1
-    if lazy:
-        touched[0] = g
-        nt = 1
-    dl[2 * g] = 0.0
-    dl[2 * g + 1] = 0.0
-    c = free
-    free = cnext[c]
-    nfree -= 1
-    cnext[c] = -1
-    ent[c * ch] = g
+    g, nt = _root(goal, nx, dl, touched, lazy)
     curb = 0
     s0 = curb & mask
-    head[s0] = c
-    tail[s0] = c
-    fill[s0] = 1
+    head, tail, fill, free = _ring(nslots, cnext, ent, g, s0)
+    nfree = len(cnext) - 1
     if check and _node_cost(nc, g, lazy, src, factor, sx0 + (goal // nx + 1) * snx
                             + goal % nx + 1) + step < cheap:
         hot[s0] = 1
@@ -756,25 +764,10 @@ def _directed_run(nx: int, ny: int, nc: FloatMap, snc: FloatMap, sec_fac: float,
     sx0 = ox - 1 - snx * (1 - oy)  # source index of padded cell (cx, cy): sx0 + cy*snx + cx
     mask = nslots - 1
     ch = _CHUNK
-    head, tail, fill = _ring(nslots, cnext)
-    free = 0
-    nfree = len(cnext)
-    g = (goal // nx + 1) * pw + goal % nx + 1
-    nt = 0
-    if lazy:
-        touched[0] = g
-        nt = 1
-    dl[2 * g] = 0.0
-    dl[2 * g + 1] = 0.0
+    g, nt = _root(goal, nx, dl, touched, lazy)
     curb = int(_h_min(goal % nx + 1, goal // nx + 1, tpx, tpy, hs) * inv)
-    c = free
-    free = cnext[c]
-    nfree -= 1
-    cnext[c] = -1
-    ent[c * ch] = g
-    head[curb & mask] = c
-    tail[curb & mask] = c
-    fill[curb & mask] = 1
+    head, tail, fill, free = _ring(nslots, cnext, ent, g, curb & mask)
+    nfree = len(cnext) - 1
     queued = 1
     settled = 0
     status = _OK
