@@ -207,6 +207,21 @@ class Belief:
             self._danger = d
         return self._danger
 
+    def adopt_danger(self, other: Belief) -> bool:
+        """Take `other`'s danger map as this belief's if both know the same: every cell
+        unknown, empty or occupied alike (so the same prior). The map is a function of
+        those alone, computed to the same bits whichever way (`danger`), so this saves
+        computing it again. Returns whether it was taken (False: other has no map yet, or
+        they differ)."""
+        d = other._danger
+        if (d is None or other.grid != self.grid or other.threat != self.threat
+                or (other.n_observed, other.n_occupied) != (self.n_observed, self.n_occupied)
+                or not np.array_equal(other.state, self.state)):
+            return False
+        if self._danger is None:
+            self._danger = d
+        return True
+
     def danger_at(self, cell: Cell) -> float:
         """P_s of one cell, equal to `danger()[y, x]` to the bit, without the whole map."""
         x, y = cell

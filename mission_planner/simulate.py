@@ -15,8 +15,9 @@ every UAV then keeps going straight on (a replan seldom turns a UAV: the cells i
 sensed are the safest ahead). What they will sense and whom it replans follows. When a
 search made ahead answers an instant, the next one is searched here and the one after it
 on the second core meanwhile. A search made ahead is used only if its instant, when it
-comes, asks for exactly that search (same planner, requests and danger map): the same
-flights as searching then. A wrong prediction costs the second core's time, never a
+comes, asks for exactly that search (same planner and requests, on the same belief, so the
+same danger map, which the instant then takes instead of computing it): the same flights
+as searching then. A wrong prediction costs the second core's time, never a
 result.
 """
 
@@ -276,17 +277,19 @@ class _Ahead:
         self._job = self._pool.submit(run)
         self.started += 1
 
-    def take(self, danger: FloatMap, pairs: list[tuple[MissionPlanner, PlanRequest]],
+    def take(self, belief: Belief, pairs: list[tuple[MissionPlanner, PlanRequest]],
              now: float | None = None) -> list[PlanChoice] | None:
         """The plans of the search held, if it is exactly the one asked for at `now` (None:
-        whatever instant it was for); one for a later instant stays held."""
+        whatever instant it was for) on `belief`; one for a later instant stays held. When
+        handed over, its danger map becomes `belief`'s (the same belief: the same map)."""
         if self._at is not None and now is not None and self._at - now > SAME_INSTANT_S:
             return None
         job, self._job = self._job, None
         if job is None or self._key != [(id(mp), r) for mp, r in pairs]:
             return None
-        made_on, choices = job.result()
-        if not np.array_equal(made_on, danger):
+        _, choices = job.result()
+        # the worker is done with its belief until the next `start`: read it here
+        if self._shadow is None or not belief.adopt_danger(self._shadow):
             return None
         self.used += 1
         return choices
@@ -434,25 +437,31 @@ def simulate(scenario: Scenario, config: RunConfig,
         # A UAV between two centres acts on its new plan only at the next centre, and any
         # later learning replaces that plan first: its search waits until it arrives
         # (`settle`), on the danger map of this instant. Same flights, fewer searches.
-        danger = belief.danger()
         due: list[tuple[_Uav, PlanRequest]] = []
+        deferred: list[tuple[_Uav, PlanRequest]] = []
         for u in group:
             if len(u.plan) > 1 and u.t_next - now > SAME_INSTANT_S:  # between two centres
                 origin, flown = u.plan[1], u.flown + step_length(u.plan[0], u.plan[1])
-                u.pending = (danger, mps[u.spec.id].request(origin, u.spec.goal, u.l_min, flown))
+                deferred.append((u, mps[u.spec.id].request(origin, u.spec.goal, u.l_min,
+                                                           flown)))
             else:
-                u.pending = None
                 due.append((u, mps[u.spec.id].request(u.plan[0], u.spec.goal, u.l_min,
                                                       u.flown)))
             if count:
                 u.replans += 1
+        pairs = [(mps[u.spec.id], r) for u, r in due]
+        # a search made ahead for this instant also brings its danger map
+        choices = early.take(belief, pairs, now) if early is not None and due else None
+        danger = belief.danger()
+        for u, r in deferred:
+            u.pending = (danger, r)
+        for u, _ in due:
+            u.pending = None
         # each deferred search holds its danger map: past a few maps, search the oldest now
         held = {id(u.pending[0]) for u in group if u.pending is not None}
         if len(held) > MAX_HELD_MAPS:
             settle([u for u in group if u.pending is not None and u.pending[0] is not danger])
         if due:
-            pairs = [(mps[u.spec.id], r) for u, r in due]
-            choices = early.take(danger, pairs, now) if early is not None else None
             taken = choices is not None
             if choices is None:
                 if early is not None and early.idle:  # on the second core meanwhile

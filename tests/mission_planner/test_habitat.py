@@ -193,6 +193,41 @@ def test_danger_map_is_cached_read_only() -> None:
     assert b.danger() is not d
 
 
+def test_a_belief_adopts_the_map_of_an_equal_belief() -> None:
+    ahead = Belief(GRID, THREAT)
+    ahead.observe([((1, 1), True), ((3, 2), False)])
+    d = ahead.danger()
+    run = Belief(GRID, THREAT)
+    run.observe([((3, 2), False)])
+    run.observe([((1, 1), True)])  # the same cells, learned in another order
+    assert run.adopt_danger(ahead)
+    assert run.danger() is d  # taken, not computed again
+    run.observe([((0, 0), False)])
+    assert run.danger() is not d  # and dropped once this belief learns more
+
+
+def test_a_belief_keeps_its_own_map_when_the_other_knows_something_else() -> None:
+    ahead = Belief(GRID, THREAT)
+    ahead.observe([((1, 1), False)])
+    d = ahead.danger()
+    run = Belief(GRID, THREAT)
+    run.observe([((3, 2), False)])  # as many cells known, the same prior: other cells
+    assert run.prior == ahead.prior
+    assert not run.adopt_danger(ahead)
+    assert run.danger() is not d
+    assert run.danger()[1, 1] > d[1, 1]
+
+
+def test_a_belief_adopts_nothing_from_one_without_a_map() -> None:
+    ahead = Belief(GRID, THREAT)
+    run = Belief(GRID, THREAT)
+    assert not run.adopt_danger(ahead)
+    other_threat = Belief(GRID, Threat(n_hostile=THREAT.n_hostile + 1,
+                                       firing_strength=THREAT.firing_strength))
+    other_threat.danger()
+    assert not run.adopt_danger(other_threat)  # the same cells, another prior
+
+
 def test_from_scenario_applies_the_intel() -> None:
     sc = parse_scenario(tomllib.loads(SCENARIO_WITH_INTEL), "intel.toml")
     b = Belief.from_scenario(sc)

@@ -80,10 +80,10 @@ def _start(ahead: _Ahead, belief: Belief, pairs: list[tuple[Any, PlanRequest]],
 
 def test_nothing_is_handed_over_before_a_search_is_started(small: Scenario) -> None:
     ahead = _Ahead()
-    danger = Belief.from_scenario(small).danger()
+    belief = Belief.from_scenario(small)
     assert ahead.used == 0
-    assert ahead.take(danger, []) is None
-    assert ahead.take(danger, [(_Tagger("a"), _req(0))]) is None  # type: ignore[list-item]
+    assert ahead.take(belief, []) is None
+    assert ahead.take(belief, [(_Tagger("a"), _req(0))]) is None  # type: ignore[list-item]
     assert ahead.used == 0
     ahead.close()
 
@@ -95,30 +95,31 @@ def test_the_search_made_ahead_is_handed_over_once(small: Scenario) -> None:
     ahead = _Ahead()
     try:
         _start(ahead, belief, pairs)
-        assert ahead.take(belief.danger(), pairs) == [("a", _req(1)), ("a", _req(2))]
+        assert ahead.take(belief, pairs) == [("a", _req(1)), ("a", _req(2))]
         assert ahead.used == 1
-        assert ahead.take(belief.danger(), pairs) is None  # taken already
+        assert ahead.take(belief, pairs) is None  # taken already
         assert ahead.used == 1
         _start(ahead, belief, pairs)
-        assert ahead.take(belief.danger(), pairs) is not None
+        assert ahead.take(belief, pairs) is not None
         assert ahead.used == 2
     finally:
         ahead.close()
 
 
-def test_another_search_or_danger_map_gets_nothing(small: Scenario) -> None:
+def test_another_search_or_belief_gets_nothing(small: Scenario) -> None:
     belief = Belief.from_scenario(small)
     a, b = _Tagger("a"), _Tagger("b")
     ahead = _Ahead()
     try:
         _start(ahead, belief, [(a, _req(1))])
-        assert ahead.take(belief.danger(), [(a, _req(2))]) is None  # another request
+        assert ahead.take(belief, [(a, _req(2))]) is None  # another request
         _start(ahead, belief, [(a, _req(1))])
-        assert ahead.take(belief.danger(), [(b, _req(1))]) is None  # another planner
+        assert ahead.take(belief, [(b, _req(1))]) is None  # another planner
         _start(ahead, belief, [(a, _req(1))])
-        other = belief.danger().copy()
-        other[0, 0] += 0.25
-        assert ahead.take(other, [(a, _req(1))]) is None  # another danger map
+        other = belief.copy()
+        assert other.observe([((0, 0), False)])
+        assert ahead.take(other, [(a, _req(1))]) is None  # another belief
+        assert other.danger()[0, 0] != belief.danger()[0, 0]  # so another danger map
         assert ahead.used == 0
     finally:
         ahead.close()
@@ -133,12 +134,12 @@ def test_a_search_for_a_later_instant_is_kept_until_then(small: Scenario) -> Non
     ahead = _Ahead()
     try:
         _start(ahead, belief, [(a, _req(1))], at=5.0)
-        assert ahead.take(belief.danger(), [(a, _req(0))], now=2.5) is None
+        assert ahead.take(belief, [(a, _req(0))], now=2.5) is None
         assert not ahead.idle   # still held
-        assert ahead.take(belief.danger(), [(a, _req(1))], now=5.0) == [("a", _req(1))]
+        assert ahead.take(belief, [(a, _req(1))], now=5.0) == [("a", _req(1))]
         assert ahead.idle and ahead.used == 1
         _start(ahead, belief, [(a, _req(1))], at=5.0)
-        assert ahead.take(belief.danger(), [(a, _req(2))], now=6.0) is None
+        assert ahead.take(belief, [(a, _req(2))], now=6.0) is None
         assert ahead.idle and ahead.used == 1
     finally:
         ahead.close()
@@ -161,11 +162,36 @@ def test_the_search_is_made_on_the_forecast_belief(small: Scenario) -> None:
     ahead = _Ahead()
     try:
         ahead.start(seen, (belief.n_observed, belief.n_occupied), forecast, [(k, _req(1))])
-        assert ahead.take(seen.danger(), [(k, _req(1))]) == [("k", _req(1))]
+        assert ahead.take(seen, [(k, _req(1))]) == [("k", _req(1))]
     finally:
         ahead.close()
     np.testing.assert_array_equal(got[0], seen.danger())
     assert not np.array_equal(got[0], belief.danger())
+
+
+def test_the_instant_taking_a_search_takes_its_danger_map_too(small: Scenario) -> None:
+    """The run's belief, equal to the forecast one but another object, is handed the map
+    the search was made on instead of computing its own."""
+    belief = Belief.from_scenario(small)
+    forecast = [[((3, 3), True), ((4, 3), False)]]
+    seen = belief.copy()
+    seen.observe(forecast[0])
+    got: list[Any] = []
+
+    class _Keeper(_Tagger):
+        def plan(self, danger: Any, requests: list[PlanRequest]) -> list[tuple[str, PlanRequest]]:
+            got.append(danger)
+            return super().plan(danger, requests)
+
+    k = _Keeper("k")
+    ahead = _Ahead()
+    try:
+        ahead.start(seen, (belief.n_observed, belief.n_occupied), forecast, [(k, _req(1))])
+        belief.observe(forecast[0])  # it comes true
+        assert ahead.take(belief, [(k, _req(1))]) == [("k", _req(1))]
+    finally:
+        ahead.close()
+    assert belief.danger() is got[0]
 
 
 def test_searches_ahead_run_one_at_a_time_on_their_own_thread(small: Scenario) -> None:
@@ -180,7 +206,7 @@ def test_searches_ahead_run_one_at_a_time_on_their_own_thread(small: Scenario) -
         assert first.started.wait(DEADLINE_S)
         _start(ahead, belief, [(second, _req(2))])  # submitted while the first is busy
         release.set()
-        assert ahead.take(belief.danger(), [(second, _req(2))]) == [("second", _req(2))]
+        assert ahead.take(belief, [(second, _req(2))]) == [("second", _req(2))]
     finally:
         release.set()
         ahead.close()
@@ -272,13 +298,13 @@ def test_a_forecast_that_did_not_come_true_is_not_kept(small: Scenario) -> None:
     try:
         f1 = [[((3, 3), True), ((3, 4), False)]]
         seen = _forecast(ahead, belief, f1, [(a, _req(1))])
-        assert ahead.take(seen.danger(), [(a, _req(1))]) == [("a", _req(1))]
+        assert ahead.take(seen, [(a, _req(1))]) == [("a", _req(1))]
         actual = [((6, 6), False), ((6, 7), False)]  # the UAV went elsewhere
         belief.observe(actual)
         ahead.record(actual)
         f2 = [[((8, 8), True)]]
         seen = _forecast(ahead, belief, f2, [(a, _req(2))])
-        assert ahead.take(seen.danger(), [(a, _req(2))]) == [("a", _req(2))]
+        assert ahead.take(seen, [(a, _req(2))]) == [("a", _req(2))]
         assert ahead.used == 2
     finally:
         ahead.close()
@@ -291,12 +317,12 @@ def test_a_forecast_that_came_true_keeps_the_worker_belief(small: Scenario) -> N
     try:
         f1 = [[((3, 3), True), ((3, 4), False)]]
         seen = _forecast(ahead, belief, f1, [(a, _req(1))])
-        assert ahead.take(seen.danger(), [(a, _req(1))]) is not None
+        assert ahead.take(seen, [(a, _req(1))]) is not None
         belief.observe(f1[0])  # it came true
         ahead.record(f1[0])
         f2 = [[((8, 8), True)]]
         seen = _forecast(ahead, belief, f2, [(a, _req(2))])
-        assert ahead.take(seen.danger(), [(a, _req(2))]) == [("a", _req(2))]
+        assert ahead.take(seen, [(a, _req(2))]) == [("a", _req(2))]
     finally:
         ahead.close()
 
