@@ -145,53 +145,57 @@ def test_a_search_for_a_later_instant_is_kept_until_then(small: Scenario) -> Non
         ahead.close()
 
 
+@dataclass
+class _Keeper(_Tagger):
+    """A tagger that also keeps the danger maps it was given (the objects themselves)."""
+
+    maps: list[Any] = field(default_factory=list)
+
+    def plan(self, danger: Any, requests: list[PlanRequest]) -> list[tuple[str, PlanRequest]]:
+        self.maps.append(danger)
+        return super().plan(danger, requests)
+
+
+FORECAST = [[((3, 3), True), ((4, 3), False)]]
+
+
+def _search_on_forecast(ahead: _Ahead, belief: Belief, k: _Keeper) -> Belief:
+    """Start k's search ahead on `belief` plus FORECAST; the forecast belief."""
+    seen = belief.copy()
+    seen.observe(FORECAST[0])
+    pairs: list[Any] = [(k, _req(1))]
+    ahead.start(seen, (belief.n_observed, belief.n_occupied), FORECAST, pairs)
+    return seen
+
+
 def test_the_search_is_made_on_the_forecast_belief(small: Scenario) -> None:
     """The worker's danger map is the run's belief plus the forecast observations."""
     belief = Belief.from_scenario(small)
-    forecast = [[((3, 3), True), ((4, 3), False)]]
-    seen = belief.copy()
-    seen.observe(forecast[0])
-    got: list[Any] = []
-
-    class _Keeper(_Tagger):
-        def plan(self, danger: Any, requests: list[PlanRequest]) -> list[tuple[str, PlanRequest]]:
-            got.append(np.array(danger))
-            return super().plan(danger, requests)
-
     k = _Keeper("k")
     ahead = _Ahead()
     try:
-        ahead.start(seen, (belief.n_observed, belief.n_occupied), forecast, [(k, _req(1))])
+        seen = _search_on_forecast(ahead, belief, k)
         assert ahead.take(seen, [(k, _req(1))]) == [("k", _req(1))]
     finally:
         ahead.close()
-    np.testing.assert_array_equal(got[0], seen.danger())
-    assert not np.array_equal(got[0], belief.danger())
+    np.testing.assert_array_equal(k.maps[0], seen.danger())
+    assert not np.array_equal(k.maps[0], belief.danger())
 
 
 def test_the_instant_taking_a_search_takes_its_danger_map_too(small: Scenario) -> None:
     """The run's belief, equal to the forecast one but another object, is handed the map
     the search was made on instead of computing its own."""
     belief = Belief.from_scenario(small)
-    forecast = [[((3, 3), True), ((4, 3), False)]]
-    seen = belief.copy()
-    seen.observe(forecast[0])
-    got: list[Any] = []
-
-    class _Keeper(_Tagger):
-        def plan(self, danger: Any, requests: list[PlanRequest]) -> list[tuple[str, PlanRequest]]:
-            got.append(danger)
-            return super().plan(danger, requests)
-
     k = _Keeper("k")
     ahead = _Ahead()
     try:
-        ahead.start(seen, (belief.n_observed, belief.n_occupied), forecast, [(k, _req(1))])
-        belief.observe(forecast[0])  # it comes true
+        seen = _search_on_forecast(ahead, belief, k)
+        belief.observe(FORECAST[0])  # it comes true
+        assert belief is not seen
         assert ahead.take(belief, [(k, _req(1))]) == [("k", _req(1))]
     finally:
         ahead.close()
-    assert belief.danger() is got[0]
+    assert belief.danger() is k.maps[0]
 
 
 def test_searches_ahead_run_one_at_a_time_on_their_own_thread(small: Scenario) -> None:
