@@ -81,6 +81,7 @@ transfer re-requests on its own every 250 ms (PX4) or 500 ms (MAVSDK),
 docs/protocol.md#timeouts-and-retries.
 A download (where the vehicle only answers) waits `_DOWNLOAD_GIVEN_UP` ack timeouts."""
 _DOWNLOAD_GIVEN_UP = 2.0
+WAIT_SLICE_S = 0.1  # a transfer waiting for the vehicle calls `while_waiting` this often
 """Ack timeouts (2 x 1.5 s) of silence before a download starts over from item 0:
 starting a long download over costs far more than waiting, and at 36 % failed
 exchanges (20 % loss each way) a run of unanswered re-sends lasting 1.5 s happened
@@ -268,6 +269,10 @@ class MissionClient:
     """MAV_AUTOPILOT of the target, from its HEARTBEATs (3 = ArduPilot: seq 0 is home)."""
     rtt: RttEstimator = field(init=False)
     """Round-trip estimate of the link, kept across transfers."""
+    while_waiting: Callable[[], None] | None = None
+    """Called at least every WAIT_SLICE_S while a transfer waits for the vehicle: a
+    transfer over a bad link can take tens of seconds, in which the caller may have other
+    links to keep served (the daemon's swarm digests). It must not use this client."""
     _last_download_type: int | None = field(init=False, default=None)
     """Plan type of the last download we closed (its final ACK may have been lost)."""
 
@@ -291,11 +296,18 @@ class MissionClient:
     def _next(self, deadline: float, types: frozenset[str]) -> Any | None:
         """Next message of `types` from the target before `deadline` (None at deadline)."""
         while True:
-            remaining = deadline - self.conn.now()
+            now = self.conn.now()
+            remaining = deadline - now
             if remaining <= 0:
                 return None
-            msg = self.conn.recv(remaining)
+            wait = remaining
+            if self.while_waiting is not None:
+                self.while_waiting()
+                wait = min(remaining, WAIT_SLICE_S)
+            msg = self.conn.recv(wait)
             if msg is None:
+                if wait < remaining and self.conn.now() - now >= 0.5 * wait:
+                    continue  # only the slice ran out
                 return None
             kind = msg.get_type()
             if kind == "HEARTBEAT" and msg.get_srcSystem() == self.target_system:

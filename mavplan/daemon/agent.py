@@ -110,6 +110,9 @@ class Agent:
             opts.swarm_peers, self.agent_id, mavlink.MAV_COMP_ID_ONBOARD_COMPUTER, opts.signing)
         self.swarm.conn.add_listener(self._on_swarm)
         self.sync = SwarmSync(self.agent_id, self.store)
+        # a mission transfer over a bad link can take tens of seconds: the peers keep getting
+        # this agent's digests meanwhile, or they take it for gone (docs/loop.md, "Swarm")
+        self.vehicle.client.while_waiting = self._digest_if_due
         self.swarm_rx = ObservationReceiver(grid_size=(sc.grid.nx, sc.grid.ny))
         self._swarm_drained = True
 
@@ -246,6 +249,10 @@ class Agent:
             kn.dirty_trigger = f"{kn.dirty_trigger}, {trigger}"
         else:
             kn.dirty, kn.dirty_since, kn.dirty_trigger = True, time.monotonic(), trigger
+
+    def _digest_if_due(self) -> None:
+        if self.sync.digest_due(time.monotonic()):
+            self._send_digest()
 
     def _send_digest(self) -> None:
         self.swarm.send_digest(self.sync.digest(time.monotonic(), finished=self.finished))

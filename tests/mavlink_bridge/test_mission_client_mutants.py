@@ -10,7 +10,9 @@ import math
 import pytest
 
 from mavlink_bridge.dialect import mavlink
+from mavlink_bridge.link import LinkConfig
 from mavlink_bridge.mission_client import (
+    WAIT_SLICE_S,
     MissionTimeout,
     _item_from_msg,
     _plan_type,
@@ -126,3 +128,29 @@ def test_holds_are_counted_with_their_time() -> None:
     client._wait(0.02)
     assert client.stats.holds == 2
     assert client.stats.hold_s == pytest.approx(0.07)
+
+
+def test_a_transfer_waiting_for_the_vehicle_calls_while_waiting_every_slice() -> None:
+    client = sim_rig().client
+    calls: list[float] = []
+    client.while_waiting = lambda: calls.append(client.conn.now())
+    t0 = client.conn.now()
+    client._wait(1.0)
+    assert client.conn.now() - t0 == pytest.approx(1.0, abs=WAIT_SLICE_S)  # the same wait
+    assert len(calls) >= round(1.0 / WAIT_SLICE_S)
+    gaps = [b - a for a, b in zip([t0, *calls], calls, strict=False)]
+    assert max(gaps) <= WAIT_SLICE_S * 1.01
+
+
+def test_an_upload_over_a_lossy_link_keeps_calling_while_waiting() -> None:
+    r = sim_rig(LinkConfig(loss=0.3, seed=5))
+    calls = {"n": 0}
+
+    def tick() -> None:
+        calls["n"] += 1
+
+    r.client.while_waiting = tick
+    items = make_mission(12)
+    r.client.upload(items)
+    assert r.vehicle.plans[0] == items
+    assert calls["n"] > 0
