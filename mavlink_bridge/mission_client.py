@@ -81,11 +81,13 @@ transfer re-requests on its own every 250 ms (PX4) or 500 ms (MAVSDK),
 docs/protocol.md#timeouts-and-retries.
 A download (where the vehicle only answers) waits `_DOWNLOAD_GIVEN_UP` ack timeouts."""
 _DOWNLOAD_GIVEN_UP = 2.0
-WAIT_SLICE_S = 0.1  # a transfer waiting for the vehicle calls `while_waiting` this often
 """Ack timeouts (2 x 1.5 s) of silence before a download starts over from item 0:
 starting a long download over costs far more than waiting, and at 36 % failed
 exchanges (20 % loss each way) a run of unanswered re-sends lasting 1.5 s happened
 about once per 500-item download, although the vehicle was still in it."""
+WAIT_SLICE_S = 0.1
+"""Seconds: a transfer waiting for the vehicle calls `MissionClient.while_waiting` at
+least this often."""
 _MISSION_TYPE_NAMES = {**{v: k for k, v in MISSION_TYPE_NAMES.items()}, MISSION_TYPE_ALL: "all"}
 _GLOBAL_FRAMES = {FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_INT,
                   FRAME_GLOBAL_RELATIVE_ALT_INT, FRAME_GLOBAL_TERRAIN_ALT,
