@@ -235,7 +235,7 @@ class _Ahead:
         self._pool: ThreadPoolExecutor | None = None
         self._key: list[tuple[int, PlanRequest]] = []
         self._at: float | None = None
-        self._job: Future[tuple[FloatMap, list[PlanChoice]]] | None = None
+        self._job: Future[list[PlanChoice]] | None = None
         self._shadow: Belief | None = None  # touched by the worker only
         self._unsent: list[list[ObservedCell]] = []
         self.used = 0
@@ -259,7 +259,7 @@ class _Ahead:
             self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="simulate-ahead")
         new, self._unsent = self._unsent, []
 
-        def run() -> tuple[FloatMap, list[PlanChoice]]:
+        def run() -> list[PlanChoice]:
             shadow = self._shadow
             if shadow is not None:
                 for block in new:
@@ -269,8 +269,7 @@ class _Ahead:
             for block in forecast:
                 shadow.observe(block)
             self._shadow = shadow
-            danger = shadow.danger()
-            return danger, _plan_pairs(danger, pairs)
+            return _plan_pairs(shadow.danger(), pairs)
 
         self._key = [(id(mp), r) for mp, r in pairs]
         self._at = at
@@ -287,7 +286,7 @@ class _Ahead:
         job, self._job = self._job, None
         if job is None or self._key != [(id(mp), r) for mp, r in pairs]:
             return None
-        _, choices = job.result()
+        choices = job.result()
         # the worker is done with its belief until the next `start`: read it here
         if self._shadow is None or not belief.adopt_danger(self._shadow):
             return None
