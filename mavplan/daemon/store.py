@@ -99,7 +99,10 @@ class StateLog:
 
     A record is written whole or not at all: a write that fails (a full disk) is cut back
     to the last whole record before StateLogError is raised, so the log never holds half
-    a record and a restart resumes from everything acknowledged before.
+    a record and a restart resumes from everything acknowledged before. A log that a
+    crash left ending in half a record (never fsync'd, so never acknowledged) is cut
+    back to its last whole record when it is opened, so the next record starts a line
+    of its own instead of being glued to the cut one and lost with it at the next replay.
     """
 
     def __init__(self, path: Path) -> None:
@@ -112,6 +115,34 @@ class StateLog:
                              f"{exc.strerror or exc}") from None
         self._size = os.fstat(self._fd).st_size
         self.records = 0
+        self._cut_half_record()
+
+    def _cut_half_record(self) -> None:
+        if self._size == 0:
+            return
+        with open(self.path, "rb") as fh:
+            fh.seek(self._size - 1)
+            if fh.read(1) == b"\n":
+                return
+            # the cut record is at most as long as the file: find the newline before it
+            keep = 0
+            end = self._size
+            while end > 0 and keep == 0:
+                start = max(0, end - 65536)
+                fh.seek(start)
+                chunk = fh.read(end - start)
+                nl = chunk.rfind(b"\n")
+                if nl >= 0:
+                    keep = start + nl + 1
+                end = start
+        log.warning("%s: the last record was cut by a crash (%d bytes); removed",
+                    self.path, self._size - keep)
+        try:
+            os.ftruncate(self._fd, keep)
+        except OSError as exc:
+            raise InputError(f"--state {self.path.parent}: cannot write {self.path.name}: "
+                             f"{exc.strerror or exc}") from None
+        self._size = keep
 
     def append(self, record: dict[str, Any]) -> None:
         data = (json.dumps(record, separators=(",", ":")) + "\n").encode("utf-8")

@@ -69,31 +69,42 @@ class ChaosResult:
 # ---------------------------------------------------------------------- state logs
 
 
-def state_records(state: Path) -> dict[str, list[dict[str, Any]]]:
+def state_records(state: Path, live: bool = False) -> dict[str, list[dict[str, Any]]]:
     """Every record of every agent's state log; a line that is not one whole JSON record
-    raises (a half-written log)."""
+    raises (a half-written log).
+
+    `live`: the agents are still writing. A reader can then see the first part of a
+    record whose write is under way (a write is not atomic against a concurrent read; it
+    lands a page at a time), so a last line without its newline is left out: it is not
+    acknowledged yet, since the agent fsyncs a record only after writing it whole.
+    """
     out: dict[str, list[dict[str, Any]]] = {}
     for p in sorted(state.glob("uav*.jsonl")):
         text = p.read_text()
         if text and not text.endswith("\n"):
-            raise AssertionError(f"{p}: ends in half a record")
+            if not live:
+                raise AssertionError(f"{p}: ends in half a record")
+            text = text[:text.rfind("\n") + 1]
         out[p.name] = [json.loads(line) for line in text.splitlines() if line.strip()]
     return out
 
 
-def observations_in(state: Path) -> dict[str, set[ObsKey]]:
+def observations_in(state: Path, live: bool = False) -> dict[str, set[ObsKey]]:
     return {name: {(int(r["o"]), int(r["s"])) for r in recs if r.get("r") == "obs"}
-            for name, recs in state_records(state).items()}
+            for name, recs in state_records(state, live).items()}
 
 
-def acknowledged(state: Path) -> set[ObsKey]:
+def acknowledged(state: Path, live: bool = False) -> set[ObsKey]:
     """Observations durable in at least one agent's state log now."""
-    return set().union(*observations_in(state).values()) if state.exists() else set()
+    if not state.exists():
+        return set()
+    return set().union(*observations_in(state, live).values())
 
 
-def lost_of(acked: set[ObsKey], state: Path, names: list[str] | None = None) -> set[ObsKey]:
+def lost_of(acked: set[ObsKey], state: Path, names: list[str] | None = None,
+            live: bool = False) -> set[ObsKey]:
     """Acknowledged observations missing from any agent's log (of `names`, default all)."""
-    held = observations_in(state)
+    held = observations_in(state, live)
     logs = [held.get(n, set()) for n in (names or sorted(held))]
     return set().union(*(acked - h for h in logs)) if logs else set(acked)
 
@@ -132,9 +143,8 @@ class LogWatch:
     def look(self) -> None:
         if not self.state.exists():
             return
-        with contextlib.suppress(json.JSONDecodeError, AssertionError):   # being written
-            for name, keys in observations_in(self.state).items():
-                self.seen.setdefault(name, set()).update(keys)
+        for name, keys in observations_in(self.state, live=True).items():
+            self.seen.setdefault(name, set()).update(keys)
 
     def dropped(self) -> set[ObsKey]:
         now = observations_in(self.state)
@@ -163,7 +173,7 @@ def sitl_restart(lp: Loop, speedup: float, after_visits: int, down_s: float,
     t0 = time.monotonic()
     d = lp.start_daemon("--state", str(state), "--w", "0.5", "--exit-when-done")
     wait_visits(state, "uav1.jsonl", after_visits, timeout, fail)
-    acked = acknowledged(state)
+    acked = acknowledged(state, live=True)
     stop(sitl, signal.SIGKILL)
     lp.procs.remove(sitl)
     time.sleep(down_s)   # chaos: how long the autopilot stays away (not a wait for a state)
@@ -253,16 +263,17 @@ def partition(lp: Loop, speedup: float, after_visits: int, cut_s: float, timeout
         t0 = time.monotonic()
         daemons = part.start_daemons("--state", str(state), "--w", "0.5", "--exit-when-done")
         wait_visits(state, "uav1.jsonl", after_visits, timeout, fail)
-        acked = acknowledged(state)
+        acked = acknowledged(state, live=True)
         part.cut(3)
         time.sleep(cut_s)   # chaos: the length of the partition
-        at_heal = acknowledged(state)
+        at_heal = acknowledged(state, live=True)
         part.heal(3)
         healed = time.monotonic()
         converge_s = None
         deadline = healed + timeout
         while time.monotonic() < deadline and converge_s is None:
-            if not lost_of(at_heal, state, ["uav1.jsonl", "uav2.jsonl", "uav3.jsonl"]):
+            if not lost_of(at_heal, state, ["uav1.jsonl", "uav2.jsonl", "uav3.jsonl"],
+                       live=True):
                 converge_s = time.monotonic() - healed
             else:
                 time.sleep(0.02)

@@ -89,3 +89,12 @@ def test_forged_packet_flood_at_a_signed_swarm_port_rejected_and_counted(loop: L
     assert r.extra["unsigned_rejected"] > 0 and r.extra["bad_signature_rejected"] > 0
     assert r.extra["forged_accepted"] == 0
     assert r.acknowledged and not r.lost, r.summary()
+
+
+def test_a_log_read_while_written_leaves_out_its_unfinished_last_line(tmp_path: Path) -> None:
+    state = tmp_path / "state"
+    state.mkdir()
+    (state / "uav1.jsonl").write_text('{"r":"obs","o":1,"s":0}\n{"r":"obs","o":1,"s"')
+    assert chaos.acknowledged(state, live=True) == {(1, 0)}
+    with pytest.raises(AssertionError, match="half a record"):
+        chaos.acknowledged(state)    # once the agents are done, half a record is a fault

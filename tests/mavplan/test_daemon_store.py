@@ -77,6 +77,27 @@ def test_cut_last_line_is_skipped(tmp_path: Path) -> None:
     assert os.path.getsize(path) > 0
 
 
+def test_record_after_a_cut_last_line_survives_the_next_replay(tmp_path: Path) -> None:
+    path = tmp_path / "uav1.jsonl"
+    log = StateLog(path)
+    log.append({"r": "obs", "i": 1})
+    log.close()
+    with open(path, "a") as fh:
+        fh.write('{"r": "obs", "i": 2, "c": [[1')    # killed mid-write
+    log = StateLog(path)                              # the restarted agent
+    log.append({"r": "obs", "i": 3})
+    log.close()
+    assert StateLog.replay(path) == [{"r": "obs", "i": 1}, {"r": "obs", "i": 3}]
+    assert path.read_text().count("\n") == 2
+
+
+def test_a_log_of_only_half_a_record_is_emptied_when_opened(tmp_path: Path) -> None:
+    path = tmp_path / "uav1.jsonl"
+    path.write_text('{"r": "ob')
+    StateLog(path).close()
+    assert path.read_bytes() == b""
+
+
 def test_state_log_failed_write_leaves_whole_records_only(tmp_path: Path, monkeypatch) -> None:
     import errno
 

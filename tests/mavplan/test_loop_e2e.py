@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from mavplan.daemon.store import StateLog
 from mavplan.demo import flights_from_report
 from mission_planner.metrics import evaluate
 from mission_planner.scenario import load_scenario
@@ -47,8 +48,8 @@ def test_sigkill_daemon_resumes_from_state(loop: Loop, tmp_path: Path) -> None:
     else:
         pytest.fail("no progress before the kill\n" + loop.logs())
     stop(d1, signal.SIGKILL)
-    before = {p.name: [json.loads(x) for x in p.read_text().splitlines() if x.strip()]
-              for p in state.glob("*.jsonl")}
+    # a record the kill cut in half was never acknowledged: read the logs as a restart does
+    before = {p.name: StateLog.replay(p) for p in state.glob("*.jsonl")}
     seen_before = {(r["o"], r["s"]) for recs in before.values() for r in recs if r["r"] == "obs"}
     d2 = loop.start_daemon("--state", str(state), "--w", "0.5", "--exit-when-done",
                            report="second.json")
