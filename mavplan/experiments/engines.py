@@ -36,7 +36,7 @@ log = logging.getLogger(__name__)
 MIN_BATCH_S = 0.1
 MAX_BATCH = 256
 TAIL_FRACTION = 0.25
-POLL_S = 0.25  # the longest a local wait lasts before a Ctrl-C is looked at
+POLL_S = 0.25  # the longest a wait for a batch lasts before a Ctrl-C is looked at
 SCHEDULER_RE = re.compile(r"^(tcp|tls|inproc|ucx)://(\[[0-9a-fA-F:]+\]|[A-Za-z0-9.\-_]+):(\d+)$")
 
 Rows = list[dict[str, Any]]
@@ -125,21 +125,38 @@ class DaskEngine:
         except (OSError, TimeoutError) as exc:
             raise InputError(f"--scheduler: cannot reach {address}: {exc}") from None
         self.workers = max(1, len(self.client.scheduler_info().get("workers", {})))
+        self._live: set[Any] = set()   # submitted, result not taken yet
 
     def submit(self, batch: list[Task]) -> Any:
-        return self.client.submit(run_batch, batch, pure=False)
+        fut = self.client.submit(run_batch, batch, pure=False)
+        self._live.add(fut)
+        return fut
 
     def wait_any(self, futures: set[Any]) -> tuple[set[Any], set[Any]]:
+        """The futures done within POLL_S (maybe none) and the others: a Ctrl-C is looked
+        at between two waits, so a wait must not last as long as a batch can."""
         from distributed import wait as dask_wait
 
-        res = dask_wait(list(futures), return_when="FIRST_COMPLETED")
+        try:
+            res = dask_wait(list(futures), timeout=POLL_S, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            return set(), set(futures)
         return set(res.done), set(res.not_done)
 
     def result(self, future: Any) -> tuple[Rows, float]:
+        self._live.discard(future)
         rows, secs = future.result()
         return rows, secs
 
     def close(self, cancel: bool = False) -> None:
+        """Stopped early (`cancel`): the batches still queued or running are cancelled on
+        the cluster, rather than left to run for nobody."""
+        if cancel and self._live:
+            try:
+                self.client.cancel(list(self._live), force=True)
+            except Exception as exc:  # the cluster may be gone: closing must still work
+                log.debug("cancelling the batches in flight: %s", exc)
+        self._live.clear()
         self.client.close()
 
 

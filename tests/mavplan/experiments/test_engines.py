@@ -6,6 +6,7 @@ import math
 import shutil
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -84,3 +85,34 @@ def test_dask_cluster_gives_the_local_rows(tmp_path: Path) -> None:
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
+
+
+_RELEASE = threading.Event()
+
+
+def _blocked(_batch: list[object]) -> tuple[list[dict[str, object]], float]:
+    _RELEASE.wait(60)   # a batch far longer than a wait may last (in-process worker)
+    return [], 60.0
+
+
+@pytest.mark.slow
+def test_dask_wait_returns_while_a_batch_runs_and_a_cancel_stops_it() -> None:
+    from distributed import LocalCluster
+
+    from mavplan.experiments import engines
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp",
+                      host="127.0.0.1", scheduler_port=0, dashboard_address=None) as cluster:
+        eng = engines.DaskEngine(cluster.scheduler_address)
+        fut = eng.client.submit(_blocked, [], pure=False)
+        eng._live.add(fut)
+        got: list[tuple[set[object], set[object]]] = []
+        t = threading.Thread(target=lambda: got.append(eng.wait_any({fut})), daemon=True)
+        t.start()
+        try:
+            t.join(timeout=20)   # a wait without a timeout would still be blocked here
+            assert not t.is_alive() and got == [(set(), {fut})]
+            eng.close(cancel=True)
+            assert fut.status == "cancelled"
+        finally:
+            _RELEASE.set()   # the worker's thread, so that the cluster closes at once
