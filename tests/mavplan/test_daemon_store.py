@@ -66,24 +66,25 @@ def test_log_survives_sigkill(tmp_path: Path) -> None:
     assert [r["i"] for r in recs] == list(range(50))
 
 
-def test_cut_last_line_is_skipped(tmp_path: Path) -> None:
-    path = tmp_path / "log.jsonl"
+def _log_cut_after_one_record(path: Path, cut: str) -> None:
+    """A log of one whole record, then `cut`: a record the agent was killed writing."""
     log = StateLog(path)
     log.append({"r": "obs", "i": 1})
     log.close()
     with open(path, "a") as fh:
-        fh.write('{"r": "ob')
+        fh.write(cut)
+
+
+def test_cut_last_line_is_skipped(tmp_path: Path) -> None:
+    path = tmp_path / "log.jsonl"
+    _log_cut_after_one_record(path, '{"r": "ob')
     assert StateLog.replay(path) == [{"r": "obs", "i": 1}]
     assert os.path.getsize(path) > 0
 
 
 def test_record_after_a_cut_last_line_survives_the_next_replay(tmp_path: Path) -> None:
     path = tmp_path / "uav1.jsonl"
-    log = StateLog(path)
-    log.append({"r": "obs", "i": 1})
-    log.close()
-    with open(path, "a") as fh:
-        fh.write('{"r": "obs", "i": 2, "c": [[1')    # killed mid-write
+    _log_cut_after_one_record(path, '{"r": "obs", "i": 2, "c": [[1')
     log = StateLog(path)                              # the restarted agent
     log.append({"r": "obs", "i": 3})
     log.close()
