@@ -111,8 +111,9 @@ class Agent:
         self.swarm.conn.add_listener(self._on_swarm)
         self.sync = SwarmSync(self.agent_id, self.store)
         # a mission transfer over a bad link can take tens of seconds: the peers keep getting
-        # this agent's digests meanwhile, or they take it for gone (docs/loop.md, "Swarm")
-        self.vehicle.client.while_waiting = self._digest_if_due
+        # this agent's digests meanwhile, or they take it for gone, and their reports are
+        # read as they come, not left to fill the socket (docs/loop.md, "Several processes")
+        self.vehicle.client.while_waiting = self._while_vehicle_waits
         self.swarm_rx = ObservationReceiver(grid_size=(sc.grid.nx, sc.grid.ny))
         self._swarm_drained = True
 
@@ -202,11 +203,7 @@ class Agent:
         if self._wait_either(timeout):
             timeout = 0.0
         self.vehicle.pump(timeout, PUMP_BATCH)
-        self._swarm_drained = False
-        for _ in range(PUMP_BATCH):
-            if self.swarm.conn.recv(0.0) is None:
-                self._swarm_drained = True
-                break
+        self._drain_swarm()
         self._pump_control()
         if self.sync.digest_due(time.monotonic()):
             self._send_digest()
@@ -250,7 +247,20 @@ class Agent:
         else:
             kn.dirty, kn.dirty_since, kn.dirty_trigger = True, time.monotonic(), trigger
 
-    def _digest_if_due(self) -> None:
+    def _drain_swarm(self) -> None:
+        """Handle up to PUMP_BATCH waiting swarm datagrams (`_on_swarm`), without blocking."""
+        self._swarm_drained = False
+        for _ in range(PUMP_BATCH):
+            if self.swarm.conn.recv(0.0) is None:
+                self._swarm_drained = True
+                break
+
+    def _while_vehicle_waits(self) -> None:
+        """Called every few hundred ms while a mission transfer waits for the vehicle: the
+        peers' reports are learned (and logged) as they come, the digest goes out when due.
+        Nothing here replans or talks to the vehicle: what is learned is acted on after the
+        transfer, as `Knowledge.dirty`."""
+        self._drain_swarm()
         if self.sync.digest_due(time.monotonic()):
             self._send_digest()
 
