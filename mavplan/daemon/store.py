@@ -118,6 +118,9 @@ class StateLog:
         self._cut_half_record()
 
     def _cut_half_record(self) -> None:
+        """End the log on a whole line, as `replay` read it: a last line without its
+        newline that is a whole record (only the newline was lost) gets its newline; one
+        that is not (replay skipped it) is cut off."""
         if self._size == 0:
             return
         with open(self.path, "rb") as fh:
@@ -135,9 +138,16 @@ class StateLog:
                 if nl >= 0:
                     keep = start + nl + 1
                 end = start
-        log.warning("%s: the last record was cut by a crash (%d bytes); removed",
-                    self.path, self._size - keep)
+            fh.seek(keep)
+            tail = fh.read()
         try:
+            if _whole_record(tail):
+                os.write(self._fd, b"\n")
+                os.fsync(self._fd)
+                self._size += 1
+                return
+            log.warning("%s: the last record was cut by a crash (%d bytes); removed",
+                        self.path, self._size - keep)
             os.ftruncate(self._fd, keep)
         except OSError as exc:
             raise InputError(f"--state {self.path.parent}: cannot write {self.path.name}: "
@@ -179,6 +189,15 @@ class StateLog:
                 except json.JSONDecodeError:
                     log.warning("%s:%d: unreadable record skipped (cut by a crash?)", path, n)
         return out
+
+
+def _whole_record(line: bytes) -> bool:
+    """True if `line` is one JSON record, as `StateLog.replay` reads one."""
+    try:
+        json.loads(line.decode("utf-8").strip())
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        return False
+    return bool(line.strip())
 
 
 def obs_record(obs: Observation) -> dict[str, Any]:

@@ -92,6 +92,16 @@ def test_record_after_a_cut_last_line_survives_the_next_replay(tmp_path: Path) -
     assert path.read_text().count("\n") == 2
 
 
+def test_a_whole_last_record_that_lost_its_newline_is_kept(tmp_path: Path) -> None:
+    path = tmp_path / "uav1.jsonl"
+    _log_cut_after_one_record(path, '{"r": "obs", "i": 2}')   # all but the newline
+    assert StateLog.replay(path)[-1] == {"r": "obs", "i": 2}
+    log = StateLog(path)
+    log.append({"r": "obs", "i": 3})
+    log.close()
+    assert [r["i"] for r in StateLog.replay(path)] == [1, 2, 3]
+
+
 def test_a_log_of_only_half_a_record_is_emptied_when_opened(tmp_path: Path) -> None:
     path = tmp_path / "uav1.jsonl"
     path.write_text('{"r": "ob')
