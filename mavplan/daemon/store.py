@@ -101,8 +101,9 @@ class StateLog:
     to the last whole record before StateLogError is raised, so the log never holds half
     a record and a restart resumes from everything acknowledged before. A log that a
     crash left ending in half a record (never fsync'd, so never acknowledged) is cut
-    back to its last whole record when it is opened, so the next record starts a line
-    of its own instead of being glued to the cut one and lost with it at the next replay.
+    back to its last whole record when it is opened (`_cut_half_record`), so the next
+    record starts a line of its own instead of being glued to the cut one and lost with
+    it at the next replay.
     """
 
     def __init__(self, path: Path) -> None:
