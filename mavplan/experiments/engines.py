@@ -125,12 +125,9 @@ class DaskEngine:
         except (OSError, TimeoutError) as exc:
             raise InputError(f"--scheduler: cannot reach {address}: {exc}") from None
         self.workers = max(1, len(self.client.scheduler_info().get("workers", {})))
-        self._live: set[Any] = set()   # submitted, result not taken yet
 
     def submit(self, batch: list[Task]) -> Any:
-        fut = self.client.submit(run_batch, batch, pure=False)
-        self._live.add(fut)
-        return fut
+        return self.client.submit(run_batch, batch, pure=False)
 
     def wait_any(self, futures: set[Any]) -> tuple[set[Any], set[Any]]:
         """The futures done within POLL_S (maybe none) and the others: a Ctrl-C is looked
@@ -144,19 +141,13 @@ class DaskEngine:
         return set(res.done), set(res.not_done)
 
     def result(self, future: Any) -> tuple[Rows, float]:
-        self._live.discard(future)
         rows, secs = future.result()
         return rows, secs
 
     def close(self, cancel: bool = False) -> None:
-        """Stopped early (`cancel`): the batches still queued or running are cancelled on
-        the cluster, rather than left to run for nobody."""
-        if cancel and self._live:
-            try:
-                self.client.cancel(list(self._live), force=True)
-            except Exception as exc:  # the cluster may be gone: closing must still work
-                log.debug("cancelling the batches in flight: %s", exc)
-        self._live.clear()
+        """Closing the client releases every batch it submitted, so a campaign stopped
+        early (`cancel`) leaves nothing queued on the cluster: the scheduler drops the
+        batches not started (one already running finishes, its rows unused)."""
         self.client.close()
 
 

@@ -104,8 +104,7 @@ def test_dask_wait_returns_while_a_batch_runs_and_a_cancel_stops_it() -> None:
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp",
                       host="127.0.0.1", scheduler_port=0, dashboard_address=None) as cluster:
         eng = engines.DaskEngine(cluster.scheduler_address)
-        fut = eng.client.submit(_blocked, [], pure=False)
-        eng._live.add(fut)
+        fut = eng.client.submit(_blocked, [], pure=False)   # as `submit` does, blocked
         got: list[tuple[set[object], set[object]]] = []
         t = threading.Thread(target=lambda: got.append(eng.wait_any({fut})), daemon=True)
         t.start()
