@@ -142,7 +142,7 @@ class StateLog:
             fh.seek(keep)
             tail = fh.read()
         try:
-            if _whole_record(tail):
+            if _record(tail.decode("utf-8", "replace")) is not None:
                 os.write(self._fd, b"\n")
                 os.fsync(self._fd)
                 self._size += 1
@@ -182,23 +182,23 @@ class StateLog:
         out = []
         with open(path, encoding="utf-8") as fh:
             for n, line in enumerate(fh, 1):
-                line = line.strip()
-                if not line:
-                    continue
-                try:
-                    out.append(json.loads(line))
-                except json.JSONDecodeError:
+                rec = _record(line)
+                if rec is not None:
+                    out.append(rec)
+                elif line.strip():
                     log.warning("%s:%d: unreadable record skipped (cut by a crash?)", path, n)
         return out
 
 
-def _whole_record(line: bytes) -> bool:
-    """True if `line` is one JSON record, as `StateLog.replay` reads one."""
+def _record(line: str) -> Any | None:
+    """The record a line of a log holds; None for a blank or unreadable (cut) one."""
+    line = line.strip()
+    if not line:
+        return None
     try:
-        json.loads(line.decode("utf-8").strip())
-    except (UnicodeDecodeError, json.JSONDecodeError):
-        return False
-    return bool(line.strip())
+        return json.loads(line)
+    except json.JSONDecodeError:
+        return None
 
 
 def obs_record(obs: Observation) -> dict[str, Any]:
