@@ -176,7 +176,11 @@ class StateLog:
 
     @staticmethod
     def replay(path: Path) -> list[dict[str, Any]]:
-        """Records of a log; a line cut by a crash (the last one) is skipped."""
+        """Records of a log; a line cut by a crash (the last one) is skipped.
+
+        A last line without its newline is where a crash cut a write: it is skipped
+        silently, and opening the log (`StateLog`) says so once as it removes it. Any other
+        unreadable line is reported here."""
         if not path.exists():
             return []
         out = []
@@ -185,8 +189,8 @@ class StateLog:
                 rec = _record(line)
                 if rec is not None:
                     out.append(rec)
-                elif line.strip():
-                    log.warning("%s:%d: unreadable record skipped (cut by a crash?)", path, n)
+                elif line.strip() and line.endswith("\n"):
+                    log.warning("%s:%d: unreadable record skipped", path, n)
         return out
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import os
 import subprocess
 import sys
@@ -107,6 +108,26 @@ def test_a_log_of_only_half_a_record_is_emptied_when_opened(tmp_path: Path) -> N
     path.write_text('{"r": "ob')
     StateLog(path).close()
     assert path.read_bytes() == b""
+
+
+def test_a_restart_over_a_cut_record_warns_once(tmp_path: Path, caplog) -> None:
+    path = tmp_path / "uav1.jsonl"
+    cut = '{"r": "obs", "i": 2, "c": [[1'
+    _log_cut_after_one_record(path, cut)
+    with caplog.at_level(logging.WARNING, logger="mavplan.daemon.store"):
+        StateLog.replay(path)                          # what a restart does: replay, open
+        StateLog(path).close()
+    assert [r.getMessage() for r in caplog.records] == [
+        f"{path}: the last record was cut by a crash ({len(cut)} bytes); removed"]
+
+
+def test_an_unreadable_line_inside_a_log_is_reported(tmp_path: Path, caplog) -> None:
+    path = tmp_path / "uav1.jsonl"
+    path.write_text('{"r": "obs", "i": 1}\n{"r": "o\n{"r": "obs", "i": 3}\n')
+    with caplog.at_level(logging.WARNING, logger="mavplan.daemon.store"):
+        assert [r["i"] for r in StateLog.replay(path)] == [1, 3]
+    assert [r.getMessage() for r in caplog.records] == [
+        f"{path}:2: unreadable record skipped"]
 
 
 def test_state_log_failed_write_leaves_whole_records_only(tmp_path: Path, monkeypatch) -> None:

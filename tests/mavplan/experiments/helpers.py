@@ -38,7 +38,7 @@ def write_spec(folder: Path, seeds: int = 2, factors: str = "") -> Path:
 
 def serial_rows(spec: Path) -> list[dict[str, object]]:
     rows = [r for t in expand(load_spec(str(spec))) for r in run_task(t)]
-    return sorted(rows, key=lambda r: (str(r["task"]), int(r["uav"])))  # type: ignore[call-overload]
+    return sorted(rows, key=lambda r: (str(r["task"]), int(r["uav"])))
 
 
 def stored_rows(out: Path) -> list[dict[str, object]]:
