@@ -413,17 +413,11 @@ def _prepare(src: FloatMap, ox: int, oy: int, ny: int, nx: int, factor: float,
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _h_min(x: int, y: int, tpx: IntArray, tpy: IntArray,
-           hs: float) -> float:  # pragma: no cover - jit
-    """hs * the least octile distance from (x, y) to a target (padded coordinates)."""
-    best = np.inf
-    for i in range(len(tpx)):
-        dx = abs(x - tpx[i])
-        dy = abs(y - tpy[i])
-        o = max(dx, dy) + (SQRT2 - 1.0) * min(dx, dy)
-        if o < best:
-            best = o
-    return hs * best
+def _h_one(x: int, y: int, tx: int, ty: int, hs: float) -> float:  # pragma: no cover - jit
+    """hs * the octile distance from (x, y) to the target (tx, ty) (padded coordinates)."""
+    dx = abs(x - tx)
+    dy = abs(y - ty)
+    return hs * (max(dx, dy) + (SQRT2 - 1.0) * min(dx, dy))
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -741,12 +735,12 @@ def _tree_run(nx: int, ny: int, nc: FloatMap, snc: FloatMap, sec_fac: float, dl:
 def _directed_run(nx: int, ny: int, nc: FloatMap, snc: FloatMap, sec_fac: float,
                   dl: FloatMap, succ: ByteArray, want: npt.NDArray[np.uint8], step: float,
                   goal: int, targets: IntArray, width: float, nslots: int,
-                  ent: npt.NDArray[np.int32], cnext: npt.NDArray[np.int32], tpx: IntArray,
-                  tpy: IntArray, hs: float, lazy: bool, src: FloatMap, sec_src: FloatMap,
+                  ent: npt.NDArray[np.int32], cnext: npt.NDArray[np.int32], tx: int,
+                  ty: int, hs: float, lazy: bool, src: FloatMap, sec_src: FloatMap,
                   has_sec: bool, factor: float, ox: int, oy: int, snx: int,
                   touched: npt.NDArray[np.int32]) -> tuple[int, int, int]:  # pragma: no cover
-    # A goal tree toward its targets, on the arrays `_tree_run` takes: buckets of the key
-    # dist + h, h = hs * octile to the nearest target (a consistent heuristic), drained
+    # A goal tree toward its one target (the start), on the arrays `_tree_run` takes:
+    # buckets of the key dist + h, h = hs * octile to (tx, ty) (a consistent heuristic), drained
     # first-in first-out and label-correcting: a cell is settled when its entry is taken,
     # and settled again if a later cell of the same bucket improves it (its length is made
     # positive, it is queued in the bucket being drained). The search stops when a bucket
@@ -765,7 +759,7 @@ def _directed_run(nx: int, ny: int, nc: FloatMap, snc: FloatMap, sec_fac: float,
     mask = nslots - 1
     ch = _CHUNK
     g, nt = _root(goal, nx, dl, touched, lazy)
-    curb = int(_h_min(goal % nx + 1, goal // nx + 1, tpx, tpy, hs) * inv)
+    curb = int(_h_one(goal % nx + 1, goal // nx + 1, tx, ty, hs) * inv)
     head, tail, fill, free = _ring(nslots, cnext, ent, g, curb & mask)
     nfree = len(cnext) - 1
     queued = 1
@@ -825,7 +819,7 @@ def _directed_run(nx: int, ny: int, nc: FloatMap, snc: FloatMap, sec_fac: float,
                         dl[i0] = cand
                         dl[i1] = clen  # positive: to settle (again)
                         succ[np.uint64(m)] = k
-                        hm = _h_min(cx + _DX[k], cy + _DY[k], tpx, tpy, hs)
+                        hm = _h_one(cx + _DX[k], cy + _DY[k], tx, ty, hs)
                         b = max(int((cand + hm) * inv), curb)
                         if d0 < np.inf:
                             if not done and max(int((d0 + hm) * inv), curb) == b:
@@ -1375,9 +1369,6 @@ def tree_walks(danger: FloatMap, w: float, step: float, goal: Cell, starts: Sequ
         for c in (goal, *starts):
             if not mask[c[1] - y0, c[0] - x0]:
                 raise ValueError(f"cell {c} outside the search region")
-    # the heuristic's targets, in padded coordinates
-    hx = np.array([t % nx + 1 for t in targets.tolist()], dtype=np.int64)
-    hy = np.array([t // nx + 1 for t in targets.tolist()], dtype=np.int64)
     lazy = not has_mask
     ws = _take_workspace(cells)
     nt = 0
@@ -1397,7 +1388,8 @@ def tree_walks(danger: FloatMap, w: float, step: float, goal: Cell, starts: Sequ
                 plan = _directed_plan(lo, hi, float(step))
                 settled, status, nt = _directed_run(
                     nx, ny, ws.nc, snc, 1.0 if tie_to_risk else 0.0, ws.dl, ws.succ, ws.want,
-                    float(step), g, targets, plan.width, plan.nslots, ws.ent, ws.cnext, hx, hy,
+                    float(step), g, targets, plan.width, plan.nslots, ws.ent, ws.cnext,
+                    int(targets[0]) % nx + 1, int(targets[0]) // nx + 1,  # padded (x, y)
                     hs, lazy, src.ravel(), sec_src.ravel(), tie_to_risk, factor, ox, oy,
                     src.shape[1], ws.touched)
             else:
